@@ -1,0 +1,1 @@
+"""User accounts and sign-in tokens."""

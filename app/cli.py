@@ -1,0 +1,180 @@
+"""The ``errand`` command: serve, users, db (and, as they land, worker, simulate, experiment).
+
+Every failure a user can cause (a bad setting, an unreachable database, a taken user
+name) ends in one line on stderr and a non-zero exit code, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import getpass
+import sys
+from collections.abc import Sequence
+
+from pydantic import ValidationError
+
+from app.core.config import Settings
+from app.core.logging import configure_logging
+from app.core.roles import Role
+
+EXIT_USAGE = 2
+EXIT_UNAVAILABLE = 3
+
+
+class CliError(Exception):
+    """A failure to report as one line and an exit code."""
+
+    def __init__(self, message: str, code: int = 1) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+def load_settings(**overrides: object) -> Settings:
+    """Settings from the environment with CLI overrides; one clear line when invalid."""
+    try:
+        settings = Settings()
+        if overrides:
+            settings = Settings.model_validate(
+                {**settings.model_dump(), **{k: v for k, v in overrides.items() if v is not None}}
+            )
+    except ValidationError as exc:
+        problems = "; ".join(
+            f"ERRAND_{'_'.join(str(p) for p in err['loc']).upper()}: {err['msg']}"
+            for err in exc.errors()
+        )
+        raise CliError(f"errand: invalid configuration: {problems}", EXIT_USAGE) from None
+    return settings
+
+
+async def _require_database(settings: Settings) -> None:
+    from app.db.engine import Database
+    from app.db.health import check_database
+
+    db = Database.connect(settings.database_url)
+    try:
+        health = await check_database(db)
+    finally:
+        await db.dispose()
+    if not health.reachable:
+        raise CliError(f"errand: {health.error}", EXIT_UNAVAILABLE)
+    if health.revision != health.head:
+        raise CliError(
+            f"errand: the database schema is at {health.revision or 'nothing'}, this code "
+            f"needs {health.head}: run `errand db upgrade` (or `make run`)",
+            EXIT_UNAVAILABLE,
+        )
+
+
+def cmd_serve(args: argparse.Namespace) -> None:
+    import uvicorn
+
+    from app.main import create_app
+
+    settings = load_settings(host=args.host, port=args.port)
+    configure_logging(settings.log_level)
+    asyncio.run(_require_database(settings))
+    print(
+        f"Errand is starting on http://{settings.host}:{settings.port}/  "
+        f"(dashboard at /, API docs at /docs; Ctrl-C stops it)",
+        flush=True,
+    )
+    uvicorn.run(
+        create_app(settings),
+        host=settings.host,
+        port=settings.port,
+        log_level=settings.log_level.lower(),
+        lifespan="on",
+    )
+
+
+def cmd_db(args: argparse.Namespace) -> None:
+    from app.db import migrate
+    from app.db.engine import redact
+    from app.db.health import describe_error
+
+    settings = load_settings()
+    try:
+        if args.action == "upgrade":
+            migrate.upgrade(settings.database_url, args.revision or "head")
+        else:
+            migrate.downgrade(settings.database_url, args.revision or "base")
+    except (OSError, ConnectionError) as exc:
+        raise CliError(f"errand: {describe_error(settings.database_url, exc)}", 3) from None
+    except Exception as exc:
+        if type(exc).__module__.startswith(("sqlalchemy", "asyncpg", "sqlite3")):
+            raise CliError(f"errand: {describe_error(settings.database_url, exc)}", 3) from None
+        raise
+    print(f"database {redact(settings.database_url)}: {args.action} done")
+
+
+async def _add_user(settings: Settings, args: argparse.Namespace, password: str) -> str:
+    from app.accounts.service import AccountError
+    from app.container import Container
+
+    container = Container.build(settings)
+    try:
+        user = await container.accounts.create_user(
+            args.name, password, Role(args.role), args.home_room
+        )
+    except AccountError as exc:
+        raise CliError(f"errand: {exc}", 1) from None
+    finally:
+        await container.close()
+    return f"created {user.role.value} {user.username!r} (id {user.id})"
+
+
+def cmd_users_add(args: argparse.Namespace) -> None:
+    settings = load_settings()
+    asyncio.run(_require_database(settings))
+    password = args.password
+    if password is None:
+        if not sys.stdin.isatty():
+            password = sys.stdin.readline().rstrip("\n")
+        else:
+            password = getpass.getpass(f"password for {args.name}: ")
+            if getpass.getpass("again: ") != password:
+                raise CliError("errand: the passwords differ", EXIT_USAGE)
+    print(asyncio.run(_add_user(settings, args, password)))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="errand", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    serve = sub.add_parser("serve", help="run the API, the dashboard and one robot worker")
+    serve.add_argument("--host", help="listen address (ERRAND_HOST)")
+    serve.add_argument("--port", type=int, help="listen port (ERRAND_PORT)")
+    serve.set_defaults(func=cmd_serve)
+
+    db = sub.add_parser("db", help="migrate the database (ERRAND_DATABASE_URL)")
+    db.add_argument("action", choices=["upgrade", "downgrade"])
+    db.add_argument("revision", nargs="?", help="default: head for upgrade, base for downgrade")
+    db.set_defaults(func=cmd_db)
+
+    users = sub.add_parser("users", help="manage accounts")
+    users_sub = users.add_subparsers(dest="users_command", required=True)
+    add = users_sub.add_parser("add", help="create a user")
+    add.add_argument("name")
+    add.add_argument("--role", choices=[r.value for r in Role], default=Role.MEMBER.value)
+    add.add_argument("--password", help="prompted (or read from stdin) when absent")
+    add.add_argument("--home-room", dest="home_room")
+    add.set_defaults(func=cmd_users_add)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``errand`` console script; returns the exit code."""
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except CliError as exc:
+        print(str(exc), file=sys.stderr)
+        return exc.code
+    except KeyboardInterrupt:
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

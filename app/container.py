@@ -1,0 +1,38 @@
+"""What one process holds while it runs: settings, clock, database and services.
+
+Built only by the composition root (``app.main`` for the service, ``app.cli`` for the
+command line); everything else receives the pieces it needs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from app.accounts.service import AccountService
+from app.core.clock import Clock, WallClock
+from app.core.config import Settings
+from app.db.engine import Database
+
+
+@dataclass
+class Container:
+    """The process's long-lived objects."""
+
+    settings: Settings
+    clock: Clock
+    db: Database
+    accounts: AccountService
+
+    @classmethod
+    def build(cls, settings: Settings, clock: Clock | None = None) -> Container:
+        clock = clock or WallClock()
+        db = Database.connect(settings.database_url)
+        return cls(
+            settings=settings,
+            clock=clock,
+            db=db,
+            accounts=AccountService(db, clock, settings.token_ttl_s),
+        )
+
+    async def close(self) -> None:
+        await self.db.dispose()

@@ -1,0 +1,77 @@
+"""Service configuration, read from the environment (prefix ``ERRAND_``).
+
+Every tunable of the service lives here: where the database is, where to listen,
+how fast the simulation runs, the planner's weights.  Nothing else in the code
+reads environment variables.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import Field, SecretStr, field_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+DEFAULT_VAR_DIR = Path("var")
+
+
+def default_database_url(var_dir: Path = DEFAULT_VAR_DIR) -> str:
+    """The embedded default: a SQLite file under ``./var/``."""
+    return f"sqlite+aiosqlite:///{var_dir / 'errand.db'}"
+
+
+class PlannerSettings(BaseSettings):
+    """Weights of Eq (3)-(5) and the hold timeout (see docs/PLANNER.md)."""
+
+    model_config = SettingsConfigDict(env_prefix="ERRAND_PLANNER_", extra="ignore")
+
+    alpha: float = Field(1.0, ge=0, description="Eq (3) weight of the deadline term")
+    beta: float = Field(0.5, ge=0, description="Eq (3) weight of the submission-order term")
+    lam: float = Field(0.3, ge=0, description="Eq (4) bonus when the robot is in From(i)")
+    critical_bonus: float = Field(10.0, description="Eq (4) f(Critical): above all normal work")
+    minor_penalty: float = Field(-1.0, description="Eq (4) f(Minor)")
+    hold_timeout_s: float = Field(600.0, gt=0, description="how long Wait holds a task")
+    slack_threshold_s: float = Field(60.0, ge=0, description="Eq (5) slack needed to switch")
+    gripper_capacity: int = Field(1, ge=1, description="objects a robot can hold at once")
+    max_queue: int = Field(10_000, ge=1, description="open tasks the queue accepts")
+
+
+class Settings(BaseSettings):
+    """The service's settings; ``Settings()`` reads ``ERRAND_*`` from the environment."""
+
+    model_config = SettingsConfigDict(env_prefix="ERRAND_", extra="ignore")
+
+    database_url: str = Field(
+        default_factory=default_database_url,
+        description="SQLAlchemy async URL: sqlite+aiosqlite:///… or postgresql+asyncpg://…",
+    )
+    host: str = "127.0.0.1"
+    port: int = Field(8000, ge=0, le=65535)
+    sim_speed: float = Field(
+        1.0, ge=0, description="simulation speed factor: 1 = real time, 0 = as fast as possible"
+    )
+    robot_id: str = Field("r1", min_length=1, max_length=32)
+    run_worker: bool = Field(True, description="run one robot worker inside `errand serve`")
+    world: str = Field("office", description="world name (app/robot/worlds) or a file path")
+    seed: int = 1
+    token_ttl_s: int = Field(12 * 3600, gt=0, description="bearer token lifetime")
+    log_level: str = "INFO"
+    admin_password: SecretStr | None = Field(
+        None, description="password of the operator created on first start (random if unset)"
+    )
+    planner: PlannerSettings = Field(default_factory=PlannerSettings)
+
+    @field_validator("database_url")
+    @classmethod
+    def _known_driver(cls, value: str) -> str:
+        if not value.startswith(("sqlite+aiosqlite://", "postgresql+asyncpg://")):
+            raise ValueError(
+                "must start with sqlite+aiosqlite:// or postgresql+asyncpg:// "
+                f"(got {value.split('://', 1)[0]!r})"
+            )
+        return value
+
+    @property
+    def is_sqlite(self) -> bool:
+        """True for the embedded SQLite database."""
+        return self.database_url.startswith("sqlite")

@@ -1,0 +1,56 @@
+"""The composition root: ``create_app(settings)`` wires everything together.
+
+The lifespan is the one place that builds the engine, the services and (later) the
+robot worker, and tears them down again.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+
+from app import __version__
+from app.api.routes import health
+from app.container import Container
+from app.core.clock import Clock
+from app.core.config import Settings
+
+log = logging.getLogger("errand")
+
+
+def create_app(settings: Settings | None = None, clock: Clock | None = None) -> FastAPI:
+    """A ready-to-serve application; nothing connects until the lifespan starts."""
+    settings = settings or Settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        container = Container.build(settings, clock)
+        app.state.container = container
+        admin_password = settings.admin_password
+        created = await container.accounts.ensure_operator(
+            password=admin_password.get_secret_value() if admin_password else None
+        )
+        if created is not None:
+            user, password = created
+            log.warning(
+                "created the first operator: sign in as %r with password %r "
+                "(change it, or add users with `errand users add`)",
+                user.username,
+                password,
+            )
+        try:
+            yield
+        finally:
+            await container.close()
+
+    app = FastAPI(
+        title="Errand",
+        version=__version__,
+        summary="Office deliveries by a robot with a hybrid behaviour-network architecture",
+        lifespan=lifespan,
+    )
+    app.include_router(health.router)
+    return app

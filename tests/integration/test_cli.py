@@ -1,0 +1,60 @@
+"""The ``errand`` command answers user mistakes with one clear line, not a traceback."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ERRAND = [sys.executable, "-m", "app.cli"]
+
+
+def run(args: list[str], env: dict[str, str], stdin: str = "") -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [*ERRAND, *args],
+        env={**os.environ, **env},
+        input=stdin,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+
+
+@pytest.mark.parametrize(
+    ("url", "code", "needle"),
+    [
+        ("mysql://x/y", 2, "ERRAND_DATABASE_URL"),
+        ("postgresql+asyncpg://nobody@127.0.0.1:1/x", 3, "cannot use the database"),
+    ],
+)
+def test_serve_with_a_bad_database_fails_in_one_line(url: str, code: int, needle: str) -> None:
+    result = run(["serve", "--port", "0"], {"ERRAND_DATABASE_URL": url})
+    assert result.returncode == code
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], result.stderr
+    assert "Traceback" not in result.stderr
+
+
+def test_serve_on_an_unmigrated_database_says_how_to_fix_it(tmp_path: Path) -> None:
+    url = f"sqlite+aiosqlite:///{tmp_path / 'fresh.db'}"
+    result = run(["serve", "--port", "0"], {"ERRAND_DATABASE_URL": url})
+    assert result.returncode == 3
+    assert "errand db upgrade" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_db_upgrade_then_users_add(tmp_path: Path) -> None:
+    env = {"ERRAND_DATABASE_URL": f"sqlite+aiosqlite:///{tmp_path / 'var' / 'e.db'}"}
+    assert run(["db", "upgrade"], env).returncode == 0
+    added = run(["users", "add", "ada", "--role", "member", "--password", "s3cret-pass"], env)
+    assert added.returncode == 0 and "created member 'ada'" in added.stdout
+    prompted = run(["users", "add", "bob", "--role", "operator"], env, stdin="another-pass\n")
+    assert prompted.returncode == 0 and "created operator 'bob'" in prompted.stdout
+    again = run(["users", "add", "ada", "--password", "s3cret-pass"], env)
+    assert again.returncode == 1
+    assert again.stderr.strip() == "errand: username: 'ada' is already taken"
+    short = run(["users", "add", "cy", "--password", "short"], env)
+    assert short.returncode == 1 and "password: at least 8 characters" in short.stderr

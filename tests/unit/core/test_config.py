@@ -1,0 +1,45 @@
+"""Settings come from ERRAND_* variables and refuse what cannot work."""
+
+from __future__ import annotations
+
+import pytest
+from pydantic import ValidationError
+
+from app.core.config import Settings
+
+
+def test_defaults_are_the_embedded_database_and_loopback(monkeypatch: pytest.MonkeyPatch) -> None:
+    for name in ("ERRAND_DATABASE_URL", "ERRAND_HOST", "ERRAND_PORT", "ERRAND_SIM_SPEED"):
+        monkeypatch.delenv(name, raising=False)
+    settings = Settings()
+    assert settings.database_url == "sqlite+aiosqlite:///var/errand.db"
+    assert (settings.host, settings.port, settings.sim_speed) == ("127.0.0.1", 8000, 1.0)
+    assert settings.is_sqlite
+
+
+def test_environment_overrides(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("ERRAND_DATABASE_URL", "postgresql+asyncpg://u@db:5432/errand")
+    monkeypatch.setenv("ERRAND_PORT", "9001")
+    monkeypatch.setenv("ERRAND_SIM_SPEED", "0")
+    monkeypatch.setenv("ERRAND_PLANNER_ALPHA", "2.5")
+    settings = Settings()
+    assert settings.port == 9001 and settings.sim_speed == 0.0
+    assert not settings.is_sqlite
+    assert settings.planner.alpha == 2.5
+
+
+@pytest.mark.parametrize(
+    ("name", "value", "field"),
+    [
+        ("ERRAND_DATABASE_URL", "mysql://x/y", "database_url"),
+        ("ERRAND_SIM_SPEED", "-1", "sim_speed"),
+        ("ERRAND_PORT", "70000", "port"),
+    ],
+)
+def test_bad_values_name_the_field(
+    monkeypatch: pytest.MonkeyPatch, name: str, value: str, field: str
+) -> None:
+    monkeypatch.setenv(name, value)
+    with pytest.raises(ValidationError) as info:
+        Settings()
+    assert [e["loc"][0] for e in info.value.errors()] == [field]
