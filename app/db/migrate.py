@@ -14,6 +14,7 @@ from sqlalchemy import text
 from sqlalchemy.engine import make_url
 from sqlalchemy.ext.asyncio import AsyncEngine
 
+
 def _find_migrations() -> Path:
     # From a checkout (editable install) the folder sits beside app/; an installed copy
     # (the container image) runs from the project folder.
@@ -33,7 +34,8 @@ def alembic_config(url: str) -> Config:
     return config
 
 
-def _ensure_sqlite_dir(url: str) -> None:
+def ensure_sqlite_dir(url: str) -> None:
+    """Create the folder a SQLite file URL points into (SQLite creates only the file)."""
     parsed = make_url(url)
     if parsed.get_backend_name() == "sqlite" and parsed.database not in (None, "", ":memory:"):
         Path(parsed.database).parent.mkdir(parents=True, exist_ok=True)
@@ -67,7 +69,7 @@ def _blocking(function: Callable[[], None]) -> None:
 
 def upgrade(url: str, revision: str = "head") -> None:
     """Migrate ``url`` up to ``revision`` (blocking; safe to call inside asyncio)."""
-    _ensure_sqlite_dir(url)
+    ensure_sqlite_dir(url)
     _blocking(lambda: command.upgrade(alembic_config(url), revision))
 
 
