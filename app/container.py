@@ -6,8 +6,9 @@ command line); everything else receives the pieces it needs.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
+from app.accounts.ratelimit import SignInLimiter
 from app.accounts.service import AccountService
 from app.core.clock import Clock, WallClock
 from app.core.config import Settings
@@ -22,6 +23,8 @@ class Container:
     clock: Clock
     db: Database
     accounts: AccountService
+    room_names: tuple[str, ...]
+    sign_in_limiter: SignInLimiter = field(default_factory=SignInLimiter)
 
     @classmethod
     def build(cls, settings: Settings, clock: Clock | None = None) -> Container:
@@ -32,6 +35,7 @@ class Container:
             clock=clock,
             db=db,
             accounts=AccountService(db, clock, settings.token_ttl_s),
+            room_names=("room1", "room2", "room3", "room4"),
         )
 
     async def close(self) -> None:

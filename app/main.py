@@ -13,7 +13,8 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 
 from app import __version__
-from app.api.routes import health
+from app.api.errors import install_error_handlers
+from app.api.routes import auth, health, users
 from app.container import Container
 from app.core.clock import Clock
 from app.core.config import Settings
@@ -52,5 +53,7 @@ def create_app(settings: Settings | None = None, clock: Clock | None = None) -> 
         summary="Office deliveries by a robot with a hybrid behaviour-network architecture",
         lifespan=lifespan,
     )
-    app.include_router(health.router)
+    install_error_handlers(app)
+    for router in (health.router, auth.router, users.router):
+        app.include_router(router)
     return app

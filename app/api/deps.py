@@ -4,9 +4,14 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import Depends, Request
+from fastapi import Depends, Request, status
+from fastapi.security import OAuth2PasswordBearer
 
+from app.accounts.service import User
+from app.api.errors import problem
 from app.container import Container
+
+oauth2_scheme = OAuth2PasswordBearer(tokenUrl="/api/auth/token", auto_error=False)
 
 
 def get_container(request: Request) -> Container:
@@ -15,3 +20,32 @@ def get_container(request: Request) -> Container:
 
 
 ContainerDep = Annotated[Container, Depends(get_container)]
+TokenDep = Annotated[str | None, Depends(oauth2_scheme)]
+
+
+async def get_current_user(container: ContainerDep, token: TokenDep) -> User:
+    """The signed-in user; 401 without a live token."""
+    user = await container.accounts.resolve_token(token) if token else None
+    if user is None:
+        exc = problem(
+            status.HTTP_401_UNAUTHORIZED,
+            "not signed in, or the token expired or was revoked",
+            loc=("header", "Authorization"),
+            type_="unauthorized",
+        )
+        exc.headers = {"WWW-Authenticate": "Bearer"}
+        raise exc
+    return user
+
+
+CurrentUser = Annotated[User, Depends(get_current_user)]
+
+
+async def get_operator(user: CurrentUser) -> User:
+    """The signed-in user when an operator; 403 otherwise."""
+    if not user.is_operator:
+        raise problem(status.HTTP_403_FORBIDDEN, "operators only", type_="forbidden")
+    return user
+
+
+OperatorUser = Annotated[User, Depends(get_operator)]
