@@ -1,0 +1,294 @@
+"""The *find objects* module (specific) and its drop-off mode, *release object*.
+
+*find_object* — goal ``holding_object``.  The object sits under a light, so:
+
+* ``search_by_turning`` / ``search_by_wandering``: no light sensed → light sensed.  The
+  search alternates ``search_turn_steps`` steps of turning on the spot with
+  ``search_wander_steps`` steps of driving forward, so it both looks around and moves;
+* ``face_light``: light sensed but not straight ahead → ahead.  Turns toward the
+  brighter side of the eight light sensors;
+* ``approach_light``: light ahead → object in reach.  Drives at it, steering on the
+  front-left/front-right difference and slowing down as the light grows;
+* ``grip_object``: object in reach → holding.  Stops and grips.
+
+*release_object* — goal ``object_released`` (true once nothing is held):
+
+* ``move_clear_of_door``: holding, not settled → settled.  Drives ``settle_steps``
+  steps forward, so the object is not dropped in the door frame;
+* ``release_object``: holding and settled → released.  Stops and opens the gripper.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+from app.behaviour.config import EngineConfig
+from app.behaviour.definition import Behaviour, NetworkDefinition
+from app.behaviour.module import BehaviourModule
+from app.behaviour.sensing import FRONT, clip_unit, wheels
+from app.core.percept import IR_MAX, GripperAction, MotorCommand, Percept
+
+LIGHT_LEFT = (0, 1, 2, 7)
+"""Light sensors on the robot's left half (left, 45° left, front-left, back-left)."""
+LIGHT_RIGHT = (3, 4, 5, 6)
+"""Light sensors on the robot's right half (front-right, 45° right, right, back-right)."""
+
+
+@dataclass(frozen=True, slots=True)
+class FindObjectConfig:
+    """Gains and thresholds of *find objects*.  Light readings are 0..1023 (brighter = higher)."""
+
+    light_detect: float = 40.0
+    """The brightest reading must reach this for the light to count as sensed."""
+    ahead_ratio: float = 0.8
+    """The light is ahead when the brighter front sensor is at least this share of the brightest."""
+    balance_tolerance: float = 0.2
+    """...and |front-left - front-right| / (front-left + front-right) is at most this."""
+    face_turn: float = 0.4
+    """Turn on the spot toward the light (fraction of top wheel speed)."""
+    approach_speed: float = 0.5
+    """Forward speed toward a faint (far) light."""
+    min_approach_speed: float = 0.15
+    """Forward speed as the front light reading nears 1023."""
+    approach_gain: float = 0.5
+    """Turn per unit of front imbalance while approaching."""
+    search_turn: float = 0.5
+    """Turn on the spot while searching."""
+    search_forward: float = 0.5
+    """Forward speed while wandering in search."""
+    search_turn_steps: int = 45
+    """Search steps spent turning (about one full turn at ``search_turn``)."""
+    search_wander_steps: int = 30
+    """Search steps spent driving forward between turns."""
+    progress_light_margin: float = 10.0
+    """A rise of the brightest reading above its best so far that counts as progress."""
+    stuck_after: int = 400
+    """Steps without progress before the module reports STUCK."""
+
+
+@dataclass(frozen=True, slots=True)
+class ReleaseObjectConfig:
+    """Parameters of *release object*."""
+
+    settle_steps: int = 15
+    """Steps to drive forward before releasing (0 releases at once)."""
+    settle_speed: float = 0.3
+    """Forward speed while settling."""
+    stuck_after: int = 60
+    """Steps without progress (still holding after settling) before STUCK."""
+
+
+def light_sides(percept: Percept) -> tuple[float, float]:
+    """Total light on the left half and on the right half."""
+    return (
+        sum(percept.light[i] for i in LIGHT_LEFT),
+        sum(percept.light[i] for i in LIGHT_RIGHT),
+    )
+
+
+class FindObjectModule(BehaviourModule):
+    """*Find objects*: search the room, follow the light, grip the object."""
+
+    name = "find_object"
+
+    def __init__(
+        self,
+        *,
+        config: FindObjectConfig | None = None,
+        engine_config: EngineConfig | None = None,
+    ) -> None:
+        self.config = config if config is not None else FindObjectConfig()
+        self._forget()
+        super().__init__(
+            self._definition(), engine_config=engine_config, stuck_after=self.config.stuck_after
+        )
+
+    def _definition(self) -> NetworkDefinition:
+        c = self.config
+
+        def turn_search(_: Percept) -> MotorCommand:
+            return wheels(0.0, c.search_turn)
+
+        def wander_search(_: Percept) -> MotorCommand:
+            return wheels(c.search_forward, 0.0)
+
+        def face(percept: Percept) -> MotorCommand:
+            left, right = light_sides(percept)
+            # Ties (light straight behind) turn left; any turn does.
+            return wheels(0.0, c.face_turn if left >= right else -c.face_turn)
+
+        def approach(percept: Percept) -> MotorCommand:
+            front_left, front_right = (percept.light[i] for i in FRONT)
+            total = front_left + front_right
+            imbalance = (front_left - front_right) / total if total > 0 else 0.0
+            brightness = max(front_left, front_right) / IR_MAX
+            speed = c.min_approach_speed + (c.approach_speed - c.min_approach_speed) * max(
+                0.0, 1.0 - brightness
+            )
+            return wheels(speed, clip_unit(c.approach_gain * imbalance))
+
+        def grip(_: Percept) -> MotorCommand:
+            return MotorCommand(0.0, 0.0, GripperAction.GRIP)
+
+        return NetworkDefinition(
+            name="find_object",
+            propositions=(
+                "holding_object",
+                "hands_free",
+                "object_in_reach",
+                "object_out_of_reach",
+                "light_sensed",
+                "light_unsensed",
+                "light_ahead",
+                "light_off_axis",
+                "search_turning",
+                "search_wandering",
+            ),
+            goals=("holding_object",),
+            behaviours=(
+                Behaviour(
+                    "search_by_turning",
+                    ("hands_free", "object_out_of_reach", "light_unsensed", "search_turning"),
+                    ("light_sensed",),
+                    ("light_unsensed",),
+                    turn_search,
+                ),
+                Behaviour(
+                    "search_by_wandering",
+                    ("hands_free", "object_out_of_reach", "light_unsensed", "search_wandering"),
+                    ("light_sensed",),
+                    ("light_unsensed",),
+                    wander_search,
+                ),
+                Behaviour(
+                    "face_light",
+                    ("hands_free", "object_out_of_reach", "light_off_axis"),
+                    ("light_ahead",),
+                    ("light_off_axis",),
+                    face,
+                ),
+                Behaviour(
+                    "approach_light",
+                    ("hands_free", "object_out_of_reach", "light_ahead"),
+                    ("object_in_reach",),
+                    ("object_out_of_reach",),
+                    approach,
+                ),
+                Behaviour(
+                    "grip_object",
+                    ("hands_free", "object_in_reach"),
+                    ("holding_object",),
+                    ("hands_free",),
+                    grip,
+                ),
+            ),
+            description="find the object under the light and grip it",
+        )
+
+    def _forget(self) -> None:
+        self._t = 0
+        self._best_light = -1.0
+        self._last_in_reach: bool | None = None
+
+    def _observe(self, percept: Percept) -> Mapping[str, bool]:
+        c = self.config
+        self._t += 1
+        brightest = max(percept.light)
+        sensed = brightest >= c.light_detect
+        front = max(percept.light[i] for i in FRONT)
+        front_left, front_right = (percept.light[i] for i in FRONT)
+        total = front_left + front_right
+        balanced = total > 0 and abs(front_left - front_right) / total <= c.balance_tolerance
+        ahead = sensed and front >= c.ahead_ratio * brightest and balanced
+        phase = (self._t - 1) % (c.search_turn_steps + c.search_wander_steps)
+        return {
+            "holding_object": percept.holding,
+            "hands_free": not percept.holding,
+            "object_in_reach": percept.object_in_reach,
+            "object_out_of_reach": not percept.object_in_reach,
+            "light_sensed": sensed,
+            "light_unsensed": not sensed,
+            "light_ahead": ahead,
+            "light_off_axis": sensed and not ahead,
+            "search_turning": phase < c.search_turn_steps,
+            "search_wandering": phase >= c.search_turn_steps,
+        }
+
+    def _progressed(self, percept: Percept, state: Mapping[str, bool]) -> bool:
+        progressed = False
+        brightest = max(percept.light)
+        if self._best_light < 0 or brightest > self._best_light + self.config.progress_light_margin:
+            self._best_light = max(brightest, self._best_light)
+            progressed = True
+        if percept.object_in_reach != self._last_in_reach:
+            self._last_in_reach = percept.object_in_reach
+            progressed = True
+        return progressed
+
+
+class ReleaseObjectModule(BehaviourModule):
+    """*Release object*: drive clear of the door, then put the held object down."""
+
+    name = "release_object"
+
+    def __init__(
+        self,
+        *,
+        config: ReleaseObjectConfig | None = None,
+        engine_config: EngineConfig | None = None,
+    ) -> None:
+        self.config = config if config is not None else ReleaseObjectConfig()
+        self._forget()
+        super().__init__(
+            self._definition(), engine_config=engine_config, stuck_after=self.config.stuck_after
+        )
+
+    def _definition(self) -> NetworkDefinition:
+        c = self.config
+
+        def settle(_: Percept) -> MotorCommand:
+            return wheels(c.settle_speed, 0.0)
+
+        def release(_: Percept) -> MotorCommand:
+            return MotorCommand(0.0, 0.0, GripperAction.RELEASE)
+
+        return NetworkDefinition(
+            name="release_object",
+            propositions=("object_released", "holding_object", "settled", "unsettled"),
+            goals=("object_released",),
+            behaviours=(
+                Behaviour(
+                    "move_clear_of_door",
+                    ("holding_object", "unsettled"),
+                    ("settled",),
+                    ("unsettled",),
+                    settle,
+                ),
+                Behaviour(
+                    "release_object",
+                    ("holding_object", "settled"),
+                    ("object_released",),
+                    ("holding_object",),
+                    release,
+                ),
+            ),
+            description="put the held object down clear of the door",
+        )
+
+    def _forget(self) -> None:
+        self._t = 0
+
+    def _observe(self, percept: Percept) -> Mapping[str, bool]:
+        self._t += 1
+        settled = self._t > self.config.settle_steps
+        return {
+            "object_released": not percept.holding,
+            "holding_object": percept.holding,
+            "settled": settled,
+            "unsettled": not settled,
+        }
+
+    def _progressed(self, percept: Percept, state: Mapping[str, bool]) -> bool:
+        # Driving in to settle is progress; once settled, only letting go is.
+        return not state["settled"] or not percept.holding

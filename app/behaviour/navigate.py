@@ -1,0 +1,255 @@
+"""The *navigate* module (common): out of rooms and along the corridor, scanning for doors.
+
+Goal ``in_corridor`` — true when ``believed_room`` is ``"corridor"``.  As a specific
+module (first in a delivery's sequence) it brings the robot out of whatever room it is
+in; as a common module it does the searching for *go to a room* (see the controller).
+
+Its time alternates ``cruise_steps`` steps of driving with ``scan_steps`` steps of
+turning on the spot (about one full turn), so the camera, which sees only 60° ahead,
+sweeps both corridor walls regularly.
+
+Behaviours (preconditions → add list):
+
+* ``exit_room``: in a room, an open door seen (from inside, any door is the room's
+  own exit) → in the corridor.  Steers at it, then drives through, centring on IR;
+* ``approach_closed_exit`` / ``wait_at_closed_exit`` (wait): in a room whose only door
+  in view is black → drive up to it, then stop in front of it until it opens;
+* ``look_for_exit`` / ``wander_room``: in a room, no door seen → turn / drive (by phase);
+* ``scan_corridor`` / ``cruise_corridor``: outside rooms (or unknown) → turn / drive.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+from app.behaviour.config import EngineConfig
+from app.behaviour.definition import Behaviour, BehaviourRole, NetworkDefinition
+from app.behaviour.go_to_room import CORRIDOR
+from app.behaviour.module import BehaviourModule
+from app.behaviour.sensing import (
+    clip_unit,
+    ir_centring_turn,
+    largest_door,
+    largest_open_door,
+    wheels,
+)
+from app.core.percept import BLACK, DoorSighting, MotorCommand, Percept
+
+
+@dataclass(frozen=True, slots=True)
+class NavigateConfig:
+    """Gains and rhythm of *navigate* (speeds: fractions of top wheel speed; steps: 64 ms)."""
+
+    cruise_speed: float = 0.6
+    """Forward speed when cruising or wandering."""
+    cruise_steps: int = 50
+    """Steps of driving between two scans (~190 mm at 0.6)."""
+    scan_steps: int = 44
+    """Steps of turning per scan (~one full turn at ``scan_turn`` for a 53 mm wheel base)."""
+    scan_turn: float = 0.6
+    """Turn on the spot while scanning (+ = left)."""
+    steer_gain: float = 1.0
+    """Turn per radian of exit-door bearing."""
+    steer_forward: float = 0.1
+    """Forward speed while turning toward an exit that is off to the side."""
+    centred_bearing: float = 0.25
+    """|bearing| (rad) beyond which the robot turns toward the exit before driving at it."""
+    approach_speed: float = 0.6
+    """Forward speed toward a far exit."""
+    min_approach_speed: float = 0.2
+    """Forward speed as the exit's width reaches ``near_width``."""
+    near_width: float = 0.7
+    """Apparent width at which the robot is in front of the exit and starts passing."""
+    pass_speed: float = 0.5
+    """Forward speed through the door frame."""
+    pass_steps: int = 90
+    """Steps to keep passing after the exit last filled ``near_width``."""
+    centring_gain: float = 0.0005
+    """Turn per IR unit of left/right imbalance while passing."""
+    wait_width: float = 0.35
+    """A black exit at least this wide is near enough to wait in front of."""
+    progress_width_margin: float = 0.02
+    """Growth of the exit's width that counts as progress."""
+    stuck_after: int = 400
+    """Steps without progress before the module reports STUCK."""
+
+
+def _drive_at(door: DoorSighting, config: NavigateConfig) -> MotorCommand:
+    turn = clip_unit(config.steer_gain * door.bearing)
+    if abs(door.bearing) > config.centred_bearing:
+        return wheels(config.steer_forward, turn)
+    slowing = max(0.0, 1.0 - door.width / config.near_width)
+    speed = (
+        config.min_approach_speed + (config.approach_speed - config.min_approach_speed) * slowing
+    )
+    return wheels(speed, turn)
+
+
+class NavigateModule(BehaviourModule):
+    """*Navigate*: leave the room, move along the corridor, scan for doors."""
+
+    name = "navigate"
+
+    def __init__(
+        self,
+        *,
+        config: NavigateConfig | None = None,
+        engine_config: EngineConfig | None = None,
+    ) -> None:
+        self.config = config if config is not None else NavigateConfig()
+        self._forget()
+        super().__init__(
+            self._definition(), engine_config=engine_config, stuck_after=self.config.stuck_after
+        )
+
+    def _definition(self) -> NetworkDefinition:
+        c = self.config
+
+        def exit_room(percept: Percept) -> MotorCommand:
+            door = largest_open_door(percept)
+            if door is None or door.width >= c.near_width:
+                turn = ir_centring_turn(percept, c.centring_gain)
+                if door is not None:
+                    turn += 0.5 * c.steer_gain * door.bearing
+                return wheels(c.pass_speed, clip_unit(turn))
+            return _drive_at(door, c)
+
+        def approach_closed(percept: Percept) -> MotorCommand:
+            door = largest_door(percept, BLACK)
+            return MotorCommand.stop() if door is None else _drive_at(door, c)
+
+        def wait(_: Percept) -> MotorCommand:
+            return MotorCommand.stop()
+
+        def turn(_: Percept) -> MotorCommand:
+            return wheels(0.0, c.scan_turn)
+
+        def drive(_: Percept) -> MotorCommand:
+            return wheels(c.cruise_speed, 0.0)
+
+        return NetworkDefinition(
+            name="navigate",
+            propositions=(
+                "in_corridor",
+                "in_room",
+                "outside_rooms",
+                "exit_door_seen",
+                "exit_door_unseen",
+                "exit_closed",
+                "closed_exit_near",
+                "closed_exit_far",
+                "door_in_view",
+                "scanning",
+                "cruising",
+            ),
+            goals=("in_corridor",),
+            behaviours=(
+                Behaviour(
+                    "exit_room",
+                    ("in_room", "exit_door_seen"),
+                    ("in_corridor",),
+                    ("in_room",),
+                    exit_room,
+                ),
+                Behaviour(
+                    "approach_closed_exit",
+                    ("in_room", "exit_closed", "closed_exit_far"),
+                    ("closed_exit_near",),
+                    ("closed_exit_far",),
+                    approach_closed,
+                ),
+                Behaviour(
+                    "wait_at_closed_exit",
+                    ("in_room", "exit_closed", "closed_exit_near"),
+                    ("exit_door_seen",),
+                    ("exit_closed",),
+                    wait,
+                    role=BehaviourRole.WAIT,
+                ),
+                Behaviour(
+                    "look_for_exit",
+                    ("in_room", "exit_door_unseen", "scanning"),
+                    ("exit_door_seen",),
+                    ("exit_door_unseen",),
+                    turn,
+                ),
+                Behaviour(
+                    "wander_room",
+                    ("in_room", "exit_door_unseen", "cruising"),
+                    ("exit_door_seen",),
+                    ("exit_door_unseen",),
+                    drive,
+                ),
+                Behaviour(
+                    "scan_corridor", ("outside_rooms", "scanning"), ("door_in_view",), (), turn
+                ),
+                Behaviour(
+                    "cruise_corridor", ("outside_rooms", "cruising"), ("door_in_view",), (), drive
+                ),
+            ),
+            description="leave rooms, follow the corridor and scan for doors",
+        )
+
+    def _forget(self) -> None:
+        self._t = 0
+        self._last_near_step: int | None = None
+        self._best_width = 0.0
+        self._last_room: str | None = None
+        self._seen_any_room = False
+        self._colours_seen: set[str] = set()
+
+    def _observe(self, percept: Percept) -> Mapping[str, bool]:
+        c = self.config
+        self._t += 1
+        room = percept.believed_room
+        in_room = room is not None and room != CORRIDOR
+        exit_door = largest_open_door(percept) if in_room else None
+        if exit_door is not None and exit_door.width >= c.near_width:
+            self._last_near_step = self._t
+        if not in_room:
+            self._last_near_step = None
+        passing = (
+            self._last_near_step is not None and self._t - self._last_near_step <= c.pass_steps
+        )
+        exit_seen = in_room and (exit_door is not None or passing)
+        black = largest_door(percept, BLACK)
+        closed = in_room and not exit_seen and black is not None
+        closed_near = closed and black is not None and black.width >= c.wait_width
+        phase = (self._t - 1) % (c.cruise_steps + c.scan_steps)
+        scanning = phase >= c.cruise_steps
+        return {
+            "in_corridor": room == CORRIDOR,
+            "in_room": in_room,
+            "outside_rooms": not in_room,
+            "exit_door_seen": exit_seen,
+            "exit_door_unseen": in_room and not exit_seen and not closed,
+            "exit_closed": closed,
+            "closed_exit_near": closed_near,
+            "closed_exit_far": closed and not closed_near,
+            "door_in_view": bool(percept.doors),
+            "scanning": scanning,
+            "cruising": not scanning,
+        }
+
+    def _progressed(self, percept: Percept, state: Mapping[str, bool]) -> bool:
+        progressed = False
+        if not self._seen_any_room or percept.believed_room != self._last_room:
+            self._seen_any_room = True
+            self._last_room = percept.believed_room
+            self._best_width = 0.0  # a new room has a new exit to approach
+            progressed = True
+        colours = {d.colour for d in percept.doors if d.colour != BLACK}
+        if not colours <= self._colours_seen:
+            self._colours_seen |= colours
+            progressed = True
+        exit_door = largest_open_door(percept)
+        margin = self.config.progress_width_margin
+        if (
+            state["in_room"]
+            and exit_door is not None
+            and exit_door.width > self._best_width + margin
+        ):
+            self._best_width = exit_door.width
+            progressed = True
+        return progressed

@@ -1,0 +1,137 @@
+"""The module names the planner uses, mapped to factories taking keyword parameters.
+
+Names (exactly): ``navigate``, ``go_to_room``, ``find_object``, ``release_object``,
+``avoid_obstacles``.  Example::
+
+    controller = create_controller("go_to_room", room="room1", colour="red")
+    controller.reset()
+    step = controller.step(percept)          # ControlStep: command, status, trace...
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Collection, Mapping
+from types import MappingProxyType
+from typing import Any
+
+from app.behaviour.avoid_obstacles import AvoidObstaclesConfig, AvoidObstaclesModule
+from app.behaviour.config import EngineConfig
+from app.behaviour.controller import ModuleController
+from app.behaviour.find_object import (
+    FindObjectConfig,
+    FindObjectModule,
+    ReleaseObjectConfig,
+    ReleaseObjectModule,
+)
+from app.behaviour.go_to_room import DEFAULT_DOOR_COLOURS, GoToRoomConfig, GoToRoomModule
+from app.behaviour.module import BehaviourModule
+from app.behaviour.navigate import NavigateConfig, NavigateModule
+
+
+def navigate(
+    *, config: NavigateConfig | None = None, engine_config: EngineConfig | None = None
+) -> NavigateModule:
+    """*Navigate*: leave the current room for the corridor (goal ``in_corridor``)."""
+    return NavigateModule(config=config, engine_config=engine_config)
+
+
+def go_to_room(
+    *,
+    room: str,
+    colour: str | None = None,
+    other_colours: Collection[str] | None = None,
+    config: GoToRoomConfig | None = None,
+    engine_config: EngineConfig | None = None,
+) -> GoToRoomModule:
+    """*Go to a room*: reach ``room`` through its door of ``colour`` (goal ``in_target_room``).
+
+    ``colour`` defaults to the room's default door colour (room1 red, room2 green, room3
+    blue, room4 yellow); ``other_colours`` — the other doors' colours, used to recognise
+    the target's door when it is closed — default to the other default colours.
+    """
+    if colour is None:
+        if room not in DEFAULT_DOOR_COLOURS:
+            raise ValueError(f"go_to_room: no colour given and {room!r} has no default door colour")
+        colour = DEFAULT_DOOR_COLOURS[room]
+    if other_colours is None:
+        other_colours = [c for c in DEFAULT_DOOR_COLOURS.values() if c != colour]
+    return GoToRoomModule(
+        room, colour, other_colours=other_colours, config=config, engine_config=engine_config
+    )
+
+
+def find_object(
+    *, config: FindObjectConfig | None = None, engine_config: EngineConfig | None = None
+) -> FindObjectModule:
+    """*Find objects*: follow the light to the object and grip it (goal ``holding_object``)."""
+    return FindObjectModule(config=config, engine_config=engine_config)
+
+
+def release_object(
+    *, config: ReleaseObjectConfig | None = None, engine_config: EngineConfig | None = None
+) -> ReleaseObjectModule:
+    """*Release object*: put the held object down (goal ``object_released``)."""
+    return ReleaseObjectModule(config=config, engine_config=engine_config)
+
+
+def avoid_obstacles(
+    *, config: AvoidObstaclesConfig | None = None, engine_config: EngineConfig | None = None
+) -> AvoidObstaclesModule:
+    """*Avoid obstacles*: get clear of walls (goal ``clear_of_obstacles``)."""
+    return AvoidObstaclesModule(config=config, engine_config=engine_config)
+
+
+MODULE_FACTORIES: Mapping[str, Callable[..., BehaviourModule]] = MappingProxyType(
+    {
+        "navigate": navigate,
+        "go_to_room": go_to_room,
+        "find_object": find_object,
+        "release_object": release_object,
+        "avoid_obstacles": avoid_obstacles,
+    }
+)
+"""Module name → factory (keyword parameters only)."""
+
+MODULE_NAMES: tuple[str, ...] = tuple(MODULE_FACTORIES)
+"""The names the planner may put in a module sequence."""
+
+
+class UnknownModuleError(LookupError):
+    """The planner asked for a module name the registry does not have."""
+
+
+def create_module(name: str, /, **params: Any) -> BehaviourModule:
+    """A fresh module ``name`` built with ``params``.
+
+    Raises :class:`UnknownModuleError` for an unknown name and ``TypeError`` /
+    ``ValueError`` (naming the module) for wrong parameters.
+    """
+    try:
+        factory = MODULE_FACTORIES[name]
+    except KeyError:
+        raise UnknownModuleError(
+            f"unknown module {name!r}; known modules: {', '.join(MODULE_NAMES)}"
+        ) from None
+    try:
+        return factory(**params)
+    except TypeError as error:
+        raise TypeError(f"module {name!r}: {error}") from error
+
+
+def create_controller(
+    name: str, /, *, engine_config: EngineConfig | None = None, **params: Any
+) -> ModuleController:
+    """A controller running module ``name`` (built with ``params``) with its common helpers.
+
+    Every module gets ``avoid_obstacles`` as its safety helper (except avoid_obstacles
+    itself); ``go_to_room`` also gets ``navigate`` as its fallback, which searches the
+    corridor and leaves wrong rooms while the target door is out of sight.  The other
+    modules get no fallback: navigate would lead the robot out of the room that
+    find_object must search or release_object must deliver to.
+    """
+    if engine_config is not None:
+        params["engine_config"] = engine_config
+    specific = create_module(name, **params)
+    safety = () if name == "avoid_obstacles" else (avoid_obstacles(engine_config=engine_config),)
+    fallback = (navigate(engine_config=engine_config),) if name == "go_to_room" else ()
+    return ModuleController(specific, safety=safety, fallback=fallback)

@@ -1,0 +1,246 @@
+"""Scripted percepts through each module: what the wheels and gripper do, and the status.
+
+Wheel commands are (left, right) fractions of top speed; a right turn has the right
+wheel slower than the left.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from app.behaviour.avoid_obstacles import AvoidObstaclesConfig, AvoidObstaclesModule
+from app.behaviour.definition import BehaviourRole
+from app.behaviour.find_object import (
+    FindObjectConfig,
+    FindObjectModule,
+    ReleaseObjectConfig,
+    ReleaseObjectModule,
+)
+from app.behaviour.go_to_room import GoToRoomConfig, GoToRoomModule
+from app.behaviour.module import ModuleStatus
+from app.behaviour.navigate import NavigateConfig, NavigateModule
+from app.core.percept import GripperAction, MotorCommand
+from tests.unit.behaviour.percepts import door, percept
+
+STOP = MotorCommand(0.0, 0.0)
+
+
+def _wheels(command: MotorCommand) -> tuple[float, float]:
+    return command.left, command.right
+
+
+# --- avoid obstacles -------------------------------------------------------------------
+
+
+def test_obstacle_close_on_the_left_turns_the_robot_right() -> None:
+    module = AvoidObstaclesModule()
+    step = module.step(percept(ir=(800, 600, 100, 0, 0, 0, 0, 0)))
+    assert step.behaviour == "veer_right"
+    # closeness (800-400)/623 = 0.642: turn 0.2 + 0.5·0.642 = 0.521, forward 0.3·0.358 = 0.107
+    assert _wheels(step.command) == pytest.approx((0.628, -0.414), abs=1e-3)
+    assert step.command.right < step.command.left
+
+
+def test_obstacle_close_on_the_right_turns_the_robot_left() -> None:
+    step = AvoidObstaclesModule().step(percept(ir=(0, 0, 0, 100, 600, 800, 0, 0)))
+    assert step.behaviour == "veer_left"
+    assert step.command.left < step.command.right
+
+
+def test_obstacle_dead_ahead_turns_on_the_spot_away_from_the_nearer_side() -> None:
+    step = AvoidObstaclesModule().step(percept(ir=(0, 200, 700, 500, 0, 0, 0, 0)))
+    assert step.behaviour == "turn_away"
+    assert _wheels(step.command) == (0.5, -0.5)  # left side nearer: spin right
+
+
+def test_avoid_obstacles_succeeds_when_clear_and_is_stuck_against_a_wall() -> None:
+    assert AvoidObstaclesModule().step(percept()).status is ModuleStatus.SUCCEEDED
+    module = AvoidObstaclesModule(config=AvoidObstaclesConfig(stuck_after=3))
+    wall = percept(ir=(0, 0, 900, 900, 0, 0, 0, 0))
+    statuses = [module.step(wall).status for _ in range(4)]
+    assert statuses == [ModuleStatus.RUNNING] * 3 + [ModuleStatus.STUCK]
+
+
+# --- go to a room ----------------------------------------------------------------------
+
+
+def test_target_door_seen_to_the_right_steers_right() -> None:
+    module = GoToRoomModule("room1", "red")
+    step = module.step(percept(doors=(door("green", 0.3, 0.3), door("red", -0.4, 0.2))))
+    assert step.behaviour == "steer_to_target_door"
+    # forward 0.1, turn 1.0·(-0.4): left 0.5, right -0.3
+    assert _wheels(step.command) == pytest.approx((0.5, -0.3))
+
+
+def test_centred_target_door_is_approached_slower_as_it_grows() -> None:
+    module = GoToRoomModule("room1", "red")
+    far = module.step(percept(doors=(door("red", 0.0, 0.14),)))
+    near = module.step(percept(doors=(door("red", 0.0, 0.56),)))
+    assert far.behaviour == near.behaviour == "approach_target_door"
+    # 0.2 + 0.4·(1 - w/0.7): 0.52 at w=0.14, 0.28 at w=0.56
+    assert _wheels(far.command) == pytest.approx((0.52, 0.52))
+    assert _wheels(near.command) == pytest.approx((0.28, 0.28))
+
+
+def test_target_door_turning_black_makes_the_robot_wait_with_wheels_stopped() -> None:
+    module = GoToRoomModule("room1", "red")
+    assert module.step(percept(doors=(door("red", 0.05, 0.4),))).behaviour == "approach_target_door"
+    step = module.step(percept(doors=(door("black", 0.08, 0.4),)))
+    assert step.behaviour == "wait_at_closed_door"
+    assert step.role is BehaviourRole.WAIT
+    assert step.command == STOP
+    assert step.status is ModuleStatus.BLOCKED
+    # The door stays shut: still waiting long after the memory of red would have expired.
+    for _ in range(200):
+        step = module.step(percept(doors=(door("black", 0.08, 0.4),)))
+    assert step.behaviour == "wait_at_closed_door"
+    assert step.status is ModuleStatus.BLOCKED
+    # It opens: the robot goes on at once.
+    assert module.step(percept(doors=(door("red", 0.08, 0.4),))).behaviour == "approach_target_door"
+
+
+def test_closed_door_recognised_by_elimination_is_approached_then_waited_at() -> None:
+    module = GoToRoomModule("room1", "red", other_colours=("green", "blue", "yellow"))
+    for colour in ("green", "blue", "yellow"):
+        module.step(percept(doors=(door(colour, 0.9, 0.1),)))
+    far = module.step(percept(doors=(door("black", -0.2, 0.2),)))
+    assert far.behaviour == "approach_closed_door"
+    assert far.command.left > far.command.right  # black door to the right: steer right
+    near = module.step(percept(doors=(door("black", 0.0, 0.5),)))
+    assert near.behaviour == "wait_at_closed_door"
+    assert near.command == STOP
+
+
+def test_a_black_door_is_not_the_target_without_evidence() -> None:
+    step = GoToRoomModule("room1", "red").step(percept(doors=(door("black", 0.0, 0.5),)))
+    assert step.behaviour == "scan_for_target_door"
+    assert step.role is BehaviourRole.EXPLORE
+
+
+def test_robot_keeps_passing_after_the_door_leaves_the_image() -> None:
+    module = GoToRoomModule("room1", "red", config=GoToRoomConfig(pass_steps=3))
+    assert module.step(percept(doors=(door("red", 0.0, 0.8),))).behaviour == "pass_through_door"
+    # Inside the frame the door is out of sight; the right post is closer (IR 300 vs 100).
+    inside = percept(ir=(100, 0, 0, 0, 0, 300, 0, 0))
+    steps = [module.step(inside) for _ in range(4)]
+    assert [s.behaviour for s in steps] == ["pass_through_door"] * 3 + ["scan_for_target_door"]
+    # 0.5 forward, turn 0.0005·(300-100) = 0.1 to the left, away from the right post.
+    assert _wheels(steps[0].command) == pytest.approx((0.4, 0.6))
+
+
+def test_go_to_room_reports_goal_reached_and_stuck() -> None:
+    done = GoToRoomModule("room1", "red").step(percept(room="room1"))
+    assert done.status is ModuleStatus.SUCCEEDED
+    assert done.command == STOP
+    assert done.behaviour is None
+    module = GoToRoomModule("room1", "red", config=GoToRoomConfig(stuck_after=5))
+    statuses = [module.step(percept()).status for _ in range(6)]
+    assert statuses == [ModuleStatus.RUNNING] * 5 + [ModuleStatus.STUCK]
+    # Progress (the target comes into view) clears it.
+    assert module.step(percept(doors=(door("red", 0.5, 0.1),))).status is ModuleStatus.RUNNING
+
+
+def test_reset_forgets_the_last_target_sighting() -> None:
+    module = GoToRoomModule("room1", "red")
+    module.step(percept(doors=(door("red", 0.05, 0.4),)))
+    module.reset()
+    step = module.step(percept(doors=(door("black", 0.05, 0.4),)))
+    assert step.behaviour == "scan_for_target_door"
+    assert module.steps_without_progress == 0
+
+
+# --- find objects and release ----------------------------------------------------------
+
+
+def test_light_strongest_on_the_left_turns_the_robot_left() -> None:
+    step = FindObjectModule().step(percept(light=(300, 200, 50, 20, 10, 10, 10, 40)))
+    assert step.behaviour == "face_light"
+    assert _wheels(step.command) == pytest.approx((-0.4, 0.4))
+
+
+def test_light_ahead_is_approached() -> None:
+    step = FindObjectModule().step(percept(light=(10, 50, 400, 380, 50, 10, 0, 0)))
+    assert step.behaviour == "approach_light"
+    # speed 0.15 + 0.35·(1 - 400/1023) = 0.363; turn 0.5·20/780 = 0.0128 to the left
+    assert _wheels(step.command) == pytest.approx((0.350, 0.376), abs=1e-3)
+
+
+def test_no_light_searches_by_turning_then_by_wandering() -> None:
+    module = FindObjectModule(config=FindObjectConfig(search_turn_steps=2, search_wander_steps=1))
+    behaviours = [module.step(percept()).behaviour for _ in range(4)]
+    assert behaviours == [
+        "search_by_turning",
+        "search_by_turning",
+        "search_by_wandering",
+        "search_by_turning",
+    ]
+
+
+def test_object_in_reach_is_gripped() -> None:
+    step = FindObjectModule().step(
+        percept(light=(0, 0, 900, 900, 0, 0, 0, 0), object_in_reach=True)
+    )
+    assert step.behaviour == "grip_object"
+    assert step.command == MotorCommand(0.0, 0.0, GripperAction.GRIP)
+
+
+def test_find_object_reports_goal_reached_and_stuck() -> None:
+    assert FindObjectModule().step(percept(holding=True)).status is ModuleStatus.SUCCEEDED
+    module = FindObjectModule(config=FindObjectConfig(stuck_after=5))
+    statuses = [module.step(percept(room="room1")).status for _ in range(6)]
+    assert statuses == [ModuleStatus.RUNNING] * 5 + [ModuleStatus.STUCK]
+    brighter = percept(light=(100, 0, 0, 0, 0, 0, 0, 0), room="room1")
+    assert module.step(brighter).status is ModuleStatus.RUNNING
+
+
+def test_release_drives_clear_of_the_door_then_lets_go() -> None:
+    module = ReleaseObjectModule(config=ReleaseObjectConfig(settle_steps=2))
+    held = percept(holding=True, room="room1")
+    steps = [module.step(held) for _ in range(3)]
+    assert [s.behaviour for s in steps] == [
+        "move_clear_of_door",
+        "move_clear_of_door",
+        "release_object",
+    ]
+    assert _wheels(steps[0].command) == pytest.approx((0.3, 0.3))
+    assert steps[2].command == MotorCommand(0.0, 0.0, GripperAction.RELEASE)
+    assert module.step(percept(room="room1")).status is ModuleStatus.SUCCEEDED
+
+
+def test_release_is_stuck_when_the_object_will_not_let_go() -> None:
+    module = ReleaseObjectModule(config=ReleaseObjectConfig(settle_steps=0, stuck_after=3))
+    statuses = [module.step(percept(holding=True)).status for _ in range(3)]
+    assert statuses == [ModuleStatus.RUNNING, ModuleStatus.RUNNING, ModuleStatus.STUCK]
+
+
+# --- navigate --------------------------------------------------------------------------
+
+
+def test_navigate_heads_for_the_exit_of_a_room() -> None:
+    step = NavigateModule().step(percept(doors=(door("green", 0.1, 0.3),), room="room2"))
+    assert step.behaviour == "exit_room"
+    # speed 0.2 + 0.4·(1 - 0.3/0.7) = 0.4286, turn 0.1 to the left
+    assert _wheels(step.command) == pytest.approx((0.3286, 0.5286), abs=1e-4)
+
+
+def test_navigate_waits_in_front_of_a_closed_exit() -> None:
+    step = NavigateModule().step(percept(doors=(door("black", 0.0, 0.5),), room="room2"))
+    assert step.behaviour == "wait_at_closed_exit"
+    assert step.command == STOP
+    assert step.status is ModuleStatus.BLOCKED
+
+
+def test_navigate_cruises_then_scans_the_corridor() -> None:
+    module = NavigateModule(config=NavigateConfig(cruise_steps=2, scan_steps=1))
+    steps = [module.step(percept(room=None)) for _ in range(3)]
+    assert [s.behaviour for s in steps] == ["cruise_corridor", "cruise_corridor", "scan_corridor"]
+    assert _wheels(steps[0].command) == pytest.approx((0.6, 0.6))
+    assert _wheels(steps[2].command) == pytest.approx((-0.6, 0.6))
+
+
+def test_navigate_reports_goal_reached_and_stuck() -> None:
+    assert NavigateModule().step(percept(room="corridor")).status is ModuleStatus.SUCCEEDED
+    module = NavigateModule(config=NavigateConfig(stuck_after=5))
+    steps = [module.step(percept(room="room3")) for _ in range(6)]
+    assert steps[0].behaviour == "wander_room"
+    assert [s.status for s in steps] == [ModuleStatus.RUNNING] * 5 + [ModuleStatus.STUCK]

@@ -1,0 +1,76 @@
+"""The vectorised engine agrees with the reference on random networks and states."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from app.behaviour.config import EngineConfig, Variant
+from app.behaviour.definition import Behaviour, NetworkDefinition
+from app.behaviour.engine import BehaviourNetwork
+from app.behaviour.reference import ReferenceNetwork
+
+
+@dataclass(frozen=True)
+class Case:
+    definition: NetworkDefinition
+    config: EngineConfig
+    states: list[dict[str, bool]]
+
+
+@st.composite
+def cases(draw: st.DrawFn) -> Case:
+    n_props = draw(st.integers(2, 8))
+    props = tuple(f"p{n}" for n in range(n_props))
+    n_behaviours = draw(st.integers(1, 8))
+    behaviours = []
+    for b in range(n_behaviours):
+        pre = draw(st.sets(st.sampled_from(props), min_size=1, max_size=3))
+        add = draw(st.sets(st.sampled_from(props), max_size=3))
+        delete = draw(st.sets(st.sampled_from(props), max_size=2)) - add
+        behaviours.append(
+            Behaviour(f"b{b}", tuple(sorted(pre)), tuple(sorted(add)), tuple(sorted(delete)))
+        )
+    goals = tuple(sorted(draw(st.sets(st.sampled_from(props), min_size=1, max_size=2))))
+    definition = NetworkDefinition("random", props, goals, tuple(behaviours))
+    weight = st.floats(0.0, 2.0, allow_nan=False)
+    variant = draw(st.sampled_from(Variant))
+    config = EngineConfig(
+        variant=variant,
+        w_e=draw(weight),
+        w_g=draw(weight),
+        w_p=draw(weight),
+        w_s=draw(weight),
+        w_c=draw(weight),
+        rounds=draw(st.integers(0, 4)),
+        theta=draw(st.floats(0.1, 60.0)),
+        decay=draw(st.floats(0.0, 1.0)),
+        activation_max=draw(st.floats(1.0, 100.0)),
+        phi=draw(st.floats(0.0, 40.0)),
+        gamma=draw(st.floats(1.0, 100.0)),
+        delta=draw(st.floats(0.0, 80.0)),
+        pi=draw(st.floats(1.0, 40.0)),
+    )
+    state = st.fixed_dictionaries({p: st.booleans() for p in props})
+    states = draw(st.lists(state, min_size=1, max_size=4))
+    return Case(definition, config, states)
+
+
+@settings(max_examples=300, deadline=None)
+@given(cases())
+def test_reference_and_vectorised_engines_agree(case: Case) -> None:
+    reference = ReferenceNetwork(case.definition, case.config)
+    vectorised = BehaviourNetwork(case.definition, case.config)
+    for state in case.states:
+        expected = reference.step(state)
+        actual = vectorised.step(state)
+        assert actual.chosen == expected.chosen
+        assert actual.executable == expected.executable
+        assert actual.theta_lowerings == expected.theta_lowerings
+        assert actual.theta == pytest.approx(expected.theta, abs=1e-12)
+        assert list(actual.activations) == list(expected.activations)
+        for name, value in expected.activations.items():
+            assert actual.activations[name] == pytest.approx(value, abs=1e-9, rel=0.0)
