@@ -1,0 +1,39 @@
+"""The simulated office and robot: world files, pymunk physics, sensors, vision.
+
+The public API::
+
+    world = load_world()                       # or load_world(path) / name="office"
+    sim = Simulator(world, seed=1, start="corridor")
+    result = sim.step(MotorCommand(0.5, 0.5))  # -> StepResult(step, percept, grip, bumped)
+    sim.set_door("room1", False)
+    truth = sim.ground_truth()
+    snap = sim.snapshot(); sim2 = Simulator.restore(world, snap)
+    render_png(sim, "office.png")
+
+Only this package imports pymunk.
+"""
+
+from __future__ import annotations
+
+from app.robot.localisation import RoomTracker, TrackerConfig
+from app.robot.render import render_image, render_png
+from app.robot.sim import GroundTruth, ObjectTruth, Pose, SimConfig, Simulator, StepResult
+from app.robot.world import World, WorldError, load_world, parse_world, world_data
+
+__all__ = [
+    "GroundTruth",
+    "ObjectTruth",
+    "Pose",
+    "RoomTracker",
+    "SimConfig",
+    "Simulator",
+    "StepResult",
+    "TrackerConfig",
+    "World",
+    "WorldError",
+    "load_world",
+    "parse_world",
+    "render_image",
+    "render_png",
+    "world_data",
+]

@@ -1,0 +1,106 @@
+"""The forward colour camera: a small BGR image rendered by ray casting.
+
+One ray per image column, from the camera (at the robot's centre) through the
+column's centre on a pin-hole image plane.  Each column shows the colour of the
+nearest wall or door, as a vertical band whose height is ``focal·surface_height/z``
+pixels for a surface ``z`` mm away (perpendicular distance, so straight walls look
+straight), centred on the horizon; above it is ceiling, below it floor.  Objects
+on the floor are below the camera's view and are not drawn.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from app.robot.colours import CEILING, FLOOR
+from app.robot.sensors import FloatArray, Segments, cast_segments
+
+Image = npt.NDArray[np.uint8]
+
+
+@dataclass(frozen=True, slots=True)
+class CameraModel:
+    """Camera geometry and noise.
+
+    ``width`` × ``height`` pixels, horizontal field of view ``fov`` (radians),
+    surfaces ``surface_height`` mm tall as the camera sees them, pixel noise with
+    standard deviation ``noise_sd`` (0..255 levels) per channel.
+    """
+
+    width: int = 80
+    height: int = 30
+    fov: float = math.radians(60.0)
+    surface_height: float = 80.0
+    noise_sd: float = 4.0
+
+    @property
+    def focal(self) -> float:
+        """Focal length in pixels."""
+        return (self.width / 2.0) / math.tan(self.fov / 2.0)
+
+    def column_angles(self) -> FloatArray:
+        """Each column's ray angle relative to the heading (radians, + = left); column 0 is left."""
+        offsets = self.width / 2.0 - (np.arange(self.width, dtype=np.float64) + 0.5)
+        result: FloatArray = np.arctan(offsets / self.focal)
+        return result
+
+    def bearing_of(self, x: float) -> float:
+        """The bearing (radians, + = left) of image x ``x`` (pixels from the left edge)."""
+        return math.atan((self.width / 2.0 - x) / self.focal)
+
+
+class CameraRenderer:
+    """Renders :class:`CameraModel` images; keeps the per-column constants between frames."""
+
+    def __init__(self, model: CameraModel) -> None:
+        self.model = model
+        self._rel = model.column_angles()
+        self._cos_rel = np.cos(self._rel)
+        rows = np.arange(model.height, dtype=np.float64) + 0.5 - model.height / 2.0
+        self._row_offset = np.abs(rows)[:, None]
+        self._ceiling = np.asarray(CEILING, dtype=np.float64)
+        self._floor = np.asarray(FLOOR, dtype=np.float64)
+        upper = rows[:, None] < 0.0
+        self._background = np.where(upper[..., None], self._ceiling, self._floor)
+        self._background = np.broadcast_to(self._background, (model.height, model.width, 3)).copy()
+
+    def render(
+        self,
+        x: float,
+        y: float,
+        heading: float,
+        segs: Segments,
+        colours: FloatArray,
+    ) -> Image:
+        """The image seen from ``(x, y)`` (mm) facing ``heading`` (radians).
+
+        ``colours`` is an ``(S, 3)`` BGR array, one row per segment of ``segs``.
+        Surfaces are shaded by the angle they are seen at (a wall seen edge-on is up
+        to a quarter darker), which changes brightness but not hue.
+        """
+        m = self.model
+        angles = heading + self._rel
+        dx = np.cos(angles)
+        dy = np.sin(angles)
+        ox = np.full(m.width, x)
+        oy = np.full(m.width, y)
+        dist, idx = cast_segments(ox, oy, dx, dy, segs)
+        hit = idx >= 0
+        z = np.where(hit, dist * self._cos_rel, np.inf)
+        band = m.focal * m.surface_height / np.maximum(z, 1.0)
+        sx = segs.bx - segs.ax
+        sy = segs.by - segs.ay
+        safe_idx = np.where(hit, idx, 0)
+        seg_len = np.hypot(sx, sy)[safe_idx]
+        # |sin| of the angle between the ray and the segment = how square-on it is seen.
+        square_on = np.abs(dx * sy[safe_idx] - dy * sx[safe_idx]) / seg_len
+        shade = 0.75 + 0.25 * square_on
+        col_colour = colours[safe_idx] * shade[:, None]
+        in_band = (self._row_offset < band[None, :] / 2.0) & hit[None, :]
+        img = np.where(in_band[..., None], col_colour[None, :, :], self._background)
+        result: Image = np.clip(img + 0.5, 0.0, 255.0).astype(np.uint8)
+        return result

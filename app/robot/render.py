@@ -1,0 +1,115 @@
+"""Top-down pictures of the office with OpenCV, saved as PNG.
+
+North (+y) is up.  Walls are dark grey, each door is drawn in its colour (black
+when closed), lamps are pale yellow discs with their glow, objects are brown
+discs, the robot is a white disc with a line showing its heading, and its trail is
+a thin blue line.  Region names are written at their centres.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from app.robot.camera import Image
+from app.robot.colours import CLOSED_DOOR, DOOR_COLOURS, FLOOR_TOP_DOWN
+from app.robot.sim import Simulator
+
+_MARGIN = 20
+_WALL_BGR = (70, 70, 70)
+_LAMP_BGR = (150, 240, 255)
+_OBJECT_BGR = (40, 90, 150)
+_TRAIL_BGR = (200, 120, 40)
+_ROBOT_BGR = (255, 255, 255)
+
+
+def render_image(
+    sim: Simulator,
+    *,
+    trail: Sequence[tuple[float, float]] | None = None,
+    scale: float = 0.5,
+) -> Image:
+    """Draw the simulator's current state; ``scale`` is pixels per mm.
+
+    ``trail`` defaults to the simulator's own trail; pass ``()`` for none.
+    """
+    world = sim.world
+    w_px = round(world.size[0] * scale) + 2 * _MARGIN
+    h_px = round(world.size[1] * scale) + 2 * _MARGIN
+
+    def px(x: float, y: float) -> tuple[int, int]:
+        return (
+            round(_MARGIN + x * scale),
+            round(h_px - _MARGIN - y * scale),
+        )
+
+    img: Image = np.full((h_px, w_px, 3), FLOOR_TOP_DOWN, dtype=np.uint8)
+    for region in world.regions:
+        x0, y0, x1, y1 = region.rect
+        if region.kind == "room":
+            tint = np.array(DOOR_COLOURS[world.door_colour(region.name)], dtype=np.float64)
+            fill = tuple(int(v) for v in (0.9 * 255 + 0.1 * tint))
+            cv2.rectangle(img, px(x0, y1), px(x1, y0), fill, thickness=-1)
+    for lamp in world.lights:
+        glow = img.copy()
+        radius = int(120 * scale)
+        cv2.circle(glow, px(*lamp.at), radius, _LAMP_BGR, thickness=-1, lineType=cv2.LINE_AA)
+        img = np.asarray(cv2.addWeighted(glow, 0.35, img, 0.65, 0.0), dtype=np.uint8)
+    for wall in world.walls:
+        cv2.line(img, px(*wall.a), px(*wall.b), _WALL_BGR, thickness=4, lineType=cv2.LINE_AA)
+    doors = sim.doors()
+    for door in world.doors:
+        colour = DOOR_COLOURS[door.colour] if doors[door.room] else CLOSED_DOOR
+        cv2.line(img, px(*door.a), px(*door.b), colour, thickness=7, lineType=cv2.LINE_AA)
+    for region in world.regions:
+        x0, _, _, y1 = region.rect
+        cv2.putText(
+            img,
+            region.name,
+            px(x0 + 12, y1 - 40),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.45,
+            (60, 60, 60),
+            1,
+            cv2.LINE_AA,
+        )
+    for lamp in world.lights:
+        cv2.circle(img, px(*lamp.at), 5, (0, 200, 255), thickness=-1, lineType=cv2.LINE_AA)
+    points = sim.trail if trail is None else list(trail)
+    if len(points) >= 2:
+        poly = np.array([px(x, y) for x, y in points], dtype=np.int32).reshape(-1, 1, 2)
+        cv2.polylines(img, [poly], False, _TRAIL_BGR, thickness=1, lineType=cv2.LINE_AA)
+    truth = sim.ground_truth()
+    for obj in truth.objects:
+        radius = max(2, round(10 * scale))
+        cv2.circle(img, px(obj.x, obj.y), radius, _OBJECT_BGR, thickness=-1, lineType=cv2.LINE_AA)
+    pose = truth.pose
+    r_px = max(3, round(sim.config.robot.radius * scale))
+    centre = px(pose.x, pose.y)
+    cv2.circle(img, centre, r_px, _ROBOT_BGR, thickness=-1, lineType=cv2.LINE_AA)
+    cv2.circle(img, centre, r_px, (30, 30, 30), thickness=2, lineType=cv2.LINE_AA)
+    tip = px(
+        pose.x + sim.config.robot.radius * math.cos(pose.heading),
+        pose.y + sim.config.robot.radius * math.sin(pose.heading),
+    )
+    cv2.line(img, centre, tip, (30, 30, 30), thickness=2, lineType=cv2.LINE_AA)
+    return img
+
+
+def render_png(
+    sim: Simulator,
+    path: str | Path,
+    *,
+    trail: Sequence[tuple[float, float]] | None = None,
+    scale: float = 0.5,
+) -> Path:
+    """Draw the simulator (see :func:`render_image`) and save it as a PNG at ``path``."""
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(out), render_image(sim, trail=trail, scale=scale)):
+        raise OSError(f"could not write {out}")
+    return out

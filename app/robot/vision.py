@@ -1,0 +1,122 @@
+"""Door recognition in camera images with OpenCV.
+
+The image is converted to HSV; each known door colour is a hue band with high
+saturation and value, and a closed door is anything very dark.  Connected blobs of
+one class that are big enough become :class:`DoorSighting` s with a bearing (from
+the blob's horizontal centre) and an apparent width and height (fractions of the
+image).  Walls, floor and ceiling are unsaturated and bright enough to fall in no
+class.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from app.core.percept import BLACK, DoorSighting
+from app.robot.camera import CameraModel, Image
+from app.robot.colours import BGR, DOOR_COLOURS
+
+
+@dataclass(frozen=True, slots=True)
+class VisionConfig:
+    """Thresholds, in OpenCV's HSV scale (hue 0..179, saturation and value 0..255)."""
+
+    hue_tolerance: int = 12
+    min_saturation: int = 110
+    min_value: int = 80
+    black_max_value: int = 55
+    min_area: int = 6
+    """Blobs with fewer pixels are noise, not doors."""
+    min_height: int = 2
+    """Blobs fewer rows tall are noise (a far door is still a few rows tall)."""
+
+
+def _hue(bgr: BGR) -> int:
+    pixel = np.array([[bgr]], dtype=np.uint8)
+    return int(cv2.cvtColor(pixel, cv2.COLOR_BGR2HSV)[0, 0, 0])
+
+
+class DoorDetector:
+    """Finds door-coloured and black blobs in images from one camera model.
+
+    ``palette`` maps colour names to BGR; the world's door colours must be in it.
+    """
+
+    def __init__(
+        self,
+        camera: CameraModel,
+        palette: Mapping[str, BGR] = DOOR_COLOURS,
+        config: VisionConfig | None = None,
+    ) -> None:
+        self.camera = camera
+        self.config = config or VisionConfig()
+        cfg = self.config
+        self._bands: list[tuple[str, list[tuple[np.ndarray, np.ndarray]]]] = []
+        for name, bgr in palette.items():
+            h = _hue(bgr)
+            lo, hi = h - cfg.hue_tolerance, h + cfg.hue_tolerance
+            ranges: list[tuple[int, int]] = []
+            # Hue is circular (red sits at both ends of 0..179), so split wrapping bands.
+            if lo < 0:
+                ranges += [(0, hi), (180 + lo, 179)]
+            elif hi > 179:
+                ranges += [(lo, 179), (0, hi - 180)]
+            else:
+                ranges.append((lo, hi))
+            self._bands.append(
+                (
+                    name,
+                    [
+                        (
+                            np.array([a, cfg.min_saturation, cfg.min_value], dtype=np.uint8),
+                            np.array([b, 255, 255], dtype=np.uint8),
+                        )
+                        for a, b in ranges
+                    ],
+                )
+            )
+        self._black = (
+            np.array([0, 0, 0], dtype=np.uint8),
+            np.array([179, 255, cfg.black_max_value], dtype=np.uint8),
+        )
+
+    def detect(self, image: Image) -> tuple[DoorSighting, ...]:
+        """Door sightings in a BGR image from this camera, largest (nearest) first."""
+        hsv = cv2.cvtColor(image, cv2.COLOR_BGR2HSV)
+        found: list[tuple[int, DoorSighting]] = []
+        for name, ranges in self._bands:
+            mask = cv2.inRange(hsv, ranges[0][0], ranges[0][1])
+            for lo, hi in ranges[1:]:
+                mask = cv2.bitwise_or(mask, cv2.inRange(hsv, lo, hi))
+            found.extend(self._blobs(name, mask))
+        found.extend(self._blobs(BLACK, cv2.inRange(hsv, *self._black)))
+        found.sort(key=lambda item: (-item[0], item[1].colour, item[1].bearing))
+        return tuple(s for _, s in found)
+
+    def _blobs(self, colour: str, mask: np.ndarray) -> list[tuple[int, DoorSighting]]:
+        if cv2.countNonZero(mask) < self.config.min_area:
+            return []
+        count, _, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=4)
+        cam = self.camera
+        out: list[tuple[int, DoorSighting]] = []
+        for i in range(1, count):
+            left, _top, w, h, area = (int(v) for v in stats[i])
+            if area < self.config.min_area or h < self.config.min_height:
+                continue
+            bearing = cam.bearing_of(left + w / 2.0)
+            out.append(
+                (
+                    area,
+                    DoorSighting(
+                        colour=colour,
+                        bearing=bearing,
+                        width=w / cam.width,
+                        height=h / cam.height,
+                    ),
+                )
+            )
+        return out
