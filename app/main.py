@@ -14,7 +14,7 @@ from fastapi import FastAPI
 
 from app import __version__
 from app.api.errors import install_error_handlers
-from app.api.routes import auth, health, users
+from app.api.routes import auth, health, users, world
 from app.container import Container
 from app.core.clock import Clock
 from app.core.config import Settings
@@ -54,6 +54,6 @@ def create_app(settings: Settings | None = None, clock: Clock | None = None) -> 
         lifespan=lifespan,
     )
     install_error_handlers(app)
-    for router in (health.router, auth.router, users.router):
+    for router in (health.router, auth.router, users.router, world.router):
         app.include_router(router)
     return app

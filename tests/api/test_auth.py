@@ -67,9 +67,11 @@ async def test_sign_in_flood_is_throttled_per_name(api: Api, alice: dict[str, st
     assert last.status_code == 429  # even the right password waits out the window
     assert 0 < int(last.headers["retry-after"]) <= 60
     # another name is not affected
-    assert (await api.client.post(
-        "/api/auth/token", data={"username": "admin", "password": ADMIN_PASSWORD}
-    )).status_code == 200
+    assert (
+        await api.client.post(
+            "/api/auth/token", data={"username": "admin", "password": ADMIN_PASSWORD}
+        )
+    ).status_code == 200
 
 
 async def test_operator_creates_users_members_cannot(

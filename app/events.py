@@ -1,0 +1,103 @@
+"""The live feed: one in-process hub that fans events out to every stream subscriber.
+
+Sources publish ``LiveEvent``s (the queue feed tails the database's delivery events;
+the robot worker publishes telemetry; the world publishes door changes).  Each
+subscriber has a bounded queue: a slow client loses its oldest *telemetry* first and
+never blocks a publisher.  Queue events carry the id of their ``delivery_events`` row,
+which is also the SSE event id, so a reconnecting client can ask for what it missed.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+from collections.abc import AsyncIterator, Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+QUEUE = "queue"
+"""A delivery changed (submitted, reprioritised, claimed, checkpointed, finished…)."""
+ROBOT = "robot"
+"""Robot telemetry: pose, rooms, module, behaviour, activations (throttled)."""
+WORLD = "world"
+"""A door opened or closed, or the simulation speed changed."""
+NOTICE = "notice"
+"""A message for one user (e.g. a delivery needs their input)."""
+
+
+@dataclass(frozen=True, slots=True)
+class LiveEvent:
+    """One event on the live feed.
+
+    ``id`` is set for queue events (the ``delivery_events`` row id) and None otherwise.
+    ``user_id`` restricts the event to one user (notices); None means everyone.
+    """
+
+    kind: str
+    data: dict[str, Any]
+    id: int | None = None
+    user_id: int | None = None
+
+
+@dataclass
+class Subscription:
+    """One subscriber's bounded queue; see :meth:`EventHub.subscribe`."""
+
+    accepts: Callable[[LiveEvent], bool]
+    queue: asyncio.Queue[LiveEvent] = field(default_factory=lambda: asyncio.Queue(maxsize=256))
+
+    def offer(self, event: LiveEvent) -> None:
+        if not self.accepts(event):
+            return
+        while True:
+            try:
+                self.queue.put_nowait(event)
+                return
+            except asyncio.QueueFull:
+                self._drop_one()
+
+    def _drop_one(self) -> None:
+        # Keep queue events (the client needs them to stay consistent); drop the oldest
+        # telemetry first, and only when there is none, the oldest event of any kind.
+        items: list[LiveEvent] = []
+        while not self.queue.empty():
+            items.append(self.queue.get_nowait())
+        for i, item in enumerate(items):
+            if item.kind == ROBOT:
+                del items[i]
+                break
+        else:
+            items.pop(0)
+        for item in items:
+            self.queue.put_nowait(item)
+
+
+class EventHub:
+    """Fan-out of live events to subscribers in this process."""
+
+    def __init__(self) -> None:
+        self._subscriptions: set[Subscription] = set()
+        self.last_robot: dict[str, dict[str, Any]] = {}
+
+    @property
+    def subscriber_count(self) -> int:
+        return len(self._subscriptions)
+
+    def publish(self, event: LiveEvent) -> None:
+        """Deliver ``event`` to every subscriber that accepts it (never blocks)."""
+        if event.kind == ROBOT:
+            self.last_robot[str(event.data.get("robot_id"))] = event.data
+        for subscription in list(self._subscriptions):
+            subscription.offer(event)
+
+    @contextlib.asynccontextmanager
+    async def subscribe(
+        self, accepts: Callable[[LiveEvent], bool] = lambda _e: True
+    ) -> AsyncIterator[Subscription]:
+        """A subscription for the duration of the ``async with`` block."""
+        subscription = Subscription(accepts)
+        self._subscriptions.add(subscription)
+        try:
+            yield subscription
+        finally:
+            self._subscriptions.discard(subscription)
