@@ -28,6 +28,7 @@ run: $(VENV)/.run-installed
 	$(BIN)/errand serve
 
 test: $(VENV)/.dev-installed
+	@scripts/ensure-chromium.sh
 	$(BIN)/pytest -m "$(TEST_MARKERS)"
 
 test-postgres: $(VENV)/.dev-installed

@@ -34,6 +34,13 @@ class PlannerSettings(BaseSettings):
     slack_threshold_s: float = Field(60.0, ge=0, description="Eq (5) slack needed to switch")
     gripper_capacity: int = Field(1, ge=1, description="objects a robot can hold at once")
     max_queue: int = Field(10_000, ge=1, description="open tasks the queue accepts")
+    adjustment: bool = Field(True, description="Eq (5) sequence adjustment on (off: baseline)")
+    step_s: float = Field(0.064, gt=0, description="seconds per control step (estimates)")
+    lease_s: float = Field(30.0, gt=0, description="how long a robot's claim lasts unrenewed")
+    max_attempts: int = Field(3, ge=1, description="stuck reports before a task fails")
+    max_deadline_horizon_s: float = Field(
+        30 * 24 * 3600.0, gt=0, description="how far ahead a deadline may be"
+    )
 
 
 class Settings(BaseSettings):

@@ -119,6 +119,8 @@ class DeliveryRow(Base):
         CheckConstraint("from_room <> to_room", name="distinct_rooms"),
         CheckConstraint("checkpoint >= -1", name="checkpoint_range"),
         Index("ix_deliveries_open", "status", "robot_id"),
+        Index("ix_deliveries_next_room", "next_room", "status"),
+        CheckConstraint("module_index >= 0", name="module_index_range"),
     )
 
     id: Mapped[int] = mapped_column(BigId, primary_key=True)
@@ -137,6 +139,12 @@ class DeliveryRow(Base):
     feedback_at: Mapped[datetime | None]
     hold_until: Mapped[datetime | None]
     checkpoint: Mapped[int] = mapped_column(Integer, default=-1)
+    # the module of subtask checkpoint+1 the robot is at
+    module_index: Mapped[int] = mapped_column(Integer, default=0)
+    # Pos_j of Eq (5): where the next subtask goes (indexed: the planner looks tasks up by it)
+    next_room: Mapped[str | None] = mapped_column(String(32))
+    # held by its robot but left for another task by Eq (5); resumes from its checkpoint
+    suspended: Mapped[bool] = mapped_column(Boolean, default=False)
     sequence: Mapped[dict[str, Any] | None]
     library_version: Mapped[int | None] = mapped_column(Integer)
     late: Mapped[bool] = mapped_column(Boolean, default=False)

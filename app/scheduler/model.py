@@ -186,7 +186,9 @@ class Plan:
                 Subtask(
                     name=str(s["name"]),
                     modules=tuple(
-                        ModuleCall(str(m["module"]), {str(k): str(v) for k, v in m["params"].items()})
+                        ModuleCall(
+                            str(m["module"]), {str(k): str(v) for k, v in m["params"].items()}
+                        )
                         for m in s["modules"]
                     ),
                 )

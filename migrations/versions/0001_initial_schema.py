@@ -183,6 +183,9 @@ def upgrade() -> None:
         sa.Column("feedback_at", sa.DateTime(timezone=True), nullable=True),
         sa.Column("hold_until", sa.DateTime(timezone=True), nullable=True),
         sa.Column("checkpoint", sa.Integer(), nullable=False),
+        sa.Column("module_index", sa.Integer(), nullable=False),
+        sa.Column("next_room", sa.String(length=32), nullable=True),
+        sa.Column("suspended", sa.Boolean(), nullable=False),
         sa.Column("sequence", sa.JSON(), nullable=True),
         sa.Column("library_version", sa.Integer(), nullable=True),
         sa.Column("late", sa.Boolean(), nullable=False),
@@ -195,6 +198,7 @@ def upgrade() -> None:
         sa.Column("updated_at", sa.DateTime(timezone=True), nullable=False),
         sa.CheckConstraint("checkpoint >= -1", name=op.f("ck_deliveries_checkpoint_range")),
         sa.CheckConstraint("from_room <> to_room", name=op.f("ck_deliveries_distinct_rooms")),
+        sa.CheckConstraint("module_index >= 0", name=op.f("ck_deliveries_module_index_range")),
         sa.ForeignKeyConstraint(
             ["robot_id"], ["robots.id"], name=op.f("fk_deliveries_robot_id_robots")
         ),
@@ -205,6 +209,7 @@ def upgrade() -> None:
     )
     with op.batch_alter_table("deliveries", schema=None) as batch_op:
         batch_op.create_index("ix_deliveries_open", ["status", "robot_id"], unique=False)
+        batch_op.create_index("ix_deliveries_next_room", ["next_room", "status"], unique=False)
         batch_op.create_index(batch_op.f("ix_deliveries_user_id"), ["user_id"], unique=False)
 
     op.create_table(
@@ -284,6 +289,7 @@ def downgrade() -> None:
     op.drop_table("tokens")
     with op.batch_alter_table("deliveries", schema=None) as batch_op:
         batch_op.drop_index(batch_op.f("ix_deliveries_user_id"))
+        batch_op.drop_index("ix_deliveries_next_room")
         batch_op.drop_index("ix_deliveries_open")
 
     op.drop_table("deliveries")

@@ -1,0 +1,428 @@
+"""The queue's repository: the SQL behind :class:`app.scheduler.ports.QueueStore`.
+
+All of the queue's SQL lives here.  One :class:`SqlQueueUnit` wraps one session and
+one transaction.  On PostgreSQL, rows the service will change are locked with
+``SELECT … FOR UPDATE``; claiming uses ``FOR UPDATE SKIP LOCKED`` so that robots
+claiming at the same moment pass over each other's rows instead of queueing behind
+them.  On SQLite, write transactions begin with ``BEGIN IMMEDIATE`` (see
+``app.db.engine``): one writer at a time, so the same code is safe there too.
+"""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator, Mapping, Sequence
+from contextlib import asynccontextmanager
+from datetime import datetime
+from typing import Any
+
+from sqlalchemy import Select, and_, func, or_, select
+from sqlalchemy.dialects import postgresql, sqlite
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.ext.asyncio import AsyncSession
+
+from app.db.engine import Database
+from app.db.tables import (
+    DeliveryEventRow,
+    DeliveryRow,
+    LibraryEntryRow,
+    RobotRow,
+    TravelCostRow,
+)
+from app.scheduler.errors import InvalidTransition
+from app.scheduler.model import (
+    OPEN_STATUSES,
+    Delivery,
+    DeliveryStatus,
+    EventRecord,
+    LibraryEntry,
+    NewEvent,
+    Plan,
+    QueueEntry,
+    TravelStat,
+)
+from app.scheduler.ports import QueueStore
+
+_OPEN = sorted(OPEN_STATUSES)
+
+
+class SqlQueueStore:
+    """Units of work on a :class:`~app.db.engine.Database`."""
+
+    def __init__(self, db: Database) -> None:
+        self.db = db
+
+    @asynccontextmanager
+    async def transaction(self) -> AsyncIterator[SqlQueueUnit]:
+        """A write transaction: commits on normal exit, rolls back on an exception."""
+        async with self.db.session() as session, session.begin():
+            yield SqlQueueUnit(session, postgres=not self.db.is_sqlite)
+
+    @asynccontextmanager
+    async def snapshot(self) -> AsyncIterator[SqlQueueUnit]:
+        """A read transaction (never takes SQLite's write lock)."""
+        async with self.db.read_session() as session, session.begin():
+            yield SqlQueueUnit(session, postgres=not self.db.is_sqlite)
+
+
+def _to_delivery(row: DeliveryRow) -> Delivery:
+    return Delivery(
+        id=row.id,
+        user_id=row.user_id,
+        command=row.command,
+        from_room=row.from_room,
+        to_room=row.to_room,
+        deadline=row.deadline,
+        note=row.note,
+        created_at=row.created_at,
+        updated_at=row.updated_at,
+        status=row.status,
+        priority=row.priority,
+        feedback=row.feedback,
+        feedback_at=row.feedback_at,
+        hold_until=row.hold_until,
+        checkpoint=row.checkpoint,
+        module_index=row.module_index,
+        sequence=None if row.sequence is None else Plan.from_json(row.sequence),
+        library_version=row.library_version,
+        next_room=row.next_room,
+        late=row.late,
+        attempts=row.attempts,
+        failure_reason=row.failure_reason,
+        finished_at=row.finished_at,
+        robot_id=row.robot_id,
+        lease_token=row.lease_token,
+        lease_expires_at=row.lease_expires_at,
+        suspended=row.suspended,
+    )
+
+
+def _management_fields(d: Delivery) -> dict[str, Any]:
+    """The columns a save writes (the user's fields never change after submission)."""
+    return {
+        "status": d.status,
+        "priority": d.priority,
+        "feedback": d.feedback,
+        "feedback_at": d.feedback_at,
+        "hold_until": d.hold_until,
+        "checkpoint": d.checkpoint,
+        "module_index": d.module_index,
+        "sequence": None if d.sequence is None else d.sequence.to_json(),
+        "library_version": d.library_version,
+        "next_room": d.next_room,
+        "late": d.late,
+        "attempts": d.attempts,
+        "failure_reason": d.failure_reason,
+        "finished_at": d.finished_at,
+        "robot_id": d.robot_id,
+        "lease_token": d.lease_token,
+        "lease_expires_at": d.lease_expires_at,
+        "suspended": d.suspended,
+        "updated_at": d.updated_at,
+    }
+
+
+def _to_event(row: DeliveryEventRow) -> EventRecord:
+    return EventRecord(
+        id=row.id,
+        delivery_id=row.delivery_id,
+        kind=row.kind,
+        at=row.at,
+        data=row.data,
+        robot_id=row.robot_id,
+        actor_id=row.actor_id,
+    )
+
+
+def _to_library(row: LibraryEntryRow) -> LibraryEntry:
+    return LibraryEntry(
+        command=row.command,
+        version=row.version,
+        definition=row.definition,
+        created_at=row.created_at,
+        created_by=row.created_by,
+        reason=row.reason,
+    )
+
+
+class SqlQueueUnit:
+    """One transaction over the queue tables (see :class:`app.scheduler.ports.QueueUnit`)."""
+
+    def __init__(self, session: AsyncSession, *, postgres: bool) -> None:
+        self.session = session
+        self._postgres = postgres
+
+    async def _rows(
+        self, statement: Select[DeliveryRow], *, lock: bool = False, skip: bool = False
+    ) -> list[DeliveryRow]:
+        if lock and self._postgres:
+            statement = statement.with_for_update(skip_locked=skip)
+        # populate_existing: a row read earlier in this unit is refreshed by a locking read.
+        result = await self.session.scalars(statement.execution_options(populate_existing=True))
+        return list(result)
+
+    async def add_delivery(self, delivery: Delivery) -> Delivery:
+        row = DeliveryRow(
+            user_id=delivery.user_id,
+            command=delivery.command,
+            from_room=delivery.from_room,
+            to_room=delivery.to_room,
+            deadline=delivery.deadline,
+            note=delivery.note,
+            created_at=delivery.created_at,
+            **_management_fields(delivery),
+        )
+        self.session.add(row)
+        await self.session.flush()
+        return _to_delivery(row)
+
+    async def get_delivery(self, delivery_id: int, *, for_update: bool = False) -> Delivery | None:
+        rows = await self._rows(
+            select(DeliveryRow).where(DeliveryRow.id == delivery_id), lock=for_update
+        )
+        return _to_delivery(rows[0]) if rows else None
+
+    async def save_delivery(self, delivery: Delivery) -> None:
+        row = await self.session.get(DeliveryRow, delivery.id)
+        if row is None:
+            raise KeyError(f"delivery {delivery.id} was never added")
+        for name, value in _management_fields(delivery).items():
+            setattr(row, name, value)
+        await self.session.flush()
+
+    async def list_deliveries(
+        self,
+        *,
+        user_id: int | None = None,
+        status: DeliveryStatus | None = None,
+        command: str | None = None,
+        limit: int = 100,
+        offset: int = 0,
+    ) -> list[Delivery]:
+        statement = select(DeliveryRow)
+        if user_id is not None:
+            statement = statement.where(DeliveryRow.user_id == user_id)
+        if status is not None:
+            statement = statement.where(DeliveryRow.status == status)
+        if command is not None:
+            statement = statement.where(DeliveryRow.command == command)
+        statement = statement.order_by(DeliveryRow.id.desc()).limit(limit).offset(offset)
+        return [_to_delivery(r) for r in await self._rows(statement)]
+
+    async def open_entries(self) -> list[QueueEntry]:
+        # Only the ordering columns: this runs for every ranking of the whole queue.
+        result = await self.session.execute(
+            select(
+                DeliveryRow.id,
+                DeliveryRow.user_id,
+                DeliveryRow.command,
+                DeliveryRow.from_room,
+                DeliveryRow.to_room,
+                DeliveryRow.deadline,
+                DeliveryRow.status,
+                DeliveryRow.feedback,
+                DeliveryRow.hold_until,
+                DeliveryRow.robot_id,
+                DeliveryRow.lease_expires_at,
+                DeliveryRow.checkpoint,
+                DeliveryRow.late,
+            )
+            .where(DeliveryRow.status.in_(_OPEN))
+            .order_by(DeliveryRow.id)
+        )
+        return [QueueEntry(**row._asdict()) for row in result]
+
+    async def count_open(self) -> int:
+        count = await self.session.scalar(
+            select(func.count()).select_from(DeliveryRow).where(DeliveryRow.status.in_(_OPEN))
+        )
+        return int(count or 0)
+
+    async def held_by(self, robot_id: str) -> list[Delivery]:
+        rows = await self._rows(
+            select(DeliveryRow)
+            .where(DeliveryRow.robot_id == robot_id, DeliveryRow.status.in_(_OPEN))
+            .order_by(DeliveryRow.id),
+            lock=True,
+        )
+        return [_to_delivery(r) for r in rows]
+
+    async def claim_candidate(self, delivery_id: int, now: datetime) -> Delivery | None:
+        # The claimability test is repeated under the lock: another robot may have taken
+        # the row between the ranking read and this statement.
+        rows = await self._rows(
+            select(DeliveryRow).where(
+                DeliveryRow.id == delivery_id,
+                or_(
+                    and_(
+                        DeliveryRow.status == DeliveryStatus.QUEUED,
+                        DeliveryRow.robot_id.is_(None),
+                    ),
+                    and_(
+                        DeliveryRow.status == DeliveryStatus.ACTIVE,
+                        DeliveryRow.lease_expires_at <= now,
+                    ),
+                ),
+            ),
+            lock=True,
+            skip=True,
+        )
+        return _to_delivery(rows[0]) if rows else None
+
+    async def queued_at(self, room: str) -> list[Delivery]:
+        rows = await self._rows(
+            select(DeliveryRow)
+            .where(
+                DeliveryRow.next_room == room,
+                DeliveryRow.status == DeliveryStatus.QUEUED,
+                DeliveryRow.robot_id.is_(None),
+            )
+            .order_by(DeliveryRow.id)
+        )
+        return [_to_delivery(r) for r in rows]
+
+    async def expired_holds(self, now: datetime) -> list[Delivery]:
+        rows = await self._rows(
+            select(DeliveryRow)
+            .where(DeliveryRow.status == DeliveryStatus.WAITING, DeliveryRow.hold_until <= now)
+            .order_by(DeliveryRow.id),
+            lock=True,
+        )
+        return [_to_delivery(r) for r in rows]
+
+    async def append_events(self, events: Sequence[NewEvent]) -> None:
+        if not events:
+            return
+        # One row at a time keeps ids in list order on every backend.
+        for e in events:
+            self.session.add(
+                DeliveryEventRow(
+                    delivery_id=e.delivery_id,
+                    at=e.at,
+                    kind=e.kind.value,
+                    robot_id=e.robot_id,
+                    actor_id=e.actor_id,
+                    data=dict(e.data),
+                )
+            )
+            await self.session.flush()
+
+    async def events_for(self, delivery_id: int, *, limit: int = 1000) -> list[EventRecord]:
+        rows = await self.session.scalars(
+            select(DeliveryEventRow)
+            .where(DeliveryEventRow.delivery_id == delivery_id)
+            .order_by(DeliveryEventRow.id)
+            .limit(limit)
+        )
+        return [_to_event(r) for r in rows]
+
+    async def events_since(self, after_id: int, *, limit: int = 1000) -> list[EventRecord]:
+        rows = await self.session.scalars(
+            select(DeliveryEventRow)
+            .where(DeliveryEventRow.id > after_id)
+            .order_by(DeliveryEventRow.id)
+            .limit(limit)
+        )
+        return [_to_event(r) for r in rows]
+
+    async def latest_library(self, command: str) -> LibraryEntry | None:
+        row = await self.session.scalar(
+            select(LibraryEntryRow)
+            .where(LibraryEntryRow.command == command)
+            .order_by(LibraryEntryRow.version.desc())
+            .limit(1)
+        )
+        return None if row is None else _to_library(row)
+
+    async def library(self) -> list[LibraryEntry]:
+        newest = (
+            select(LibraryEntryRow.command, func.max(LibraryEntryRow.version).label("version"))
+            .group_by(LibraryEntryRow.command)
+            .subquery()
+        )
+        rows = await self.session.scalars(
+            select(LibraryEntryRow)
+            .join(
+                newest,
+                and_(
+                    LibraryEntryRow.command == newest.c.command,
+                    LibraryEntryRow.version == newest.c.version,
+                ),
+            )
+            .order_by(LibraryEntryRow.command)
+        )
+        return [_to_library(r) for r in rows]
+
+    async def add_library_version(
+        self,
+        command: str,
+        definition: Mapping[str, Any],
+        *,
+        at: datetime,
+        created_by: int | None,
+        reason: str | None,
+    ) -> LibraryEntry:
+        newest = await self.session.scalar(
+            select(func.max(LibraryEntryRow.version)).where(LibraryEntryRow.command == command)
+        )
+        row = LibraryEntryRow(
+            command=command,
+            version=int(newest or 0) + 1,
+            definition=dict(definition),
+            created_at=at,
+            created_by=created_by,
+            reason=reason,
+        )
+        try:
+            async with self.session.begin_nested():
+                self.session.add(row)
+                await self.session.flush()
+        except IntegrityError as error:
+            raise InvalidTransition(
+                f"the library entry for {command!r} changed at the same time; try again",
+                field="command",
+            ) from error
+        return _to_library(row)
+
+    async def travel_costs(self) -> dict[tuple[str, str], TravelStat]:
+        rows = await self.session.scalars(select(TravelCostRow))
+        return {(r.origin, r.target): TravelStat(r.mean_steps, r.samples) for r in rows}
+
+    async def record_travel(self, origin: str, target: str, steps: float) -> None:
+        # An upsert, so two robots learning the same pair at once both count.
+        dialect_insert = postgresql.insert if self._postgres else sqlite.insert
+        statement = dialect_insert(TravelCostRow).values(
+            origin=origin, target=target, mean_steps=steps, samples=1
+        )
+        statement = statement.on_conflict_do_update(
+            index_elements=[TravelCostRow.origin, TravelCostRow.target],
+            set_={
+                "mean_steps": TravelCostRow.mean_steps
+                + (statement.excluded.mean_steps - TravelCostRow.mean_steps)
+                / (TravelCostRow.samples + 1),
+                "samples": TravelCostRow.samples + 1,
+            },
+        )
+        await self.session.execute(statement)
+
+    async def ensure_robot(self, robot_id: str, now: datetime) -> None:
+        exists = await self.session.scalar(select(RobotRow.id).where(RobotRow.id == robot_id))
+        if exists is not None:
+            return
+        dialect_insert = postgresql.insert if self._postgres else sqlite.insert
+        await self.session.execute(
+            dialect_insert(RobotRow)
+            .values(id=robot_id, status="parked", step=0, updated_at=now)
+            .on_conflict_do_nothing(index_elements=[RobotRow.id])
+        )
+
+    async def robot_rooms(self) -> dict[str, str | None]:
+        result = await self.session.execute(select(RobotRow.id, RobotRow.believed_room))
+        return {robot_id: room for robot_id, room in result}
+
+
+def _conforms(store: SqlQueueStore) -> QueueStore:
+    # Lets mypy prove the repository implements the port.
+    return store
+
+
+__all__ = ["SqlQueueStore", "SqlQueueUnit"]

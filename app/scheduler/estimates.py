@@ -1,0 +1,95 @@
+"""Learned travel costs: how many steps a module takes from a place (a running mean).
+
+A cost is keyed by ``(origin, target)``: the place the robot was in when the module
+started, and where the module leads — the room of ``go_to_room``, or the module's name
+for modules that stay in a room (``find_object``) or leave it (``navigate``).  Until a
+pair has been observed, its estimate is the module's prior; with ``n`` observations the
+estimate is ``(w·prior + n·mean) / (w + n)`` (``w`` = :data:`PRIOR_WEIGHT`), so the
+planner's estimates improve as the robot works without one odd run dominating them.
+
+Pure: no I/O, no clock.  Steps convert to seconds with the planner's ``step_s``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+from app.scheduler.library import skip_count
+from app.scheduler.model import ModuleCall, Plan, TravelStat
+
+PRIOR_STEPS: Mapping[str, float] = {
+    "navigate": 60.0,
+    "go_to_room": 180.0,
+    "find_object": 90.0,
+    "release_object": 15.0,
+}
+"""Priors in steps, sized so one delivery is ~600 steps (the paper: 3956 for seven)."""
+
+DEFAULT_PRIOR_STEPS = 100.0
+"""Prior for a module without its own."""
+
+PRIOR_WEIGHT = 1.0
+"""How many observations the prior counts as."""
+
+CORRIDOR = "corridor"
+UNKNOWN_PLACE = "unknown"
+
+
+def cost_key(call: ModuleCall, origin: str | None) -> tuple[str, str]:
+    """The ``(origin, target)`` pair a module run is learned under."""
+    return (origin or UNKNOWN_PLACE, call.params.get("room", call.module))
+
+
+def place_after(call: ModuleCall, origin: str | None) -> str | None:
+    """Where the robot is after a module succeeds (for estimating what follows)."""
+    if call.module == "go_to_room":
+        return call.params["room"]
+    if call.module == "navigate":
+        return CORRIDOR
+    return origin
+
+
+def observe(stat: TravelStat | None, steps: float) -> TravelStat:
+    """The running mean after one more observation of ``steps`` (>= 0)."""
+    if stat is None:
+        return TravelStat(mean_steps=float(steps), samples=1)
+    samples = stat.samples + 1
+    return TravelStat(stat.mean_steps + (steps - stat.mean_steps) / samples, samples)
+
+
+@dataclass(frozen=True, slots=True)
+class TravelCosts:
+    """A snapshot of the learned costs; ``stats`` maps ``(origin, target)`` to a mean."""
+
+    stats: Mapping[tuple[str, str], TravelStat] = field(default_factory=dict)
+
+    def estimate(self, call: ModuleCall, origin: str | None) -> float:
+        """Expected steps of ``call`` started at ``origin`` (prior blended with the mean)."""
+        prior = PRIOR_STEPS.get(call.module, DEFAULT_PRIOR_STEPS)
+        stat = self.stats.get(cost_key(call, origin))
+        if stat is None or stat.samples <= 0:
+            return prior
+        return (PRIOR_WEIGHT * prior + stat.samples * stat.mean_steps) / (
+            PRIOR_WEIGHT + stat.samples
+        )
+
+    def remaining_steps(
+        self, plan: Plan, checkpoint: int, module_index: int, origin: str | None
+    ) -> float:
+        """Expected steps to finish a task from its position, the robot being at ``origin``.
+
+        Counts the rest of subtask ``checkpoint + 1`` from ``module_index`` and every later
+        subtask, skipping modules the planner skips (see :func:`skip_count`).
+        """
+        total = 0.0
+        place = origin
+        for s_index in range(checkpoint + 1, len(plan.subtasks)):
+            subtask = plan.subtasks[s_index]
+            start = module_index if s_index == checkpoint + 1 else 0
+            if start == 0:
+                start = skip_count(subtask, place)
+            for call in subtask.modules[start:]:
+                total += self.estimate(call, place)
+                place = place_after(call, place)
+        return total

@@ -1,0 +1,267 @@
+"""An in-memory :class:`~app.scheduler.ports.QueueStore` for fast service tests.
+
+It keeps the port's contract — detached copies, all-or-nothing units, one writer at a
+time — and passes the same contract suite as the SQL repository.  Not for production:
+everything is lost with the process.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import AsyncIterator, Mapping, Sequence
+from contextlib import asynccontextmanager
+from dataclasses import dataclass, field, replace
+from datetime import datetime
+from typing import Any
+
+from app.scheduler.estimates import observe
+from app.scheduler.model import (
+    OPEN_STATUSES,
+    Delivery,
+    DeliveryStatus,
+    EventRecord,
+    LibraryEntry,
+    NewEvent,
+    QueueEntry,
+    TravelStat,
+)
+from app.scheduler.ports import QueueStore
+
+
+@dataclass
+class _State:
+    deliveries: dict[int, Delivery] = field(default_factory=dict)
+    events: list[EventRecord] = field(default_factory=list)
+    library: list[LibraryEntry] = field(default_factory=list)
+    travel: dict[tuple[str, str], TravelStat] = field(default_factory=dict)
+    robots: dict[str, str | None] = field(default_factory=dict)
+    next_delivery_id: int = 1
+    next_event_id: int = 1
+
+    def copy(self) -> _State:
+        # Stored values are never mutated in place (units store copies), so a shallow
+        # copy of every container is a complete snapshot for rollback.
+        return _State(
+            deliveries=dict(self.deliveries),
+            events=list(self.events),
+            library=list(self.library),
+            travel=dict(self.travel),
+            robots=dict(self.robots),
+            next_delivery_id=self.next_delivery_id,
+            next_event_id=self.next_event_id,
+        )
+
+
+class InMemoryQueueStore:
+    """The queue in a dict; ``library`` seeds version 1 of each command's definition."""
+
+    def __init__(
+        self, library: Mapping[str, Mapping[str, Any]] | None = None, *, seeded_at: datetime
+    ) -> None:
+        self._state = _State()
+        self._lock = asyncio.Lock()
+        for command, definition in (library or {}).items():
+            self._state.library.append(
+                LibraryEntry(command, 1, definition, seeded_at, None, "default library")
+            )
+
+    @asynccontextmanager
+    async def transaction(self) -> AsyncIterator[InMemoryQueueUnit]:
+        """A writing unit: changes are kept only when the block exits normally."""
+        async with self._lock:
+            saved = self._state.copy()
+            try:
+                yield InMemoryQueueUnit(self._state)
+            except BaseException:
+                self._state = saved
+                raise
+
+    @asynccontextmanager
+    async def snapshot(self) -> AsyncIterator[InMemoryQueueUnit]:
+        """A read-only unit over a copy of the current state."""
+        yield InMemoryQueueUnit(self._state.copy(), read_only=True)
+
+
+class InMemoryQueueUnit:
+    """One unit of work over the in-memory state (see :class:`QueueUnit`)."""
+
+    def __init__(self, state: _State, *, read_only: bool = False) -> None:
+        self._s = state
+        self._read_only = read_only
+
+    def _writable(self) -> None:
+        if self._read_only:
+            raise RuntimeError("this unit is read-only")
+
+    async def add_delivery(self, delivery: Delivery) -> Delivery:
+        self._writable()
+        stored = replace(delivery, id=self._s.next_delivery_id)
+        self._s.next_delivery_id += 1
+        self._s.deliveries[stored.id] = stored
+        return replace(stored)
+
+    async def get_delivery(self, delivery_id: int, *, for_update: bool = False) -> Delivery | None:
+        found = self._s.deliveries.get(delivery_id)
+        return None if found is None else replace(found)
+
+    async def save_delivery(self, delivery: Delivery) -> None:
+        self._writable()
+        if delivery.id not in self._s.deliveries:
+            raise KeyError(f"delivery {delivery.id} was never added")
+        self._s.deliveries[delivery.id] = replace(delivery)
+
+    async def list_deliveries(
+        self,
+        *,
+        user_id: int | None = None,
+        status: DeliveryStatus | None = None,
+        command: str | None = None,
+        limit: int = 100,
+        offset: int = 0,
+    ) -> list[Delivery]:
+        found = [
+            replace(d)
+            for d in sorted(self._s.deliveries.values(), key=lambda d: -d.id)
+            if (user_id is None or d.user_id == user_id)
+            and (status is None or d.status is status)
+            and (command is None or d.command == command)
+        ]
+        return found[offset : offset + limit]
+
+    async def open_entries(self) -> list[QueueEntry]:
+        return [
+            QueueEntry(
+                id=d.id,
+                user_id=d.user_id,
+                command=d.command,
+                from_room=d.from_room,
+                to_room=d.to_room,
+                deadline=d.deadline,
+                status=d.status,
+                feedback=d.feedback,
+                hold_until=d.hold_until,
+                robot_id=d.robot_id,
+                lease_expires_at=d.lease_expires_at,
+                checkpoint=d.checkpoint,
+                late=d.late,
+            )
+            for d in sorted(self._s.deliveries.values(), key=lambda d: d.id)
+            if d.status in OPEN_STATUSES
+        ]
+
+    async def count_open(self) -> int:
+        return sum(1 for d in self._s.deliveries.values() if d.status in OPEN_STATUSES)
+
+    async def held_by(self, robot_id: str) -> list[Delivery]:
+        return [
+            replace(d)
+            for d in sorted(self._s.deliveries.values(), key=lambda d: d.id)
+            if d.robot_id == robot_id and d.status in OPEN_STATUSES
+        ]
+
+    async def claim_candidate(self, delivery_id: int, now: datetime) -> Delivery | None:
+        d = self._s.deliveries.get(delivery_id)
+        if d is None:
+            return None
+        queued = d.status is DeliveryStatus.QUEUED and d.robot_id is None
+        expired = (
+            d.status is DeliveryStatus.ACTIVE
+            and d.lease_expires_at is not None
+            and d.lease_expires_at <= now
+        )
+        return replace(d) if queued or expired else None
+
+    async def queued_at(self, room: str) -> list[Delivery]:
+        return [
+            replace(d)
+            for d in sorted(self._s.deliveries.values(), key=lambda d: d.id)
+            if d.status is DeliveryStatus.QUEUED and d.robot_id is None and d.next_room == room
+        ]
+
+    async def expired_holds(self, now: datetime) -> list[Delivery]:
+        return [
+            replace(d)
+            for d in sorted(self._s.deliveries.values(), key=lambda d: d.id)
+            if d.status is DeliveryStatus.WAITING
+            and d.hold_until is not None
+            and d.hold_until <= now
+        ]
+
+    async def append_events(self, events: Sequence[NewEvent]) -> None:
+        self._writable()
+        for e in events:
+            self._s.events.append(
+                EventRecord(
+                    id=self._s.next_event_id,
+                    delivery_id=e.delivery_id,
+                    kind=e.kind.value,
+                    at=e.at,
+                    data=dict(e.data),
+                    robot_id=e.robot_id,
+                    actor_id=e.actor_id,
+                )
+            )
+            self._s.next_event_id += 1
+
+    async def events_for(self, delivery_id: int, *, limit: int = 1000) -> list[EventRecord]:
+        return [e for e in self._s.events if e.delivery_id == delivery_id][:limit]
+
+    async def events_since(self, after_id: int, *, limit: int = 1000) -> list[EventRecord]:
+        return [e for e in self._s.events if e.id > after_id][:limit]
+
+    async def latest_library(self, command: str) -> LibraryEntry | None:
+        versions = [e for e in self._s.library if e.command == command]
+        return max(versions, key=lambda e: e.version, default=None)
+
+    async def library(self) -> list[LibraryEntry]:
+        latest: dict[str, LibraryEntry] = {}
+        for e in self._s.library:
+            if e.command not in latest or e.version > latest[e.command].version:
+                latest[e.command] = e
+        return [latest[c] for c in sorted(latest)]
+
+    async def add_library_version(
+        self,
+        command: str,
+        definition: Mapping[str, Any],
+        *,
+        at: datetime,
+        created_by: int | None,
+        reason: str | None,
+    ) -> LibraryEntry:
+        self._writable()
+        newest = await self.latest_library(command)
+        entry = LibraryEntry(
+            command=command,
+            version=1 if newest is None else newest.version + 1,
+            definition=definition,
+            created_at=at,
+            created_by=created_by,
+            reason=reason,
+        )
+        self._s.library.append(entry)
+        return entry
+
+    async def travel_costs(self) -> dict[tuple[str, str], TravelStat]:
+        return dict(self._s.travel)
+
+    async def record_travel(self, origin: str, target: str, steps: float) -> None:
+        self._writable()
+        key = (origin, target)
+        self._s.travel[key] = observe(self._s.travel.get(key), steps)
+
+    async def ensure_robot(self, robot_id: str, now: datetime) -> None:
+        self._writable()
+        self._s.robots.setdefault(robot_id, None)
+
+    async def robot_rooms(self) -> dict[str, str | None]:
+        return dict(self._s.robots)
+
+    def set_robot_room(self, robot_id: str, room: str | None) -> None:
+        """Test hook: what a worker would write to the robot's ``believed_room``."""
+        self._s.robots[robot_id] = room
+
+
+def _conforms(store: InMemoryQueueStore) -> QueueStore:
+    # Lets mypy prove the fake implements the port.
+    return store

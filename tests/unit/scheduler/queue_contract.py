@@ -1,0 +1,533 @@
+"""The queue contract: the service's behaviour over any QueueStore.
+
+Subclassed once per storage — the in-memory fake (unit tests) and the SQL repository on
+SQLite and PostgreSQL (integration tests) — so every backend passes the very same
+tests.  A subclass provides the ``store_factory`` fixture: a callable that opens the
+same store again (a new call models a process restart).
+"""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Callable
+
+import pytest
+
+from app.core.clock import ManualClock
+from app.scheduler.adjustment import SwitchReason
+from app.scheduler.errors import (
+    InvalidTransition,
+    LeaseLost,
+    NotFound,
+    ReportMismatch,
+    ValidationFailed,
+)
+from app.scheduler.model import DeliveryStatus, FeedbackKind
+from app.scheduler.ports import QueueStore
+from app.scheduler.service import QueueService
+from app.scheduler.views import Assignment, ModuleStuck, RoomRecognised
+from tests.unit.scheduler.support import (
+    MEMBER_A,
+    MEMBER_B,
+    OPERATOR,
+    in_,
+    make_service,
+    succeeded,
+    where_after,
+)
+
+StoreFactory = Callable[[], QueueStore]
+
+FETCH_MAIL = {
+    "subtasks": [
+        {
+            "name": "collect",
+            "modules": [
+                {"module": "navigate", "params": {}},
+                {"module": "go_to_room", "params": {"room": "$from"}},
+                {"module": "find_object", "params": {}},
+            ],
+        },
+        {
+            "name": "hand_over",
+            "modules": [
+                {"module": "go_to_room", "params": {"room": "$to"}},
+                {"module": "release_object", "params": {}},
+            ],
+        },
+    ]
+}
+
+
+async def run_module(
+    service: QueueService, a: Assignment, room: str | None, steps: int = 100
+) -> tuple[Assignment | None, str | None]:
+    """Report the assigned module as succeeded; return the next assignment and room."""
+    end = where_after(a, room)
+    directive = await service.report(
+        a.robot_id, a.delivery_id, a.lease_token, succeeded(a, steps=steps, start=room, end=end)
+    )
+    return directive.assignment, end
+
+
+async def kinds(service: QueueService, delivery_id: int) -> list[str]:
+    view = await service.get(OPERATOR, delivery_id)
+    return [e.kind for e in view.events]
+
+
+class QueueContract:
+    """Behaviour every queue storage must give the service."""
+
+    @pytest.fixture
+    def service(self, store_factory: StoreFactory, clock: ManualClock) -> QueueService:
+        return make_service(store_factory(), clock)
+
+    # ---------------------------------------------------------------- submission
+
+    async def test_submitted_delivery_is_queued_with_its_plan_and_position(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        view = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 600), note="keys"
+        )
+        assert view.status is DeliveryStatus.QUEUED
+        assert view.position == 1
+        assert view.library_version == 1
+        assert [s.name for s in view.sequence] == ["pick_up", "drop_off"]
+        assert view.sequence[0].modules[1].params == {"room": "room2"}
+        assert view.sequence[1].modules[1].params == {"room": "room1"}
+        # a lone task: t = T_max gives a deadline term of 0; O = O_max = 0 gives β
+        assert view.priority is not None
+        assert view.priority.deadline == pytest.approx(0.0)
+        assert view.priority.order == pytest.approx(0.5)
+        detail = await service.get(MEMBER_A, view.id)
+        assert [e.kind for e in detail.events] == ["submitted", "planned"]
+
+    async def test_other_members_delivery_is_not_found_but_operator_sees_it(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        view = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 600)
+        )
+        with pytest.raises(NotFound):
+            await service.get(MEMBER_B, view.id)
+        with pytest.raises(NotFound):
+            await service.cancel(MEMBER_B, view.id)
+        with pytest.raises(NotFound):
+            await service.feedback(MEMBER_B, view.id, FeedbackKind.CRITICAL)
+        assert (await service.get(OPERATOR, view.id)).id == view.id
+        assert [d.id for d in await service.list_deliveries(MEMBER_B)] == []
+        assert [d.id for d in await service.list_deliveries(OPERATOR)] == [view.id]
+
+    @pytest.mark.parametrize(
+        ("kwargs", "field", "words"),
+        [
+            ({"from_room": "kitchen", "to_room": "room1"}, "from_room", "room1, room2"),
+            ({"from_room": "room1", "to_room": "attic"}, "to_room", "valid: corridor"),
+            ({"from_room": "room1", "to_room": "room1"}, "to_room", "differ"),
+            ({"from_room": "room1", "to_room": "room2", "command": "Deliver!"}, "command", "lower"),
+            ({"from_room": None, "to_room": "room2"}, "from_room", "departure room"),
+            ({"from_room": "room1", "to_room": "room2", "note": "x" * 2001}, "note", "2000"),
+        ],
+    )
+    async def test_invalid_submission_names_the_field_and_writes_nothing(
+        self,
+        service: QueueService,
+        clock: ManualClock,
+        kwargs: dict[str, str],
+        field: str,
+        words: str,
+    ) -> None:
+        with pytest.raises(ValidationFailed) as caught:
+            await service.submit(MEMBER_A, deadline=in_(clock, 600), **kwargs)  # type: ignore[arg-type]
+        assert caught.value.field == field
+        assert words in caught.value.message
+        assert await service.queue() == []
+        assert await service.events_since(0) == []
+
+    async def test_deadline_must_be_in_the_future(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        with pytest.raises(ValidationFailed) as caught:
+            await service.submit(
+                MEMBER_A, from_room="room1", to_room="room2", deadline=in_(clock, -1)
+            )
+        assert caught.value.field == "deadline"
+
+    async def test_go_needs_no_departure_room(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        view = await service.submit(
+            MEMBER_A, command="go", from_room=None, to_room="room3", deadline=in_(clock, 60)
+        )
+        assert [m.module for m in view.sequence[0].modules] == ["navigate", "go_to_room"]
+
+    # ---------------------------------------------------------------- feedback and cancel
+
+    async def test_cancel_twice_and_feedback_after_cancel_are_conflicts(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        view = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 600)
+        )
+        cancelled = await service.cancel(MEMBER_A, view.id)
+        assert cancelled.status is DeliveryStatus.CANCELLED
+        with pytest.raises(InvalidTransition, match="already cancelled"):
+            await service.cancel(MEMBER_A, view.id)
+        with pytest.raises(InvalidTransition, match="cancelled"):
+            await service.feedback(MEMBER_A, view.id, FeedbackKind.CRITICAL)
+        assert await kinds(service, view.id) == ["submitted", "planned", "cancelled"]
+
+    async def test_critical_overtakes_and_wait_holds_until_timeout(
+        self, store_factory: StoreFactory, clock: ManualClock
+    ) -> None:
+        service = make_service(store_factory(), clock, hold_timeout_s=300)
+        first = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 600)
+        )
+        second = await service.submit(
+            MEMBER_B, from_room="room3", to_room="room4", deadline=in_(clock, 1200)
+        )
+        assert [i.delivery_id for i in await service.queue()] == [first.id, second.id]
+        boosted = await service.feedback(MEMBER_B, second.id, FeedbackKind.CRITICAL)
+        assert boosted.position == 1
+        assert boosted.priority is not None and boosted.priority.feedback == 10.0
+        held = await service.feedback(MEMBER_A, first.id, FeedbackKind.WAIT)
+        assert held.status is DeliveryStatus.WAITING
+        await service.feedback(MEMBER_B, second.id, FeedbackKind.WAIT)
+        # both held: nothing to dispatch
+        assert await service.claim("r1", "corridor") is None
+        clock.advance(301)
+        claimed = await service.claim("r1", "corridor")
+        assert claimed is not None and claimed.delivery_id == first.id
+        history = await kinds(service, first.id)
+        assert history.index("hold_released") < history.index("claimed")
+        assert history.count("held") == 1
+        priority_events = [
+            e
+            for e in (await service.get(OPERATOR, second.id)).events
+            if e.kind == "priority_changed"
+        ]
+        assert priority_events[0].data["before"]["feedback"] == 0.0
+        assert priority_events[0].data["after"]["feedback"] == 10.0
+
+    # ---------------------------------------------------------------- claiming and leases
+
+    async def test_claim_takes_the_top_of_the_queue_and_two_robots_split_work(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        late = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 1200)
+        )
+        urgent = await service.submit(
+            MEMBER_B, from_room="room3", to_room="room4", deadline=in_(clock, 100)
+        )
+        a1 = await service.claim("r1", "corridor")
+        a2 = await service.claim("r2", "corridor")
+        assert a1 is not None and a2 is not None
+        assert (a1.delivery_id, a2.delivery_id) == (urgent.id, late.id)
+        assert (a1.module, a1.subtask_index, a1.module_index) == ("navigate", 0, 0)
+        assert await service.claim("r3", "corridor") is None
+        # a robot asking again gets its own task back under a new token
+        again = await service.claim("r1", "corridor")
+        assert again is not None and again.delivery_id == urgent.id
+        assert again.lease_token == a1.lease_token + 1
+        assert again.reason == "reclaimed"
+        with pytest.raises(LeaseLost) as caught:
+            await service.heartbeat("r1", urgent.id, a1.lease_token)
+        assert caught.value.reason == "stale"
+
+    async def test_concurrent_claims_never_share_a_task(
+        self, store_factory: StoreFactory, clock: ManualClock
+    ) -> None:
+        submitter = make_service(store_factory(), clock)
+        for i in range(6):
+            await submitter.submit(
+                MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 600 + i)
+            )
+        robots = [make_service(store_factory(), clock) for _ in range(4)]
+        claims = await asyncio.gather(*(s.claim(f"r{i}", "corridor") for i, s in enumerate(robots)))
+        ids = [c.delivery_id for c in claims if c is not None]
+        assert len(ids) == 4
+        assert len(set(ids)) == 4
+
+    async def test_expired_lease_is_taken_over_and_the_late_worker_is_fenced(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        view = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 3600)
+        )
+        a = await service.claim("r1", "corridor", lease_s=10)
+        assert a is not None
+        a, room = await run_module(service, a, "corridor")
+        assert a is not None
+        await service.heartbeat("r1", a.delivery_id, a.lease_token, lease_s=10)
+        clock.advance(11)
+        with pytest.raises(LeaseLost) as caught:
+            await run_module(service, a, room)
+        assert caught.value.reason == "expired"
+        b = await service.claim("r2", "room4")
+        assert b is not None and b.delivery_id == view.id
+        assert b.reason == "taken_over"
+        assert b.lease_token > a.lease_token
+        # another robot, elsewhere: it starts the subtask after the checkpoint afresh
+        assert (b.subtask_index, b.module_index, b.module) == (0, 0, "navigate")
+        with pytest.raises(LeaseLost) as caught:
+            await run_module(service, a, room)
+        assert caught.value.reason == "not_held"
+        assert "taken_over" in await kinds(service, view.id)
+
+    # ---------------------------------------------------------------- running a delivery
+
+    async def test_full_delivery_records_checkpoints_learns_costs_and_finishes_once(
+        self, service: QueueService, clock: ManualClock, store_factory: StoreFactory
+    ) -> None:
+        view = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 3600)
+        )
+        a = await service.claim("r1", "corridor")
+        room: str | None = "corridor"
+        modules = []
+        while a is not None:
+            modules.append((a.subtask_index, a.module, dict(a.params)))
+            clock.advance(6.4)
+            previous = a
+            a, room = await run_module(service, a, room, steps=100)
+        assert modules == [
+            (0, "navigate", {}),
+            (0, "go_to_room", {"room": "room2"}),
+            (0, "find_object", {}),
+            (1, "navigate", {}),
+            (1, "go_to_room", {"room": "room1"}),
+            (1, "release_object", {}),
+        ]
+        done = await service.get(MEMBER_A, view.id)
+        assert done.status is DeliveryStatus.DONE
+        assert done.checkpoint == 1 and done.position is None and not done.late
+        history = [e.kind for e in done.events]
+        assert history.count("done") == 1
+        assert history.count("checkpoint") == 2
+        assert history.count("module_done") == 6
+        # a repeated final report (a worker retrying) cannot complete it twice
+        with pytest.raises(LeaseLost):
+            await run_module(service, previous, "room1")
+        async with store_factory().snapshot() as unit:
+            costs = await unit.travel_costs()
+        assert costs[("room2", "find_object")].samples == 1
+        assert costs[("room2", "find_object")].mean_steps == 100.0
+
+    async def test_duplicate_module_report_is_a_mismatch_and_changes_nothing(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        await service.submit(MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 600))
+        a = await service.claim("r1", "corridor")
+        assert a is not None
+        b, _ = await run_module(service, a, "corridor")
+        assert b is not None
+        stale = succeeded(a, steps=5, start="corridor", end="corridor")
+        with pytest.raises(ReportMismatch):
+            await service.report("r1", b.delivery_id, b.lease_token, stale)
+        again = await service.claim("r1", "corridor")
+        assert again is not None and again.module_index == 1
+
+    async def test_stuck_three_times_fails_with_the_reason(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        view = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 600)
+        )
+        a = await service.claim("r1", "corridor")
+        for attempt in (1, 2, 3):
+            assert a is not None and a.delivery_id == view.id
+            stuck = ModuleStuck(a.subtask_index, a.module_index, "no progress", "corridor")
+            directive = await service.report("r1", a.delivery_id, a.lease_token, stuck)
+            a = directive.assignment
+            if attempt < 3:
+                assert a is not None and a.reason == "retry" and a.module == "navigate"
+        assert directive.finished == (view.id,)
+        failed = await service.get(MEMBER_A, view.id)
+        assert failed.status is DeliveryStatus.FAILED
+        assert failed.failure_reason == "stuck in navigate 3 times: no progress"
+        assert [e.kind for e in failed.events].count("retry") == 2
+
+    async def test_wait_pauses_the_active_task_and_critical_resumes_it(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        view = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 600)
+        )
+        a = await service.claim("r1", "corridor")
+        assert a is not None
+        await service.feedback(MEMBER_A, view.id, FeedbackKind.WAIT)
+        status = await service.heartbeat("r1", a.delivery_id, a.lease_token)
+        assert status.paused and status.status is DeliveryStatus.WAITING
+        await service.feedback(MEMBER_A, view.id, FeedbackKind.CRITICAL)
+        status = await service.heartbeat("r1", a.delivery_id, a.lease_token)
+        assert not status.paused and status.status is DeliveryStatus.ACTIVE
+        assert "paused" in await kinds(service, view.id)
+
+    async def test_overdue_delivery_is_flagged_late_and_still_delivered(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        view = await service.submit(
+            MEMBER_A, command="go", from_room=None, to_room="room3", deadline=in_(clock, 10)
+        )
+        a = await service.claim("r1", "corridor")
+        assert a is not None
+        clock.advance(11)
+        a2, room = await run_module(service, a, "corridor")
+        assert a2 is not None
+        await run_module(service, a2, room)
+        done = await service.get(MEMBER_A, view.id)
+        assert done.status is DeliveryStatus.DONE and done.late
+        assert [e.kind for e in done.events].count("late") == 1
+
+    async def test_restart_keeps_queue_priorities_and_history(
+        self, store_factory: StoreFactory, clock: ManualClock
+    ) -> None:
+        before = make_service(store_factory(), clock)
+        one = await before.submit(
+            MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 900)
+        )
+        await before.submit(MEMBER_B, from_room="room4", to_room="room3", deadline=in_(clock, 300))
+        await before.feedback(MEMBER_A, one.id, FeedbackKind.CRITICAL)
+        a = await before.claim("r1", "corridor")
+        assert a is not None and a.delivery_id == one.id
+        queue_before = await before.queue()
+        after = make_service(store_factory(), clock)
+        assert await after.queue() == queue_before
+        resumed = await after.claim("r1", "corridor")
+        assert resumed is not None and resumed.delivery_id == one.id
+        assert (await after.get(OPERATOR, one.id)).events == (
+            await before.get(OPERATOR, one.id)
+        ).events
+
+    # ---------------------------------------------------------------- library
+
+    async def test_unknown_command_asks_for_a_sequence_which_plans_it(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        view = await service.submit(
+            MEMBER_A,
+            command="fetch_mail",
+            from_room="room4",
+            to_room="room2",
+            deadline=in_(clock, 900),
+        )
+        assert view.status is DeliveryStatus.NEEDS_INPUT and view.sequence == ()
+        needs = [
+            e for e in (await service.get(MEMBER_A, view.id)).events if e.kind == "needs_input"
+        ]
+        assert needs and "fetch_mail" in needs[0].data["message"]
+        assert await service.claim("r1", "corridor") is None
+        with pytest.raises(ValidationFailed) as caught:
+            await service.supply_sequence(
+                MEMBER_A, view.id, {"subtasks": [{"name": "x", "modules": [{"module": "fly"}]}]}
+            )
+        assert caught.value.field == "definition.subtasks[0].modules[0].module"
+        planned = await service.supply_sequence(MEMBER_A, view.id, FETCH_MAIL)
+        assert planned.status is DeliveryStatus.QUEUED and planned.library_version == 1
+        assert [s.name for s in planned.sequence] == ["collect", "hand_over"]
+        entries = {e.command: e.version for e in await service.library()}
+        assert entries == {"deliver": 1, "go": 1, "fetch_mail": 1}
+        a = await service.claim("r1", "room4")
+        # the robot is already in room4: navigate and go_to_room(room4) are skipped
+        assert a is not None and a.delivery_id == view.id and a.module == "find_object"
+        with pytest.raises(InvalidTransition):
+            await service.supply_sequence(MEMBER_A, view.id, FETCH_MAIL)
+
+    # ---------------------------------------------------------------- Eq (5)
+
+    async def _passing_room3(
+        self, service: QueueService, clock: ManualClock, deadline_s: float
+    ) -> tuple[int, int, Assignment]:
+        """r1 works on room2→room1 and, on its way, recognises room3 where a task waits."""
+        first = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, deadline_s)
+        )
+        second = await service.submit(
+            MEMBER_B, from_room="room3", to_room="room4", deadline=in_(clock, 7200)
+        )
+        a = await service.claim("r1", "corridor")
+        assert a is not None and a.delivery_id == first.id
+        a, _ = await run_module(service, a, "corridor")  # navigate done
+        assert a is not None and a.module == "go_to_room"
+        return first.id, second.id, a
+
+    async def test_switch_above_threshold_then_resume_from_checkpoint(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        first, second, a = await self._passing_room3(service, clock, deadline_s=3600)
+        directive = await service.report(
+            "r1", a.delivery_id, a.lease_token, RoomRecognised("room3")
+        )
+        d = directive.decision
+        assert d is not None and d.switch and d.reason is SwitchReason.SWITCH
+        # slack = 3600 s − (go_to_room 180 + find 90 + navigate 60 + go_to_room 180
+        #                   + release 15 = 525 steps × 0.064 s) = 3566.4 s
+        assert d.slack_s == pytest.approx(3566.4)
+        b = directive.assignment
+        assert b is not None and b.delivery_id == second and b.reason == "switched"
+        assert b.module == "find_object"  # already in room3
+        b, room = await run_module(service, b, "room3")
+        # holding second's object: first's pick-up must wait; second's drop-off goes on
+        assert b is not None and b.delivery_id == second and b.subtask_index == 1
+        while b is not None and b.delivery_id == second:
+            b, room = await run_module(service, b, room)
+        assert room == "room4"
+        assert b is not None and b.delivery_id == first
+        assert b.reason == "resumed"
+        assert (b.subtask_index, b.module_index, b.module) == (0, 0, "navigate")
+        assert (await service.get(OPERATOR, second)).status is DeliveryStatus.DONE
+        first_history = await kinds(service, first)
+        assert "switched_out" in first_history and "resumed" in first_history
+
+    async def test_no_switch_below_threshold(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        # slack = 80 s − 33.6 s = 46.4 s ≤ 60 s
+        first, second, a = await self._passing_room3(service, clock, deadline_s=80)
+        directive = await service.report(
+            "r1", a.delivery_id, a.lease_token, RoomRecognised("room3")
+        )
+        d = directive.decision
+        assert d is not None and not d.switch and d.reason is SwitchReason.LOW_SLACK
+        assert d.slack_s == pytest.approx(46.4)
+        assert directive.assignment is not None and directive.assignment.same_module(a)
+        assert "switch_declined" in await kinds(service, first)
+        assert (await service.get(OPERATOR, second)).status is DeliveryStatus.QUEUED
+
+    async def test_adjustment_off_never_switches(
+        self, store_factory: StoreFactory, clock: ManualClock
+    ) -> None:
+        service = make_service(store_factory(), clock, adjustment=False)
+        _, _, a = await self._passing_room3(service, clock, deadline_s=3600)
+        directive = await service.report(
+            "r1", a.delivery_id, a.lease_token, RoomRecognised("room3")
+        )
+        assert directive.decision is not None
+        assert directive.decision.reason is SwitchReason.DISABLED
+        assert directive.assignment is not None and directive.assignment.same_module(a)
+
+    async def test_full_gripper_prevents_a_pickup_switch(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        first = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 3600)
+        )
+        a = await service.claim("r1", "room2")
+        assert a is not None and a.module == "find_object"  # already in room2
+        a, room = await run_module(service, a, "room2")
+        assert a is not None and a.carrying and a.subtask_index == 1
+        second = await service.submit(
+            MEMBER_B, from_room="room3", to_room="room4", deadline=in_(clock, 7200)
+        )
+        a, room = await run_module(service, a, room)  # navigate to the corridor
+        assert a is not None
+        directive = await service.report(
+            "r1", a.delivery_id, a.lease_token, RoomRecognised("room3")
+        )
+        d = directive.decision
+        assert d is not None and not d.switch and d.reason is SwitchReason.GRIPPER_FULL
+        assert d.declined == ((second.id, SwitchReason.GRIPPER_FULL),)
+        assert directive.assignment is not None and directive.assignment.delivery_id == first.id
