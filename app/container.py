@@ -6,17 +6,26 @@ command line); everything else receives the pieces it needs.
 
 from __future__ import annotations
 
+import asyncio
 from dataclasses import dataclass, field
+from datetime import datetime
 from pathlib import Path
 
 from app.accounts.ratelimit import SignInLimiter
 from app.accounts.service import AccountService
 from app.core.clock import Clock, WallClock
 from app.core.config import Settings
+from app.db import feed
 from app.db.engine import Database
-from app.events import EventHub
+from app.db.queue_repository import SqlQueueStore
+from app.db.robot_repository import SqlRobotStore
+from app.events import EventHub, QueueFeed
 from app.office.service import OfficeService
 from app.robot.world import World, load_world
+from app.scheduler.batcher import SubmitBatcher
+from app.scheduler.model import Actor
+from app.scheduler.service import QueueService
+from app.scheduler.views import DeliveryView, SubmitRequest
 
 
 def load_world_setting(value: str) -> World:
@@ -37,7 +46,12 @@ class Container:
     world: World
     hub: EventHub
     office: OfficeService
+    queue: QueueService
+    robots: SqlRobotStore
+    feed: QueueFeed
+    batcher: SubmitBatcher
     sign_in_limiter: SignInLimiter = field(default_factory=SignInLimiter)
+    work_available: asyncio.Event = field(default_factory=asyncio.Event)
 
     @classmethod
     def build(cls, settings: Settings, clock: Clock | None = None) -> Container:
@@ -45,6 +59,14 @@ class Container:
         db = Database.connect(settings.database_url)
         world = load_world_setting(settings.world)
         hub = EventHub()
+        queue = QueueService(SqlQueueStore(db), clock, settings.planner, rooms=world.rooms)
+
+        async def events_since(after: int) -> object:
+            return await queue.events_since(after, limit=1000)
+
+        async def owners(ids: set[int]) -> dict[int, int]:
+            return await feed.owners(db, ids)
+
         return cls(
             settings=settings,
             clock=clock,
@@ -53,14 +75,44 @@ class Container:
             world=world,
             hub=hub,
             office=OfficeService(db, clock, world, hub, settings.sim_speed),
+            queue=queue,
+            robots=SqlRobotStore(db),
+            feed=QueueFeed(hub, events_since, owners),
+            batcher=SubmitBatcher(queue),
         )
 
     @property
     def room_names(self) -> tuple[str, ...]:
         return self.world.rooms
 
+    def wake_workers(self) -> None:
+        """The queue changed: parked workers in this process look again, the feed reads."""
+        self.work_available.set()
+        self.feed.poke()
+
+    async def submit_delivery(
+        self,
+        actor: Actor,
+        *,
+        command: str,
+        from_room: str | None,
+        to_room: str,
+        deadline: datetime,
+        note: str | None,
+    ) -> DeliveryView:
+        """Submit through the batcher (concurrent submissions share a transaction)."""
+        view = await self.batcher.submit(
+            actor,
+            SubmitRequest(
+                from_room=from_room, to_room=to_room, deadline=deadline, command=command, note=note
+            ),
+        )
+        self.wake_workers()
+        return view
+
     async def on_door_changed(self, room: str, open_: bool) -> None:
-        """A door changed: a check event for the planner (SPEC §3, Eq 5)."""
+        """A door changed: the workers apply it and report it as a check event (Eq 5)."""
+        self.wake_workers()
 
     async def close(self) -> None:
         await self.db.dispose()

@@ -101,3 +101,86 @@ class EventHub:
             yield subscription
         finally:
             self._subscriptions.discard(subscription)
+
+
+class QueueFeed:
+    """Tails the database's delivery events onto the hub (one reader per process).
+
+    The database is the truth; a wake-up (:meth:`poke`, called after local writes, or a
+    PostgreSQL NOTIFY from another process) makes it read at once, and it also reads
+    every ``poll_s`` seconds so that nothing depends on a wake-up arriving.
+    """
+
+    def __init__(
+        self,
+        hub: EventHub,
+        events_since: Callable[[int], Any],
+        owners: Callable[[set[int]], Any],
+        *,
+        poll_s: float = 1.0,
+    ) -> None:
+        self._hub = hub
+        self._events_since = events_since
+        self._owners = owners
+        self._poll_s = poll_s
+        self._wake = asyncio.Event()
+        self.cursor = 0
+
+    def poke(self) -> None:
+        """Something was written: read soon."""
+        self._wake.set()
+
+    async def start_at_latest(self, latest_id: int) -> None:
+        """Begin after ``latest_id`` (history is replayed per client, not at start-up)."""
+        self.cursor = latest_id
+
+    async def run(self, stop: asyncio.Event) -> None:
+        """Read and publish until ``stop`` is set; a failing read is retried next round."""
+        while not stop.is_set():
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._wake.wait(), timeout=self._poll_s)
+            self._wake.clear()
+            try:
+                await self.read_once()
+            except Exception:  # the database may be briefly away; try again next round
+                await asyncio.sleep(self._poll_s)
+
+    async def read_once(self) -> int:
+        """Publish every event after the cursor; returns how many."""
+        records = await self._events_since(self.cursor)
+        if not records:
+            return 0
+        needing = {r.delivery_id for r in records if r.kind == "needs_input" and r.delivery_id}
+        owners: dict[int, int] = await self._owners(needing) if needing else {}
+        for record in records:
+            self._hub.publish(queue_event(record))
+            if record.kind == "needs_input" and record.delivery_id in owners:
+                self._hub.publish(
+                    LiveEvent(
+                        NOTICE,
+                        {
+                            "type": "needs_input",
+                            "delivery_id": record.delivery_id,
+                            "message": "this delivery needs a module sequence from you",
+                        },
+                        user_id=owners[record.delivery_id],
+                    )
+                )
+            self.cursor = max(self.cursor, record.id)
+        return len(records)
+
+
+def queue_event(record: Any) -> LiveEvent:
+    """A stored delivery event as a public live event (notes are never included)."""
+    data = {k: v for k, v in dict(record.data).items() if k != "note"}
+    return LiveEvent(
+        QUEUE,
+        {
+            "delivery_id": record.delivery_id,
+            "kind": record.kind,
+            "at": record.at.isoformat(),
+            "robot_id": record.robot_id,
+            "data": data,
+        },
+        id=record.id,
+    )

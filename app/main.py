@@ -6,6 +6,7 @@ robot worker, and tears them down again.
 
 from __future__ import annotations
 
+import asyncio
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -14,10 +15,11 @@ from fastapi import FastAPI
 
 from app import __version__
 from app.api.errors import install_error_handlers
-from app.api.routes import auth, health, users, world
+from app.api.routes import auth, deliveries, events, health, queue, robots, users, world
 from app.container import Container
 from app.core.clock import Clock
 from app.core.config import Settings
+from app.db.feed import latest_event_id
 
 log = logging.getLogger("errand")
 
@@ -42,9 +44,16 @@ def create_app(settings: Settings | None = None, clock: Clock | None = None) -> 
                 user.username,
                 password,
             )
+        stop = asyncio.Event()
+        await container.feed.start_at_latest(await latest_event_id(container.db))
+        tasks = [asyncio.create_task(container.feed.run(stop), name="queue-feed")]
         try:
             yield
         finally:
+            stop.set()
+            for task in tasks:
+                task.cancel()
+            await asyncio.gather(*tasks, return_exceptions=True)
             await container.close()
 
     app = FastAPI(
@@ -54,6 +63,15 @@ def create_app(settings: Settings | None = None, clock: Clock | None = None) -> 
         lifespan=lifespan,
     )
     install_error_handlers(app)
-    for router in (health.router, auth.router, users.router, world.router):
+    for router in (
+        health.router,
+        auth.router,
+        users.router,
+        deliveries.router,
+        queue.router,
+        robots.router,
+        world.router,
+        events.router,
+    ):
         app.include_router(router)
     return app

@@ -105,6 +105,16 @@ class AccountService:
             row = await session.get(UserRow, user_id)
             return None if row is None else _user(row)
 
+    async def usernames(self, user_ids: set[int]) -> dict[int, str]:
+        """The user name of each id (ids that do not exist are left out)."""
+        if not user_ids:
+            return {}
+        async with self._db.read_session() as session:
+            rows = await session.execute(
+                select(UserRow.id, UserRow.username).where(UserRow.id.in_(user_ids))
+            )
+            return {int(r[0]): str(r[1]) for r in rows}
+
     async def list_users(self) -> list[User]:
         async with self._db.read_session() as session:
             rows = (await session.scalars(select(UserRow).order_by(UserRow.id))).all()

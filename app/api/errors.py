@@ -15,6 +15,16 @@ from fastapi.responses import JSONResponse
 from pydantic import BaseModel
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from app.scheduler.errors import (
+    DomainError,
+    InvalidTransition,
+    NotFound,
+    PermissionDenied,
+    QueueFull,
+    ReportMismatch,
+    ValidationFailed,
+)
+
 
 class ErrorItem(BaseModel):
     """One problem: where (``loc``), why (``msg``), and a machine-readable ``type``."""
@@ -54,6 +64,7 @@ def responses(*codes: int) -> dict[int | str, dict[str, Any]]:
         413: "request body too large",
         422: "a field is invalid; `loc` names it and `msg` says why",
         429: "too many attempts; retry after the number of seconds in Retry-After",
+        503: "the queue is full or the database is unavailable; try again later",
     }
     return {code: {"model": ErrorPublic, "description": descriptions[code]} for code in codes}
 
@@ -64,8 +75,35 @@ def _normalise(detail: Any) -> list[dict[str, Any]]:
     return [{"loc": [], "msg": str(detail), "type": "error"}]
 
 
+DOMAIN_STATUS: dict[type[DomainError], int] = {
+    NotFound: status.HTTP_404_NOT_FOUND,
+    ValidationFailed: status.HTTP_422_UNPROCESSABLE_CONTENT,
+    InvalidTransition: status.HTTP_409_CONFLICT,
+    ReportMismatch: status.HTTP_409_CONFLICT,
+    PermissionDenied: status.HTTP_403_FORBIDDEN,
+    QueueFull: status.HTTP_503_SERVICE_UNAVAILABLE,
+}
+
+
+def domain_problem(exc: DomainError) -> HTTPException:
+    """The HTTP answer to a domain error (``field`` becomes ``loc``)."""
+    code = next(
+        (c for cls, c in DOMAIN_STATUS.items() if isinstance(exc, cls)),
+        status.HTTP_409_CONFLICT,
+    )
+    loc: tuple[str, ...] = ("body", *exc.field.split(".")) if exc.field else ()
+    if isinstance(exc, NotFound):
+        loc = ("path", "delivery_id")
+    return problem(code, exc.message, loc=loc, type_=exc.code)
+
+
 def install_error_handlers(app: FastAPI) -> None:
     """Make every error answer an :class:`ErrorPublic`."""
+
+    @app.exception_handler(DomainError)
+    async def _domain(request: Request, exc: DomainError) -> JSONResponse:
+        answer = domain_problem(exc)
+        return JSONResponse({"detail": answer.detail}, status_code=answer.status_code)
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:

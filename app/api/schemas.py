@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from datetime import datetime
+from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import AwareDatetime, BaseModel, ConfigDict, Field, model_validator
 
 from app.core.roles import Role
+from app.scheduler.model import DeliveryStatus, FeedbackKind
 
 
 class HealthPublic(BaseModel):
@@ -129,3 +131,191 @@ class WorldPublic(BaseModel):
     doors: list[DoorPublic]
     lights: list[LightPublic]
     objects: list[SpotPublic]
+
+
+# ---------------------------------------------------------------------------------------
+# Deliveries and the queue
+
+NOTE_MAX = 500
+
+
+class DeliveryCreate(BaseModel):
+    """``POST /api/deliveries``: give ``deadline`` (RFC 3339) or ``due_in_s``, not both."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    command: str = Field("deliver", min_length=1, max_length=32, pattern=r"^[a-z][a-z0-9_]*$")
+    from_room: str | None = Field(None, min_length=1, max_length=32)
+    to_room: str = Field(min_length=1, max_length=32)
+    deadline: AwareDatetime | None = None
+    due_in_s: float | None = Field(None, gt=0, le=30 * 24 * 3600)
+    note: str | None = Field(None, max_length=NOTE_MAX)
+
+    @model_validator(mode="after")
+    def _one_deadline(self) -> DeliveryCreate:
+        if (self.deadline is None) == (self.due_in_s is None):
+            raise ValueError("give exactly one of deadline (RFC 3339) or due_in_s (seconds)")
+        return self
+
+
+class FeedbackCreate(BaseModel):
+    """``POST /api/deliveries/{id}/feedback``."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    kind: FeedbackKind
+    note: str | None = Field(None, max_length=NOTE_MAX)
+
+
+class SequenceSupply(BaseModel):
+    """``POST /api/deliveries/{id}/sequence``: the module sequence for a ``needs_input`` task."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    definition: dict[str, Any] = Field(
+        description='{"subtasks": [{"name", "modules": [{"module", "params"}]}]}'
+    )
+
+
+class PriorityPublic(BaseModel):
+    """Eq (3)-(4) term by term: ``total = deadline + order + location + feedback``."""
+
+    deadline: float
+    order: float
+    location: float
+    feedback: float
+    total: float
+    remaining_s: float = Field(description="t_i: seconds to the deadline (0 when overdue)")
+    order_rank: int = Field(description="O_i: submission order among open tasks")
+
+
+class ModulePublic(BaseModel):
+    module: str
+    params: dict[str, str]
+    state: str = Field(description="done, current or pending")
+
+
+class SubtaskPublic(BaseModel):
+    index: int
+    name: str
+    done: bool
+    modules: list[ModulePublic]
+
+
+class EventPublic(BaseModel):
+    id: int
+    kind: str
+    at: datetime
+    data: dict[str, Any]
+    robot_id: str | None
+
+
+class DeliveryPublic(BaseModel):
+    """A delivery as its owner or an operator sees it."""
+
+    id: int
+    owner: str
+    command: str
+    from_room: str | None
+    to_room: str
+    deadline: datetime
+    note: str | None
+    created_at: datetime
+    updated_at: datetime
+    status: DeliveryStatus
+    late: bool
+    feedback: FeedbackKind | None
+    hold_until: datetime | None
+    attempts: int
+    failure_reason: str | None
+    finished_at: datetime | None
+    robot_id: str | None
+    checkpoint: int = Field(description="index of the last finished subtask (-1: none)")
+    module_index: int
+    library_version: int | None
+    position: int | None = Field(description="1-based place in the dispatch order")
+    dispatch: str | None = Field(description="in_progress, ready, held or needs_input")
+    priority: PriorityPublic | None
+    sequence: list[SubtaskPublic]
+    events: list[EventPublic] = Field(default_factory=list)
+
+
+class DeliveriesPublic(BaseModel):
+    data: list[DeliveryPublic]
+    count: int
+
+
+class QueueItemPublic(BaseModel):
+    """One open delivery in dispatch order; other people's notes are never shown."""
+
+    position: int
+    id: int
+    owner: str
+    mine: bool
+    command: str
+    from_room: str | None
+    to_room: str
+    deadline: datetime
+    status: DeliveryStatus
+    late: bool
+    feedback: FeedbackKind | None
+    robot_id: str | None
+    dispatch: str
+    priority: PriorityPublic
+
+
+class QueuePublic(BaseModel):
+    data: list[QueueItemPublic]
+    count: int
+
+
+class LibraryEntryPublic(BaseModel):
+    command: str
+    version: int
+    definition: dict[str, Any]
+    created_at: datetime
+    created_by: int | None
+    reason: str | None
+
+
+class LibraryPublic(BaseModel):
+    data: list[LibraryEntryPublic]
+    count: int
+
+
+class LibraryUpdate(BaseModel):
+    """``PUT /api/library/{command}``: a new version of a command's definition."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    definition: dict[str, Any]
+    reason: str | None = Field(None, max_length=NOTE_MAX)
+
+
+class PosePublic(BaseModel):
+    x: float = Field(description="mm")
+    y: float = Field(description="mm")
+    heading: float = Field(description="radians, counter-clockwise from +x")
+
+
+class RobotPublic(BaseModel):
+    """A robot's last known state (ground truth is for display only)."""
+
+    id: str
+    status: str = Field(description="parked, working, paused or offline")
+    pose: PosePublic | None
+    believed_room: str | None = Field(description="what the robot believes, from door colours")
+    true_room: str | None = Field(description="ground truth, for display and metrics")
+    module: str | None
+    behaviour: str | None
+    carrying: int | None = Field(description="the delivery whose object it holds")
+    delivery_id: int | None = None
+    step: int
+    activations: dict[str, float] = Field(default_factory=dict)
+    threshold: float | None = None
+    updated_at: datetime | None
+
+
+class RobotsPublic(BaseModel):
+    data: list[RobotPublic]
+    count: int

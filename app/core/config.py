@@ -29,7 +29,9 @@ class PlannerSettings(BaseSettings):
     beta: float = Field(0.5, ge=0, description="Eq (3) weight of the submission-order term")
     lam: float = Field(0.3, ge=0, description="Eq (4) bonus when the robot is in From(i)")
     critical_bonus: float = Field(10.0, description="Eq (4) f(Critical): above all normal work")
-    minor_penalty: float = Field(-1.0, description="Eq (4) f(Minor)")
+    minor_penalty: float = Field(
+        -2.0, description="Eq (4) f(Minor): below all normal work (P + location <= 1.8)"
+    )
     hold_timeout_s: float = Field(600.0, gt=0, description="how long Wait holds a task")
     slack_threshold_s: float = Field(60.0, ge=0, description="Eq (5) slack needed to switch")
     gripper_capacity: int = Field(1, ge=1, description="objects a robot can hold at once")

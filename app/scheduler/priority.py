@@ -55,7 +55,7 @@ class PriorityWeights:
     beta: float = 0.5
     lam: float = 0.3
     critical_bonus: float = 10.0
-    minor_penalty: float = -1.0
+    minor_penalty: float = -2.0
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,0 +1,191 @@
+"""Deliveries: submit, list, detail (with the why), feedback, cancel, supply a sequence."""
+
+from __future__ import annotations
+
+from datetime import timedelta
+from typing import Annotated
+
+from fastapi import APIRouter, Path, Query, status
+
+from app.accounts.service import User
+from app.api.deps import ContainerDep, CurrentUser
+from app.api.errors import responses
+from app.api.schemas import (
+    DeliveriesPublic,
+    DeliveryCreate,
+    DeliveryPublic,
+    EventPublic,
+    FeedbackCreate,
+    ModulePublic,
+    PriorityPublic,
+    SequenceSupply,
+    SubtaskPublic,
+)
+from app.container import Container
+from app.scheduler.model import Actor, DeliveryStatus, EventRecord
+from app.scheduler.priority import PriorityComponents
+from app.scheduler.views import DeliveryView
+
+router = APIRouter(prefix="/api/deliveries", tags=["deliveries"])
+
+DeliveryId = Annotated[int, Path(ge=1, le=2**53, description="the delivery's id")]
+
+
+def actor_of(user: User) -> Actor:
+    return Actor(user_id=user.id, role=user.role)
+
+
+def priority_public(p: PriorityComponents | None) -> PriorityPublic | None:
+    if p is None:
+        return None
+    return PriorityPublic(
+        deadline=p.deadline,
+        order=p.order,
+        location=p.location,
+        feedback=p.feedback,
+        total=p.total,
+        remaining_s=p.remaining_s,
+        order_rank=p.order_rank,
+    )
+
+
+def event_public(e: EventRecord) -> EventPublic:
+    return EventPublic(id=e.id, kind=e.kind, at=e.at, data=dict(e.data), robot_id=e.robot_id)
+
+
+def delivery_public(view: DeliveryView, owner: str) -> DeliveryPublic:
+    return DeliveryPublic(
+        id=view.id,
+        owner=owner,
+        command=view.command,
+        from_room=view.from_room,
+        to_room=view.to_room,
+        deadline=view.deadline,
+        note=view.note,
+        created_at=view.created_at,
+        updated_at=view.updated_at,
+        status=view.status,
+        late=view.late,
+        feedback=view.feedback,
+        hold_until=view.hold_until,
+        attempts=view.attempts,
+        failure_reason=view.failure_reason,
+        finished_at=view.finished_at,
+        robot_id=view.robot_id,
+        checkpoint=view.checkpoint,
+        module_index=view.module_index,
+        library_version=view.library_version,
+        position=view.position,
+        dispatch=view.dispatch.name.lower() if view.dispatch is not None else None,
+        priority=priority_public(view.priority),
+        sequence=[
+            SubtaskPublic(
+                index=s.index,
+                name=s.name,
+                done=s.done,
+                modules=[
+                    ModulePublic(module=m.module, params=dict(m.params), state=m.state.value)
+                    for m in s.modules
+                ],
+            )
+            for s in view.sequence
+        ],
+        events=[event_public(e) for e in view.events],
+    )
+
+
+async def publish(container: Container, views: list[DeliveryView]) -> list[DeliveryPublic]:
+    names = await container.accounts.usernames({v.user_id for v in views})
+    return [delivery_public(v, names.get(v.user_id, "?")) for v in views]
+
+
+@router.post(
+    "",
+    response_model=DeliveryPublic,
+    status_code=status.HTTP_201_CREATED,
+    responses=responses(401, 422, 503),
+)
+async def submit(
+    body: DeliveryCreate, user: CurrentUser, container: ContainerDep
+) -> DeliveryPublic:
+    """Ask the robot to bring something from ``from_room`` to ``to_room`` by a deadline."""
+    now = container.clock.now()
+    deadline = body.deadline or now + timedelta(seconds=body.due_in_s or 0)
+    view = await container.submit_delivery(
+        actor_of(user),
+        command=body.command,
+        from_room=body.from_room,
+        to_room=body.to_room,
+        deadline=deadline,
+        note=body.note,
+    )
+    return (await publish(container, [view]))[0]
+
+
+@router.get("", response_model=DeliveriesPublic, responses=responses(401, 422))
+async def list_deliveries(
+    user: CurrentUser,
+    container: ContainerDep,
+    mine: bool = False,
+    status_: Annotated[DeliveryStatus | None, Query(alias="status")] = None,
+    limit: Annotated[int, Query(ge=1, le=500)] = 100,
+    offset: Annotated[int, Query(ge=0, le=1_000_000)] = 0,
+) -> DeliveriesPublic:
+    """Deliveries, newest first: members see their own, operators everyone's (or ``mine``)."""
+    views = await container.queue.list_deliveries(
+        actor_of(user), mine=mine, status=status_, limit=limit, offset=offset
+    )
+    data = await publish(container, views)
+    return DeliveriesPublic(data=data, count=len(data))
+
+
+@router.get("/{delivery_id}", response_model=DeliveryPublic, responses=responses(401, 404, 422))
+async def get_delivery(
+    delivery_id: DeliveryId, user: CurrentUser, container: ContainerDep
+) -> DeliveryPublic:
+    """One delivery with its priority terms, queue position, modules and history."""
+    view = await container.queue.get(actor_of(user), delivery_id)
+    return (await publish(container, [view]))[0]
+
+
+@router.post(
+    "/{delivery_id}/feedback",
+    response_model=DeliveryPublic,
+    responses=responses(401, 404, 409, 422),
+)
+async def give_feedback(
+    delivery_id: DeliveryId, body: FeedbackCreate, user: CurrentUser, container: ContainerDep
+) -> DeliveryPublic:
+    """Wait (hold), Critical (above all normal work) or Minor (lower)."""
+    view = await container.queue.feedback(actor_of(user), delivery_id, body.kind, body.note)
+    container.wake_workers()
+    return (await publish(container, [view]))[0]
+
+
+@router.post(
+    "/{delivery_id}/cancel", response_model=DeliveryPublic, responses=responses(401, 404, 409, 422)
+)
+async def cancel(
+    delivery_id: DeliveryId, user: CurrentUser, container: ContainerDep
+) -> DeliveryPublic:
+    """Cancel a delivery that is not finished."""
+    view = await container.queue.cancel(actor_of(user), delivery_id)
+    container.wake_workers()
+    return (await publish(container, [view]))[0]
+
+
+@router.post(
+    "/{delivery_id}/sequence",
+    response_model=DeliveryPublic,
+    responses=responses(401, 404, 409, 422),
+)
+async def supply_sequence(
+    delivery_id: DeliveryId, body: SequenceSupply, user: CurrentUser, container: ContainerDep
+) -> DeliveryPublic:
+    """Answer a ``needs_input`` task: the module sequence its command should use.
+
+    The answer becomes a new version of the library entry for the command.
+    """
+    view = await container.queue.supply_sequence(actor_of(user), delivery_id, body.definition)
+    container.wake_workers()
+    return (await publish(container, [view]))[0]
