@@ -16,6 +16,7 @@ from fastapi import FastAPI
 from app import __version__
 from app.api.errors import install_error_handlers
 from app.api.routes import auth, deliveries, events, health, queue, robots, users, world
+from app.api.routes.web import mount_dashboard
 from app.container import Container
 from app.core.clock import Clock
 from app.core.config import Settings
@@ -74,4 +75,5 @@ def create_app(settings: Settings | None = None, clock: Clock | None = None) -> 
         events.router,
     ):
         app.include_router(router)
+    mount_dashboard(app)
     return app
