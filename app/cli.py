@@ -138,6 +138,61 @@ def cmd_users_add(args: argparse.Namespace) -> None:
     print(asyncio.run(_add_user(settings, args, password)))
 
 
+async def _run_worker(settings: Settings, robot_id: str | None) -> None:
+    import signal
+
+    from app.container import Container, build_worker
+
+    container = Container.build(settings)
+    worker = build_worker(container, robot_id)
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop.set)
+    print(f"robot {worker.robot_id} working (Ctrl-C stops it)", flush=True)
+    try:
+        await worker.run(stop)
+    finally:
+        await container.close()
+
+
+def cmd_worker(args: argparse.Namespace) -> None:
+    settings = load_settings(robot_id=args.robot)
+    configure_logging(settings.log_level)
+    asyncio.run(_require_database(settings))
+    asyncio.run(_run_worker(settings, args.robot))
+
+
+def cmd_simulate(args: argparse.Namespace) -> None:
+    from pathlib import Path
+
+    from app.experiments import figures
+    from app.experiments.runner import TaskFileError, format_table, load_scenario, run_scenario
+    from app.robot.world import load_world
+
+    world = load_world()
+    try:
+        scenario = load_scenario(Path(args.tasks), world)
+    except TaskFileError as exc:
+        raise CliError(f"errand: {exc}", EXIT_USAGE) from None
+    result = asyncio.run(
+        run_scenario(
+            scenario,
+            seed=args.seed,
+            adjustment=not args.no_adjustment,
+            step_limit=args.max_steps,
+            speed=args.speed,
+        )
+    )
+    print(format_table(result))
+    if args.out:
+        out = Path(args.out)
+        written = figures.write_run(result, out, title=Path(args.tasks).stem)
+        print(f"wrote {', '.join(str(p) for p in written)}")
+    if not result.completed:
+        raise CliError(f"errand: stopped at the step limit ({args.max_steps})", 1)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="errand", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -146,6 +201,23 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--host", help="listen address (ERRAND_HOST)")
     serve.add_argument("--port", type=int, help="listen port (ERRAND_PORT)")
     serve.set_defaults(func=cmd_serve)
+
+    worker = sub.add_parser("worker", help="run one robot worker as its own process")
+    worker.add_argument("--robot", help="robot id (ERRAND_ROBOT_ID, default r1)")
+    worker.set_defaults(func=cmd_worker)
+
+    simulate = sub.add_parser(
+        "simulate", help="run a task file headless through planner, queue, worker and simulator"
+    )
+    simulate.add_argument("--tasks", required=True, help="task file (JSON)")
+    simulate.add_argument("--seed", type=int, default=1)
+    simulate.add_argument(
+        "--speed", type=float, default=0.0, help="0 = as fast as possible (default), 1 = real time"
+    )
+    simulate.add_argument("--out", help="folder for summary.json, trajectory.png, timeline.png")
+    simulate.add_argument("--no-adjustment", action="store_true", help="turn Eq (5) off")
+    simulate.add_argument("--max-steps", type=int, default=30_000)
+    simulate.set_defaults(func=cmd_simulate)
 
     db = sub.add_parser("db", help="migrate the database (ERRAND_DATABASE_URL)")
     db.add_argument("action", choices=["upgrade", "downgrade"])

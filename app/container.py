@@ -19,8 +19,9 @@ from app.db import feed
 from app.db.engine import Database
 from app.db.queue_repository import SqlQueueStore
 from app.db.robot_repository import SqlRobotStore
-from app.events import EventHub, QueueFeed
+from app.events import ROBOT, EventHub, LiveEvent, QueueFeed
 from app.office.service import OfficeService
+from app.robot.worker import RobotWorker, WorkerConfig
 from app.robot.world import World, load_world
 from app.scheduler.batcher import SubmitBatcher
 from app.scheduler.model import Actor
@@ -116,3 +117,25 @@ class Container:
 
     async def close(self) -> None:
         await self.db.dispose()
+
+
+def build_worker(container: Container, robot_id: str | None = None) -> RobotWorker:
+    """The robot worker of this process, wired to the container's services."""
+    settings = container.settings
+    hub = container.hub
+
+    def publish(data: dict[str, object]) -> None:
+        hub.publish(LiveEvent(ROBOT, dict(data)))
+
+    return RobotWorker(
+        container.world,
+        container.queue,
+        container.robots,
+        container.clock,
+        config=WorkerConfig(robot_id=robot_id or settings.robot_id),
+        seed=settings.seed,
+        speed=container.office.speed,
+        door_wishes=container.office.door_wishes,
+        publish=publish,
+        wake=container.work_available,
+    )

@@ -10,6 +10,7 @@ import asyncio
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from typing import Any
 
 from fastapi import FastAPI
 
@@ -17,7 +18,7 @@ from app import __version__
 from app.api.errors import install_error_handlers
 from app.api.routes import auth, deliveries, events, health, queue, robots, users, world
 from app.api.routes.web import mount_dashboard
-from app.container import Container
+from app.container import Container, build_worker
 from app.core.clock import Clock
 from app.core.config import Settings
 from app.db.feed import latest_event_id
@@ -47,12 +48,19 @@ def create_app(settings: Settings | None = None, clock: Clock | None = None) -> 
             )
         stop = asyncio.Event()
         await container.feed.start_at_latest(await latest_event_id(container.db))
-        tasks = [asyncio.create_task(container.feed.run(stop), name="queue-feed")]
+        tasks: list[asyncio.Task[Any]] = [
+            asyncio.create_task(container.feed.run(stop), name="queue-feed")
+        ]
+        if settings.run_worker:
+            worker = build_worker(container)
+            tasks.append(asyncio.create_task(worker.run(stop), name=f"robot-{worker.robot_id}"))
         try:
             yield
         finally:
             stop.set()
-            for task in tasks:
+            # the worker saves its snapshot on the way out; give it a moment, then cancel
+            _done, pending = await asyncio.wait(tasks, timeout=5)
+            for task in pending:
                 task.cancel()
             await asyncio.gather(*tasks, return_exceptions=True)
             await container.close()

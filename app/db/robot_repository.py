@@ -2,32 +2,14 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from datetime import datetime
 from typing import Any
 
 from sqlalchemy import select
 
+from app.core.robot_state import RobotState
 from app.db.engine import Database
 from app.db.tables import RobotRow
-
-
-@dataclass(frozen=True, slots=True)
-class RobotState:
-    """A robot as its worker reports it (pose and true room are ground truth, for display)."""
-
-    id: str
-    status: str
-    step: int
-    believed_room: str | None = None
-    true_room: str | None = None
-    x: float | None = None
-    y: float | None = None
-    heading: float | None = None
-    module: str | None = None
-    behaviour: str | None = None
-    carrying: int | None = None
-    updated_at: datetime | None = None
 
 
 def _state(row: RobotRow) -> RobotState:

@@ -113,8 +113,9 @@ async def test_authorisation_matrix(
     # a missing id looks exactly like someone else's
     missing = (await api.client.get("/api/deliveries/999999", headers=bob)).json()
     hidden = (await api.client.get(path, headers=bob)).json()
-    assert missing["detail"][0]["msg"].replace("999999", str(mine["id"])) == (
-        hidden["detail"][0]["msg"]
+    assert (
+        missing["detail"][0]["msg"].replace("999999", str(mine["id"]))
+        == (hidden["detail"][0]["msg"])
     )
     assert missing["detail"][0]["loc"] == hidden["detail"][0]["loc"] == ["path", "delivery_id"]
 

@@ -19,7 +19,7 @@ async def _get_health(settings: Settings) -> httpx.Response:
 
 
 async def test_ok_on_a_migrated_database(database_url: str) -> None:
-    response = await _get_health(Settings(database_url=database_url))
+    response = await _get_health(Settings(database_url=database_url, run_worker=False))
     assert response.status_code == 200
     body = response.json()
     assert body["status"] == "ok"
@@ -27,7 +27,7 @@ async def test_ok_on_a_migrated_database(database_url: str) -> None:
 
 
 async def test_degraded_when_schema_is_behind(database_url: str) -> None:
-    app = create_app(Settings(database_url=database_url))
+    app = create_app(Settings(database_url=database_url, run_worker=False))
     async with LifespanManager(app) as manager:
         migrate.downgrade(database_url, "base")  # the schema goes away under a running app
         transport = httpx.ASGITransport(app=manager.app)
@@ -43,7 +43,9 @@ async def test_degraded_when_schema_is_behind(database_url: str) -> None:
 
 
 async def test_first_start_creates_one_operator(database_url: str) -> None:
-    settings = Settings(database_url=database_url, admin_password="correct-horse-battery")
+    settings = Settings(
+        database_url=database_url, admin_password="correct-horse-battery", run_worker=False
+    )
     for _ in range(2):  # a second start must not create another
         app = create_app(settings)
         async with LifespanManager(app):

@@ -1,0 +1,101 @@
+"""Figures of a run: trajectory (OpenCV map), module/behaviour timeline, location over time.
+
+Charts use matplotlib's Agg backend (no display); maps come from the simulator's
+OpenCV renderer.  Every function writes a PNG and returns its path.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt
+
+from app.experiments.runner import RunResult
+from app.robot.render import render_png
+
+PLACES = ("room1", "room2", "room3", "room4", "corridor")
+
+
+def _segments(
+    changes: Sequence[tuple[int, str | None]], end: int
+) -> list[tuple[int, int, str | None]]:
+    """(start, end, label) runs from (step, label) change points."""
+    runs = []
+    for i, (step, label) in enumerate(changes):
+        stop = changes[i + 1][0] if i + 1 < len(changes) else end
+        if stop > step:
+            runs.append((step, stop, label))
+    return runs
+
+
+def timeline_png(result: RunResult, path: Path, *, title: str = "") -> Path:
+    """Fig. 10: the chosen module (top) and behaviour (bottom) over steps."""
+    end = result.total_steps
+    modules = [(s, m) for s, m, _ in result.stats.modules]
+    behaviours = [(s, f"{m}.{b}" if b else f"{m}.(stop)") for s, m, b in result.stats.modules]
+    fig, axes = plt.subplots(2, 1, figsize=(11, 7), sharex=True, height_ratios=(1, 2.4))
+    for ax, changes, label in ((axes[0], modules, "module"), (axes[1], behaviours, "behaviour")):
+        runs = _segments(changes, end)
+        names = sorted({name for _, _, name in runs if name is not None})
+        index = {name: i for i, name in enumerate(names)}
+        for start, stop, name in runs:
+            if name is None:
+                continue
+            ax.broken_barh([(start, stop - start)], (index[name] - 0.4, 0.8), color="#3b6ea8")
+        ax.set_yticks(range(len(names)), names, fontsize=8)
+        ax.set_ylabel(label)
+        ax.grid(axis="x", alpha=0.3)
+    axes[1].set_xlabel("step")
+    axes[0].set_title(title or "modules and behaviours over time")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def locations_png(
+    runs: Sequence[tuple[str, RunResult]], path: Path, *, title: str = "robot's location"
+) -> Path:
+    """Fig. 11b: the room the robot believes it is in, over steps, for one or more runs."""
+    fig, axes = plt.subplots(len(runs), 1, figsize=(11, 2.4 * len(runs)), squeeze=False)
+    for ax, (label, result) in zip(axes[:, 0], runs, strict=True):
+        for start, stop, place in _segments(result.stats.locations, result.total_steps):
+            if place in PLACES:
+                y = PLACES.index(place)
+                ax.broken_barh([(start, stop - start)], (y - 0.4, 0.8), color="#c2553a")
+        ax.set_yticks(range(len(PLACES)), PLACES, fontsize=8)
+        ax.set_xlim(0, max(r.total_steps for _, r in runs))
+        ax.set_title(f"{label}: {result.total_steps} steps", fontsize=10)
+        ax.grid(axis="x", alpha=0.3)
+    axes[-1, 0].set_xlabel("step")
+    fig.suptitle(title)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def trajectory_png(result: RunResult, path: Path) -> Path:
+    """Fig. 9: the office with the robot's whole trail."""
+    return render_png(result.sim, path, trail=result.trail)
+
+
+def write_run(result: RunResult, out: Path, *, title: str = "") -> list[Path]:
+    """``summary.json``, ``trajectory.png``, ``timeline.png`` and ``locations.png``."""
+    out.mkdir(parents=True, exist_ok=True)
+    summary = out / "summary.json"
+    summary.write_text(json.dumps(result.summary(), indent=2) + "\n", encoding="utf-8")
+    return [
+        summary,
+        trajectory_png(result, out / "trajectory.png"),
+        timeline_png(result, out / "timeline.png", title=title),
+        locations_png([(title or "run", result)], out / "locations.png"),
+    ]

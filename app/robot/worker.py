@@ -1,0 +1,560 @@
+"""The robot worker: planner, behaviour modules and simulator joined in one asyncio loop.
+
+Each step the worker runs the active module's controller on the simulated robot's
+percept (:class:`~app.robot.driver.ModuleSession`), applies the motor command, and
+steps the simulator.  It talks to the planner only at *check events*:
+
+* the module reached its goal → ``ModuleSucceeded`` (the planner advances, records a
+  checkpoint after a subtask, completes the task after its last module, and may switch
+  tasks by Eq 5);
+* the robot recognised the room it is in (its believed room changed) → ``RoomRecognised``;
+* the module is stuck (no progress, or no goal within the module budget) → ``ModuleStuck``
+  (the planner retries, and fails the task with a reason after bounded tries);
+* an operator's door change reached the world → ``DoorChanged``.
+
+Crash safety: before every report the simulator snapshot is written to the robot's
+row, so after a crash (even ``kill -9``) the worker restores the world as it was at the
+last report or periodic save and the planner gives the robot its own task back.  Goals
+are states (in the room, holding the object, …), so a module that is re-run after a
+restore succeeds at once if it had already succeeded: nothing is done twice, and the
+planner's fencing tokens refuse any report from an older process of the same robot.
+
+Pacing: ``speed`` 1 runs one 64 ms step per 64 ms of wall time, 0 as fast as possible
+(yielding to the event loop every step, so the API never starves).  The speed is read
+again whenever it may have changed.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import time
+from collections.abc import Awaitable, Callable, Mapping
+from dataclasses import dataclass, field
+from datetime import datetime
+from typing import Any, Protocol
+
+from app.behaviour import ModuleStatus
+from app.core.clock import Clock
+from app.core.percept import GripperAction, MotorCommand
+from app.core.robot_state import RobotState
+from app.robot.driver import DriveStep, ModuleSession
+from app.robot.sim import ParcelError, Pose, Simulator
+from app.robot.world import World
+from app.scheduler.errors import DomainError, LeaseLost, ReportMismatch
+from app.scheduler.service import QueueService
+from app.scheduler.views import (
+    Assignment,
+    CheckEvent,
+    Directive,
+    DoorChanged,
+    ModuleStuck,
+    ModuleSucceeded,
+    RoomRecognised,
+)
+
+log = logging.getLogger("errand.worker")
+
+
+class RobotStatePort(Protocol):
+    """Where the worker keeps its robot's last state and simulator snapshot."""
+
+    async def save(
+        self, state: RobotState, now: datetime, snapshot: dict[str, Any] | None = None
+    ) -> None: ...
+
+    async def snapshot(self, robot_id: str) -> dict[str, Any] | None: ...
+
+
+@dataclass
+class WorkerConfig:
+    """Tunables of the loop (all have sensible defaults)."""
+
+    robot_id: str = "r1"
+    step_s: float = 0.064
+    """Simulated seconds per control step."""
+    save_every: int = 250
+    """Steps between periodic snapshot saves (a crash loses at most this much motion)."""
+    heartbeat_s: float = 2.0
+    """Seconds (on the planner's clock) between lease renewals while working."""
+    telemetry_hz: float = 10.0
+    """Most telemetry events per wall second."""
+    module_budget: int = 3000
+    """Steps a module may run (not counting waiting at a closed door) before it is stuck."""
+    idle_poll_s: float = 0.5
+    """How often a parked robot looks at the queue when nothing wakes it."""
+    doors_poll_s: float | None = 0.25
+    """Seconds (planner's clock) between reads of the door wishes; None: every step."""
+    retry_s: float = 1.0
+    """Back-off after a database error."""
+    state_every_s: float = 1.0
+    """Wall seconds between writes of the robot's row (pose, module) for other processes."""
+
+
+@dataclass
+class TaskStats:
+    """Per-delivery step accounting, for ``errand simulate`` and the experiments."""
+
+    steps: int = 0
+    first_step: int | None = None
+    done_step: int | None = None
+    object_name: str | None = None
+    delivered_region: str | None = None
+
+
+@dataclass
+class WorkerStats:
+    """What the worker has done since it started."""
+
+    steps: int = 0
+    reports: int = 0
+    switches: int = 0
+    tasks: dict[int, TaskStats] = field(default_factory=dict)
+    finished: list[int] = field(default_factory=list)
+    modules: list[tuple[int, str, str | None]] = field(default_factory=list)
+    """(step, module, behaviour) whenever the pair changes: Fig. 10's sequences."""
+    locations: list[tuple[int, str | None]] = field(default_factory=list)
+    """(step, believed room) whenever it changes: Fig. 11b."""
+
+
+class Pacer:
+    """Keeps the loop at ``speed`` × real time (0: as fast as possible)."""
+
+    def __init__(self, step_s: float, speed: float) -> None:
+        self.step_s = step_s
+        self.speed = speed
+        self._origin = time.monotonic()
+        self._steps = 0
+
+    def set_speed(self, speed: float) -> None:
+        if speed != self.speed:
+            self.speed = speed
+            self._origin = time.monotonic()
+            self._steps = 0
+
+    async def tick(self) -> None:
+        """Wait until the next step is due (or just yield at speed 0)."""
+        self._steps += 1
+        if self.speed <= 0:
+            await asyncio.sleep(0)
+            return
+        due = self._origin + self._steps * self.step_s / self.speed
+        delay = due - time.monotonic()
+        if delay < -1.0:  # fell far behind (e.g. a slow database): do not sprint to catch up
+            self._origin, self._steps = time.monotonic(), 0
+            delay = 0.0
+        await asyncio.sleep(max(0.0, delay))
+
+
+class RobotWorker:
+    """One robot: claims modules from the planner and runs them on the simulator.
+
+    Lifecycle: construct, then ``await run(stop)``; it returns when ``stop`` is set
+    (or, with ``until_idle``, when the robot parks with nothing to do).  ``wake`` is
+    set by whoever changes the queue, the doors or the speed in this process, so the
+    worker reacts at once instead of at its next poll.
+    """
+
+    def __init__(
+        self,
+        world: World,
+        queue: QueueService,
+        robots: RobotStatePort,
+        clock: Clock,
+        *,
+        config: WorkerConfig | None = None,
+        seed: int = 1,
+        start: str | Pose = "corridor",
+        speed: float | Callable[[], Awaitable[float]] = 1.0,
+        door_wishes: Callable[[], Awaitable[Mapping[str, bool]]] | None = None,
+        publish: Callable[[dict[str, Any]], None] | None = None,
+        advance_time: Callable[[float], object] | None = None,
+        on_step: Callable[[Simulator, int], None] | None = None,
+        wake: asyncio.Event | None = None,
+    ) -> None:
+        self.world = world
+        self.queue = queue
+        self.robots = robots
+        self.clock = clock
+        self.config = config or WorkerConfig()
+        self.robot_id = self.config.robot_id
+        self.seed = seed
+        self.start = start
+        self._speed = speed
+        self._door_wishes = door_wishes
+        self._publish = publish
+        self._advance_time = advance_time
+        self._on_step = on_step
+        self.wake = wake or asyncio.Event()
+        self.sim: Simulator | None = None
+        self.assignment: Assignment | None = None
+        self.session: ModuleSession | None = None
+        self.stats = WorkerStats()
+        self.status = "starting"
+        self._module_steps = 0
+        self._module_started_in: str | None = None
+        self._believed: str | None = None
+        self._last_pair: tuple[str, str | None] | None = None
+        self._last_telemetry = 0.0
+        self._last_heartbeat = 0.0
+        self._last_doors = 0.0
+        self._last_state = 0.0
+        self._pacer = Pacer(self.config.step_s, 1.0)
+
+    # ----------------------------------------------------------------------------------
+    # set-up
+
+    async def load(self) -> Simulator:
+        """Restore the robot's world from its last snapshot, or start a fresh one."""
+        snapshot = await self.robots.snapshot(self.robot_id)
+        if snapshot is not None:
+            sim = Simulator.restore(self.world, snapshot)
+            log.info("robot %s restored at step %d", self.robot_id, sim.step_count)
+        else:
+            sim = Simulator(self.world, seed=self.seed, start=self.start)
+        self.sim = sim
+        self._believed = sim.percept().believed_room
+        self.stats.locations.append((sim.step_count, self._believed))
+        return sim
+
+    # ----------------------------------------------------------------------------------
+    # the loop
+
+    async def run(self, stop: asyncio.Event, *, until_idle: bool = False) -> WorkerStats:
+        """Work until ``stop`` is set (or until idle); returns what was done."""
+        sim = self.sim or await self.load()
+        await self._refresh_speed()
+        await self._apply_doors(force=True)
+        while not stop.is_set():
+            try:
+                if self.wake.is_set():
+                    self.wake.clear()
+                    await self._refresh_speed()
+                    await self._apply_doors(force=True)
+                    await self._heartbeat(force=True)
+                if self.assignment is None:
+                    await self._take(await self.queue.claim(self.robot_id, self._believed))
+                    if self.assignment is None:
+                        await self._park(sim)
+                        if until_idle:
+                            break
+                        await self._idle(stop)
+                        continue
+                await self._step(sim)
+                await self._pacer.tick()
+            except LeaseLost as exc:
+                log.info("robot %s lost its lease (%s); claiming again", self.robot_id, exc.reason)
+                self._drop()
+            except ReportMismatch as exc:
+                log.info("robot %s: stale report ignored (%s)", self.robot_id, exc)
+                self._drop()
+            except DomainError:
+                raise
+            except Exception as exc:  # the database may be away for a moment: wait, retry
+                if _is_programming_error(exc):
+                    raise
+                log.warning(
+                    "robot %s: %s; retrying in %.1fs", self.robot_id, exc, self.config.retry_s
+                )
+                await _sleep_or_stop(stop, self.config.retry_s)
+        await self._save(sim, with_snapshot=True)
+        return self.stats
+
+    async def _step(self, sim: Simulator) -> None:
+        assert self.assignment is not None and self.session is not None
+        if self.assignment.paused:
+            sim.step(MotorCommand.stop())
+            self._after_step(sim, None)
+            self.status = "paused"
+            await self._heartbeat()
+            self._telemetry(sim, None)
+            return
+        drive = self.session.step()
+        self._module_steps += 0 if drive.status is ModuleStatus.BLOCKED else 1
+        self._after_step(sim, drive)
+        self.status = "waiting_at_door" if drive.status is ModuleStatus.BLOCKED else "working"
+        self._telemetry(sim, drive)
+        believed = drive.result.percept.believed_room
+        if drive.result.grip and self.assignment is not None:
+            held = sim.ground_truth().holding
+            if held is not None:  # a successful grip (a release also reports True)
+                self._task(self.assignment.delivery_id).object_name = held
+        if drive.status is ModuleStatus.SUCCEEDED:
+            await self._report_success(sim, believed)
+        elif drive.status is ModuleStatus.STUCK or self._module_steps > self.config.module_budget:
+            reason = (
+                "no progress for the module's stuck limit"
+                if drive.status is ModuleStatus.STUCK
+                else f"goal not reached within {self.config.module_budget} steps"
+            )
+            await self._report(
+                sim,
+                ModuleStuck(
+                    self.assignment.subtask_index,
+                    self.assignment.module_index,
+                    f"{self.assignment.module}: {reason}",
+                    believed,
+                    self._module_steps,
+                ),
+            )
+        elif believed != self._believed and believed is not None:
+            self._believed = believed
+            self.stats.locations.append((sim.step_count, believed))
+            await self._report(sim, RoomRecognised(believed))
+        else:
+            await self._apply_doors()
+            await self._heartbeat()
+        if sim.step_count % self.config.save_every == 0:
+            await self._save(sim, with_snapshot=True)
+        elif time.monotonic() - self._last_state > self.config.state_every_s:
+            await self._save(sim, with_snapshot=False)
+
+    def _after_step(self, sim: Simulator, drive: DriveStep | None) -> None:
+        self.stats.steps += 1
+        if self._advance_time is not None:
+            self._advance_time(self.config.step_s)
+        if self.assignment is not None:
+            stats = self._task(self.assignment.delivery_id)
+            stats.steps += 1
+            if stats.first_step is None:
+                stats.first_step = sim.step_count
+        if drive is not None:
+            pair = (drive.control.module, drive.control.behaviour)
+            if pair != self._last_pair:
+                self._last_pair = pair
+                self.stats.modules.append((sim.step_count, *pair))
+        if self._on_step is not None:
+            self._on_step(sim, sim.step_count)
+
+    # ----------------------------------------------------------------------------------
+    # check events
+
+    async def _report_success(self, sim: Simulator, believed: str | None) -> None:
+        assert self.assignment is not None
+        if believed != self._believed and believed is not None:
+            self._believed = believed
+            self.stats.locations.append((sim.step_count, believed))
+        event = ModuleSucceeded(
+            self.assignment.subtask_index,
+            self.assignment.module_index,
+            self._module_steps,
+            self._module_started_in,
+            believed,
+        )
+        if self.assignment.module == "release_object":
+            stats = self._task(self.assignment.delivery_id)
+            truth = sim.ground_truth()
+            obj = next((o for o in truth.objects if o.name == stats.object_name), None)
+            stats.delivered_region = obj.region if obj else None
+        await self._report(sim, event)
+
+    async def _report(self, sim: Simulator, event: CheckEvent) -> None:
+        assert self.assignment is not None
+        # The snapshot goes first: a crash between the two leaves a world that is at
+        # least as far as the planner believes, and goals are states, so a re-run
+        # module succeeds at once.
+        await self._save(sim, with_snapshot=True)
+        directive = await self.queue.report(
+            self.robot_id, self.assignment.delivery_id, self.assignment.lease_token, event
+        )
+        self.stats.reports += 1
+        self._last_heartbeat = self._now_s()
+        self._finish(sim, directive)
+        await self._take(directive.assignment, previous=self.assignment)
+        self._drop_orphan_object(sim)
+
+    def _finish(self, sim: Simulator, directive: Directive) -> None:
+        if directive.decision is not None and directive.decision.switch:
+            self.stats.switches += 1
+        for delivery_id in directive.finished:
+            stats = self._task(delivery_id)
+            stats.done_step = sim.step_count
+            self.stats.finished.append(delivery_id)
+            if stats.object_name is not None:
+                with contextlib.suppress(ParcelError):
+                    sim.collect(stats.object_name)  # the recipient takes the parcel
+
+    def _drop_orphan_object(self, sim: Simulator) -> None:
+        """Holding an object no task of ours carries (its task failed or was cancelled)?
+
+        Put it down where the robot stands, so the next pick-up is not fooled by a full
+        gripper; the parcel stays there for a person to collect.
+        """
+        if sim.ground_truth().holding is None:
+            return
+        if self.assignment is not None and self.assignment.carrying:
+            return
+        sim.step(MotorCommand(0.0, 0.0, GripperAction.RELEASE))
+        self._after_step(sim, None)
+        log.info("robot %s put down an object no task carries", self.robot_id)
+
+    async def _heartbeat(self, *, force: bool = False) -> None:
+        if self.assignment is None:
+            return
+        now = self._now_s()
+        if not force and now - self._last_heartbeat < self.config.heartbeat_s:
+            return
+        self._last_heartbeat = now
+        lease = await self.queue.heartbeat(
+            self.robot_id, self.assignment.delivery_id, self.assignment.lease_token
+        )
+        if lease.paused != self.assignment.paused:
+            # Wait arrived (stop now) or was lifted (ask the planner what to run).
+            if lease.paused:
+                self.assignment = _replace(self.assignment, paused=True)
+            else:
+                await self._take(
+                    await self.queue.claim(self.robot_id, self._believed),
+                    previous=self.assignment,
+                )
+
+    async def _apply_doors(self, *, force: bool = False) -> None:
+        if self._door_wishes is None or self.sim is None:
+            return
+        now = self._now_s()
+        poll = self.config.doors_poll_s
+        if not force and poll is not None and now - self._last_doors < poll:
+            return
+        self._last_doors = now
+        wishes = await self._door_wishes()
+        for room, open_ in wishes.items():
+            if self.sim.door_open(room) != open_:
+                self.sim.set_door(room, open_)
+                log.info(
+                    "robot %s: door of %s %s", self.robot_id, room, "opened" if open_ else "closed"
+                )
+                if self.assignment is not None:
+                    await self._report(self.sim, DoorChanged(room, open_, self._believed))
+
+    # ----------------------------------------------------------------------------------
+    # assignments
+
+    async def _take(
+        self, assignment: Assignment | None, previous: Assignment | None = None
+    ) -> None:
+        """Adopt the planner's answer: keep the running module, start a new one, or park."""
+        self.assignment = assignment
+        if assignment is None:
+            self.session = None
+            return
+        if previous is not None and assignment.same_module(previous) and self.session is not None:
+            return  # same module: keep running it, with the new lease token
+        assert self.sim is not None
+        if assignment.module == "find_object" and not assignment.carrying:
+            # The sender has put the parcel under the light of the room it is picked up
+            # from (placing is a no-op when a parcel already waits there).
+            room = assignment.from_room or self._believed
+            if room in self.world.rooms:
+                self.sim.place_parcel(room)
+        self.session = ModuleSession(self.sim, assignment.module, assignment.params, record=False)
+        self._module_steps = 0
+        self._module_started_in = self._believed
+        self._last_heartbeat = self._now_s()
+
+    def _now_s(self) -> float:
+        # Leases live on the planner's clock (simulated time in experiments), so renewals
+        # and door reads are timed by it too; only telemetry is paced by the wall clock.
+        return self.clock.now().timestamp()
+
+    def _drop(self) -> None:
+        self.assignment = None
+        self.session = None
+
+    def _task(self, delivery_id: int) -> TaskStats:
+        return self.stats.tasks.setdefault(delivery_id, TaskStats())
+
+    # ----------------------------------------------------------------------------------
+    # parking, saving, telemetry
+
+    async def _park(self, sim: Simulator) -> None:
+        if self.status != "parked":
+            self.status = "parked"
+            await self._save(sim, with_snapshot=True)
+            self._telemetry(sim, None, force=True)
+
+    async def _idle(self, stop: asyncio.Event) -> None:
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(self.wake.wait(), timeout=self.config.idle_poll_s)
+        if not self.wake.is_set():
+            await self._apply_doors()
+        if stop.is_set():
+            return
+
+    async def _refresh_speed(self) -> None:
+        speed = self._speed if isinstance(self._speed, int | float) else await self._speed()
+        self._pacer.set_speed(float(speed))
+
+    async def _save(self, sim: Simulator, *, with_snapshot: bool) -> None:
+        truth = sim.ground_truth()
+        control = self.session.last.control if self.session and self.session.last else None
+        state = RobotState(
+            id=self.robot_id,
+            status=self.status,
+            step=sim.step_count,
+            believed_room=self._believed,
+            true_room=truth.region,
+            x=truth.pose.x,
+            y=truth.pose.y,
+            heading=truth.pose.heading,
+            module=control.module if control else None,
+            behaviour=control.behaviour if control else None,
+            carrying=self.assignment.delivery_id if self.assignment and truth.holding else None,
+        )
+        self._last_state = time.monotonic()
+        await self.robots.save(state, self.clock.now(), sim.snapshot() if with_snapshot else None)
+
+    def _telemetry(self, sim: Simulator, drive: DriveStep | None, *, force: bool = False) -> None:
+        if self._publish is None:
+            return
+        now = time.monotonic()
+        if not force and now - self._last_telemetry < 1.0 / self.config.telemetry_hz:
+            return
+        self._last_telemetry = now
+        truth = sim.ground_truth()
+        trace = drive.control.trace if drive is not None else None
+        self._publish(
+            {
+                "robot_id": self.robot_id,
+                "status": self.status,
+                "pose": {
+                    "x": round(truth.pose.x, 1),
+                    "y": round(truth.pose.y, 1),
+                    "heading": round(truth.pose.heading, 4),
+                },
+                "believed_room": self._believed,
+                "true_room": truth.region,
+                "module": drive.control.module if drive else None,
+                "behaviour": drive.control.behaviour if drive else None,
+                "reason": drive.control.reason if drive else None,
+                "carrying": self.assignment.delivery_id
+                if self.assignment and truth.holding
+                else None,
+                "delivery_id": self.assignment.delivery_id if self.assignment else None,
+                "step": sim.step_count,
+                "activations": {k: round(v, 4) for k, v in trace.activations.items()}
+                if trace
+                else {},
+                "threshold": round(trace.theta, 4) if trace else None,
+                "objects": [
+                    {"x": round(o.x, 1), "y": round(o.y, 1), "held": o.held} for o in truth.objects
+                ],
+                "doors": dict(truth.doors),
+                "at": self.clock.now().isoformat(),
+            }
+        )
+
+
+def _replace(assignment: Assignment, **changes: Any) -> Assignment:
+    from dataclasses import replace
+
+    return replace(assignment, **changes)
+
+
+def _is_programming_error(exc: Exception) -> bool:
+    return isinstance(exc, TypeError | AttributeError | AssertionError | NameError | KeyError)
+
+
+async def _sleep_or_stop(stop: asyncio.Event, seconds: float) -> None:
+    with contextlib.suppress(TimeoutError):
+        await asyncio.wait_for(stop.wait(), timeout=seconds)
