@@ -18,7 +18,7 @@ from __future__ import annotations
 import asyncio
 import json
 import tempfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
@@ -218,10 +218,13 @@ async def run_scenario(
     database_url: str | None = None,
     planner: PlannerSettings | None = None,
     speed: float = 0.0,
+    observe: Callable[[Simulator, int], None] | None = None,
 ) -> RunResult:
     """Run every task of ``scenario`` to a terminal state (or ``step_limit``).
 
-    ``speed`` 0 runs as fast as possible; 1 paces the robot at real time.
+    ``speed`` 0 runs as fast as possible; 1 paces the robot at real time.  ``observe``
+    is called after every step with the simulator and the step number (for metrics;
+    it must not change the simulation).
     """
     world = world or load_world()
     with tempfile.TemporaryDirectory(prefix="errand-sim-") as tmp:
@@ -229,7 +232,9 @@ async def run_scenario(
         await asyncio.to_thread(migrate.upgrade, url)
         db = Database.connect(url)
         try:
-            return await _run(scenario, db, world, seed, adjustment, step_limit, planner, speed)
+            return await _run(
+                scenario, db, world, seed, adjustment, step_limit, planner, speed, observe
+            )
         finally:
             await db.dispose()
 
@@ -243,6 +248,7 @@ async def _run(
     step_limit: int,
     planner: PlannerSettings | None,
     speed: float = 0.0,
+    observe: Callable[[Simulator, int], None] | None = None,
 ) -> RunResult:
     clock = ManualClock(T0)
     settings = (planner or PlannerSettings()).model_copy(
@@ -267,6 +273,8 @@ async def _run(
     stop = asyncio.Event()
 
     def on_step(sim: Simulator, step: int) -> None:
+        if observe is not None:
+            observe(sim, step)
         if step >= step_limit:
             stop.set()
 

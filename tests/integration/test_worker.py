@@ -1,0 +1,161 @@
+"""The robot worker: planner, behaviour modules and simulator joined, on a real database."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from datetime import timedelta
+
+import pytest
+
+from app.accounts.service import AccountService
+from app.core.clock import ManualClock
+from app.core.roles import Role
+from app.db.engine import Database
+from app.db.queue_repository import SqlQueueStore
+from app.db.robot_repository import SqlRobotStore
+from app.experiments.runner import DoorEvent, Scenario, TaskSpec, run_scenario, tasks_from_pairs
+from app.robot import Simulator, load_world
+from app.robot.worker import RobotWorker, WorkerConfig
+from app.scheduler.model import Actor, DeliveryStatus, FeedbackKind
+from app.scheduler.service import QueueService
+
+WORLD = load_world()
+
+
+async def test_one_delivery_is_really_delivered() -> None:
+    result = await run_scenario(tasks_from_pairs([("room2", "room1")]), seed=1)
+    task = result.tasks[0]
+    assert task.status == "done" and task.delivered  # the gripped parcel lies in room1
+    assert task.steps < 1200, f"room2→room1 took {task.steps} steps"
+    modules = [m for _, m, _ in result.stats.modules]
+    assert {"go_to_room", "find_object", "release_object"} <= set(modules)
+
+
+async def test_the_same_seed_gives_the_same_run() -> None:
+    a = await run_scenario(tasks_from_pairs([("room4", "room3")]), seed=3)
+    b = await run_scenario(tasks_from_pairs([("room4", "room3")]), seed=3)
+    assert (a.total_steps, a.energy, a.tasks[0].steps) == (
+        b.total_steps,
+        b.energy,
+        b.tasks[0].steps,
+    )
+
+
+async def test_waits_in_front_of_a_closed_destination_door_then_delivers() -> None:
+    door = WORLD.door("room1")
+    opens_at = 1500
+    samples: list[tuple[int, float, float]] = []
+
+    def observe(sim: Simulator, step: int) -> None:
+        pose = sim.pose()
+        samples.append((step, pose.x, pose.y))
+
+    scenario = Scenario(
+        "corridor",
+        (TaskSpec(1, "room2", "room1", 8000),),
+        doors=(DoorEvent(0, "room1", False), DoorEvent(opens_at, "room1", True)),
+    )
+    result = await run_scenario(scenario, seed=1, observe=observe)
+    assert result.tasks[0].status == "done" and result.tasks[0].delivered
+    assert result.tasks[0].done_step is not None and result.tasks[0].done_step > opens_at
+
+    # The 200 steps before the door opens: the robot stands still within a door's width
+    # of the closed door instead of wandering.
+    before = [(x, y) for step, x, y in samples if opens_at - 200 <= step < opens_at]
+    moved = math.dist(before[0], before[-1])
+    distance = math.dist(before[-1], door.centre)
+    assert moved < 5.0, f"moved {moved:.1f} mm while the door was closed"
+    assert distance < door.width, f"waited {distance:.0f} mm from the door"
+
+
+@dataclass
+class Live:
+    """A worker running in the background on a shared queue, observed step by step."""
+
+    queue: QueueService
+    worker: RobotWorker
+    clock: ManualClock
+    poses: dict[int, tuple[float, float]]
+    actor: Actor
+
+
+async def start_worker(db: Database) -> tuple[Live, asyncio.Task[object], asyncio.Event]:
+    clock = ManualClock()
+    queue = QueueService(SqlQueueStore(db), clock, rooms=WORLD.rooms)
+    user = await AccountService(db, clock).create_user("alice", "alice-password", Role.MEMBER)
+    poses: dict[int, tuple[float, float]] = {}
+
+    def on_step(sim: Simulator, step: int) -> None:
+        pose = sim.pose()
+        poses[step] = (pose.x, pose.y)
+
+    worker = RobotWorker(
+        WORLD,
+        queue,
+        SqlRobotStore(db),
+        clock,
+        config=WorkerConfig(doors_poll_s=None),
+        speed=0.0,
+        advance_time=clock.advance,
+        on_step=on_step,
+    )
+    stop = asyncio.Event()
+    task = asyncio.create_task(worker.run(stop))
+    return Live(queue, worker, clock, poses, Actor(user.id, user.role)), task, stop
+
+
+async def wait_for(condition: Callable[[], bool], *, steps: int = 20_000) -> None:
+    """Yield to the worker until ``condition()`` holds (bounded by a number of yields)."""
+    for _ in range(steps):
+        if condition():
+            return
+        await asyncio.sleep(0)
+    raise AssertionError("condition not reached")
+
+
+@pytest.mark.parametrize("backend", ["sqlite"], indirect=True)
+async def test_wait_stops_the_robot_within_a_few_steps_and_critical_resumes(db: Database) -> None:
+    live, task, stop = await start_worker(db)
+    try:
+        view = await live.queue.submit(
+            live.actor,
+            from_room="room2",
+            to_room="room1",
+            deadline=live.clock.now() + timedelta(minutes=30),
+        )
+        live.worker.wake.set()
+        await wait_for(lambda: live.worker.sim is not None and live.worker.sim.step_count >= 150)
+        await live.queue.feedback(live.actor, view.id, FeedbackKind.WAIT)
+        live.worker.wake.set()
+        asked_at = live.worker.sim.step_count if live.worker.sim else 0
+        await wait_for(lambda: live.worker.status == "paused")
+        assert live.worker.sim is not None
+        paused_at = live.worker.sim.step_count
+        assert paused_at - asked_at <= 3, f"stopped {paused_at - asked_at} steps after Wait"
+        await wait_for(
+            lambda: live.worker.sim is not None and live.worker.sim.step_count >= paused_at + 100
+        )
+        still = math.dist(live.poses[paused_at + 2], live.poses[paused_at + 100])
+        assert still < 1.0, f"drifted {still:.2f} mm while paused"
+
+        await live.queue.feedback(live.actor, view.id, FeedbackKind.CRITICAL)
+        live.worker.wake.set()
+        await wait_for(lambda: live.worker.status == "working")
+        done = await _wait_status(live, view.id, DeliveryStatus.DONE)
+        assert done
+    finally:
+        stop.set()
+        await asyncio.wait_for(task, timeout=30)
+
+
+async def _wait_status(live: Live, delivery_id: int, status: DeliveryStatus) -> bool:
+    """Poll the delivery (bounded: at most 4,000 looks, the worker runs in between)."""
+    for _ in range(4000):
+        view = await live.queue.get(live.actor, delivery_id)
+        if view.status is status:
+            return True
+        await asyncio.sleep(0.002)
+    return False
