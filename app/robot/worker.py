@@ -133,8 +133,12 @@ class Pacer:
             self._origin = time.monotonic()
             self._steps = 0
 
-    async def tick(self) -> None:
-        """Wait until the next step is due (or just yield at speed 0)."""
+    async def tick(self, wake: asyncio.Event | None = None) -> None:
+        """Wait until the next step is due (or just yield at speed 0).
+
+        A set ``wake`` ends the wait early: a speed change or a Wait must not sit behind
+        a long pause between two slow steps.
+        """
         self._steps += 1
         if self.speed <= 0:
             await asyncio.sleep(0)
@@ -144,7 +148,11 @@ class Pacer:
         if delay < -1.0:  # fell far behind (e.g. a slow database): do not sprint to catch up
             self._origin, self._steps = time.monotonic(), 0
             delay = 0.0
-        await asyncio.sleep(max(0.0, delay))
+        if wake is None:
+            await asyncio.sleep(max(0.0, delay))
+            return
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(wake.wait(), timeout=max(0.0, delay))
 
 
 class RobotWorker:
@@ -242,7 +250,7 @@ class RobotWorker:
                         await self._idle(stop)
                         continue
                 await self._step(sim)
-                await self._pacer.tick()
+                await self._pacer.tick(self.wake)
             except LeaseLost as exc:
                 log.info("robot %s lost its lease (%s); claiming again", self.robot_id, exc.reason)
                 self._drop()

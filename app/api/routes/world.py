@@ -87,4 +87,6 @@ async def set_speed(
     body: SpeedUpdate, operator: OperatorUser, container: ContainerDep
 ) -> SpeedPublic:
     """Set the simulation speed (operators only): 1 = real time, 0 = as fast as possible."""
-    return SpeedPublic(speed=await container.office.set_speed(body.speed))
+    speed = await container.office.set_speed(body.speed)
+    container.wake_workers()
+    return SpeedPublic(speed=speed)

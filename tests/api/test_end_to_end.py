@@ -1,0 +1,89 @@
+"""End to end through the API with the real robot worker at full speed."""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import AsyncIterator
+from typing import Any
+
+import httpx
+import pytest
+from asgi_lifespan import LifespanManager
+
+from app.core.clock import ManualClock
+from app.core.config import Settings
+from app.core.roles import Role
+from app.main import create_app
+from tests.api.conftest import ADMIN_PASSWORD, Api
+
+pytestmark = pytest.mark.parametrize("backend", ["sqlite"], indirect=True)
+
+
+@pytest.fixture
+async def live_api(database_url: str) -> AsyncIterator[Api]:
+    settings = Settings(
+        database_url=database_url, admin_password=ADMIN_PASSWORD, run_worker=True, sim_speed=0
+    )
+    app = create_app(settings)
+    async with LifespanManager(app):
+        transport = httpx.ASGITransport(app=app)
+        async with httpx.AsyncClient(transport=transport, base_url="http://errand") as client:
+            yield Api(app, client, ManualClock())
+
+
+async def wait_until_done(
+    api: Api, headers: dict[str, str], ids: list[int]
+) -> list[dict[str, Any]]:
+    """Poll the deliveries (bounded: 60 s) while the worker runs in the same loop."""
+    for _ in range(600):
+        views = [
+            (await api.client.get(f"/api/deliveries/{i}", headers=headers)).json() for i in ids
+        ]
+        if all(v["status"] in {"done", "failed"} for v in views):
+            return views
+        await asyncio.sleep(0.1)
+    raise AssertionError([(v["id"], v["status"]) for v in views])
+
+
+async def test_two_members_critical_reorders_and_everything_is_delivered(live_api: Api) -> None:
+    api = live_api
+    operator = await api.sign_in("admin", ADMIN_PASSWORD)
+    # Hold the robot still while the queue is being set up, so the order is observable.
+    await api.client.put("/api/world/speed", json={"speed": 0.001}, headers=operator)
+    alice = await api.add_user("alice", Role.MEMBER)
+    bob = await api.add_user("bob", Role.MEMBER)
+
+    async def submit(headers: dict[str, str], a: str, b: str, due: int) -> int:
+        r = await api.client.post(
+            "/api/deliveries",
+            json={"from_room": a, "to_room": b, "due_in_s": due},
+            headers=headers,
+        )
+        assert r.status_code == 201, r.text
+        return int(r.json()["id"])
+
+    first = await submit(alice, "room2", "room1", 600)
+    second = await submit(alice, "room3", "room4", 900)
+    third = await submit(bob, "room4", "room2", 1200)
+    queue = (await api.client.get("/api/queue", headers=bob)).json()["data"]
+    assert [q["id"] for q in queue] == [first, second, third]
+
+    r = await api.client.post(
+        f"/api/deliveries/{third}/feedback", json={"kind": "critical"}, headers=bob
+    )
+    assert r.status_code == 200
+    queue = (await api.client.get("/api/queue", headers=bob)).json()["data"]
+    waiting = [q["id"] for q in queue if q["dispatch"] != "in_progress"]
+    assert waiting[0] == third, queue
+
+    await api.client.put("/api/world/speed", json={"speed": 0}, headers=operator)
+    views = await wait_until_done(api, operator, [first, second, third])
+    assert [v["status"] for v in views] == ["done", "done", "done"]
+    for v in views:
+        kinds = [e["kind"] for e in v["events"]]
+        assert kinds.count("done") == 1 and "claimed" in kinds
+    done_at = {v["id"]: v["finished_at"] for v in views}
+    # Critical: bob's task is finished before alice's second, submitted earlier.
+    assert done_at[third] < done_at[second]
+    robots = (await api.client.get("/api/robots", headers=alice)).json()["data"]
+    assert robots[0]["id"] == "r1" and robots[0]["pose"] is not None
