@@ -39,7 +39,7 @@ class LiveEvent:
     user_id: int | None = None
 
 
-@dataclass
+@dataclass(eq=False)  # identity, not value: subscriptions live in a set
 class Subscription:
     """One subscriber's bounded queue; see :meth:`EventHub.subscribe`."""
 
