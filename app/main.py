@@ -16,6 +16,7 @@ from fastapi import FastAPI
 
 from app import __version__
 from app.api.errors import install_error_handlers
+from app.api.limits import BodySizeLimit
 from app.api.routes import auth, deliveries, events, health, queue, robots, users, world
 from app.api.routes.web import mount_dashboard
 from app.container import Container, build_worker
@@ -72,6 +73,7 @@ def create_app(settings: Settings | None = None, clock: Clock | None = None) -> 
         lifespan=lifespan,
     )
     install_error_handlers(app)
+    app.add_middleware(BodySizeLimit)
     for router in (
         health.router,
         auth.router,

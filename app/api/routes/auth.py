@@ -17,7 +17,9 @@ from app.api.schemas import TokenPublic, UserPublic
 router = APIRouter(prefix="/api", tags=["auth"])
 
 
-@router.post("/auth/token", response_model=TokenPublic, responses=responses(401, 422, 429))
+@router.post(
+    "/auth/token", response_model=TokenPublic, responses=responses(400, 401, 413, 422, 429)
+)
 async def sign_in(
     container: ContainerDep, form: Annotated[OAuth2PasswordRequestForm, Depends()]
 ) -> TokenPublic:
@@ -50,7 +52,9 @@ async def sign_in(
     return TokenPublic(access_token=issued.token, expires_at=issued.expires_at)
 
 
-@router.post("/auth/logout", status_code=status.HTTP_204_NO_CONTENT, responses=responses(401))
+@router.post(
+    "/auth/logout", status_code=status.HTTP_204_NO_CONTENT, responses=responses(400, 401, 413)
+)
 async def sign_out(user: CurrentUser, container: ContainerDep, token: TokenDep) -> Response:
     """Revoke the token this request was made with."""
     assert token is not None  # CurrentUser guarantees a live token

@@ -103,7 +103,7 @@ async def publish(container: Container, views: list[DeliveryView]) -> list[Deliv
     "",
     response_model=DeliveryPublic,
     status_code=status.HTTP_201_CREATED,
-    responses=responses(401, 422, 503),
+    responses=responses(400, 401, 413, 422, 503),
 )
 async def submit(
     body: DeliveryCreate, user: CurrentUser, container: ContainerDep
@@ -151,7 +151,7 @@ async def get_delivery(
 @router.post(
     "/{delivery_id}/feedback",
     response_model=DeliveryPublic,
-    responses=responses(401, 404, 409, 422),
+    responses=responses(400, 401, 404, 409, 413, 422),
 )
 async def give_feedback(
     delivery_id: DeliveryId, body: FeedbackCreate, user: CurrentUser, container: ContainerDep
@@ -163,7 +163,9 @@ async def give_feedback(
 
 
 @router.post(
-    "/{delivery_id}/cancel", response_model=DeliveryPublic, responses=responses(401, 404, 409, 422)
+    "/{delivery_id}/cancel",
+    response_model=DeliveryPublic,
+    responses=responses(400, 401, 404, 409, 413, 422),
 )
 async def cancel(
     delivery_id: DeliveryId, user: CurrentUser, container: ContainerDep
@@ -177,7 +179,7 @@ async def cancel(
 @router.post(
     "/{delivery_id}/sequence",
     response_model=DeliveryPublic,
-    responses=responses(401, 404, 409, 422),
+    responses=responses(400, 401, 404, 409, 413, 422),
 )
 async def supply_sequence(
     delivery_id: DeliveryId, body: SequenceSupply, user: CurrentUser, container: ContainerDep

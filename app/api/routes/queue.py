@@ -75,7 +75,7 @@ async def get_library(user: CurrentUser, container: ContainerDep) -> LibraryPubl
 @router.put(
     "/library/{command}",
     response_model=LibraryEntryPublic,
-    responses=responses(401, 403, 422),
+    responses=responses(400, 401, 403, 413, 422),
 )
 async def put_library(
     command: Command, body: LibraryUpdate, operator: OperatorUser, container: ContainerDep

@@ -26,7 +26,7 @@ def user_public(user: User) -> UserPublic:
     "",
     response_model=UserPublic,
     status_code=status.HTTP_201_CREATED,
-    responses=responses(401, 403, 409, 422),
+    responses=responses(400, 401, 403, 409, 413, 422),
 )
 async def create_user(
     body: UserCreate, operator: OperatorUser, container: ContainerDep

@@ -62,7 +62,9 @@ async def get_world(user: CurrentUser, container: ContainerDep) -> WorldPublic:
 
 
 @router.post(
-    "/world/doors/{room}", response_model=RoomPublic, responses=responses(401, 403, 404, 422)
+    "/world/doors/{room}",
+    response_model=RoomPublic,
+    responses=responses(400, 401, 403, 404, 413, 422),
 )
 async def set_door(
     room: str, body: DoorUpdate, operator: OperatorUser, container: ContainerDep
@@ -82,7 +84,9 @@ async def get_speed(user: CurrentUser, container: ContainerDep) -> SpeedPublic:
     return SpeedPublic(speed=await container.office.speed())
 
 
-@router.put("/world/speed", response_model=SpeedPublic, responses=responses(401, 403, 422))
+@router.put(
+    "/world/speed", response_model=SpeedPublic, responses=responses(400, 401, 403, 413, 422)
+)
 async def set_speed(
     body: SpeedUpdate, operator: OperatorUser, container: ContainerDep
 ) -> SpeedPublic:

@@ -1,0 +1,145 @@
+"""Property-based fuzzing of the whole OpenAPI document (schemathesis), as a member.
+
+Every operation gets generated requests, valid and invalid; every answer must be no 5xx,
+conform to the documented schema and status codes, and invalid input must be refused
+with a 4xx.  The server is real (uvicorn on 127.0.0.1, SQLite), so what is checked is
+what a client gets.
+"""
+
+from __future__ import annotations
+
+import socket
+import threading
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import httpx
+import pytest
+import schemathesis
+import uvicorn
+from hypothesis import HealthCheck, settings
+from schemathesis.checks import positive_data_acceptance
+
+from app.core.config import Settings
+from app.db import migrate
+from app.main import create_app
+from tests.api.conftest import ADMIN_PASSWORD
+
+# Streams never end and sign-out would revoke the fuzzer's own token.
+NOT_FUZZED = ("/api/events", "/api/auth/logout")
+
+
+@dataclass
+class LiveServer:
+    base_url: str
+    member: dict[str, str]
+    other_member: dict[str, str]
+    foreign_delivery: int
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture(scope="module")
+def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    url = f"sqlite+aiosqlite:///{tmp_path_factory.mktemp('fuzz') / 'fuzz.db'}"
+    migrate.upgrade(url)
+    port = _free_port()
+    app = create_app(Settings(database_url=url, admin_password=ADMIN_PASSWORD, run_worker=False))
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
+    thread = threading.Thread(target=server.run, name="fuzz-server", daemon=True)
+    thread.start()
+    base = f"http://127.0.0.1:{port}"
+    try:
+        with httpx.Client(base_url=base, timeout=10) as client:
+            for _ in range(200):  # bounded: 10 s
+                try:
+                    if client.get("/healthz").status_code == 200:
+                        break
+                except httpx.TransportError:
+                    pass
+                threading.Event().wait(0.05)
+            admin = _sign_in(client, "admin", ADMIN_PASSWORD)
+            for name in ("member_a", "member_b"):
+                client.post(
+                    "/api/users",
+                    json={"username": name, "password": f"{name}-password"},
+                    headers=admin,
+                ).raise_for_status()
+            a = _sign_in(client, "member_a", "member_a-password")
+            b = _sign_in(client, "member_b", "member_b-password")
+            foreign = client.post(
+                "/api/deliveries",
+                json={"from_room": "room2", "to_room": "room1", "due_in_s": 900, "note": "B's"},
+                headers=b,
+            )
+            foreign.raise_for_status()
+        yield LiveServer(base, a, b, int(foreign.json()["id"]))
+    finally:
+        server.should_exit = True
+        thread.join(timeout=20)
+
+
+def _sign_in(client: httpx.Client, name: str, password: str) -> dict[str, str]:
+    r = client.post("/api/auth/token", data={"username": name, "password": password})
+    r.raise_for_status()
+    return {"Authorization": f"Bearer {r.json()['access_token']}"}
+
+
+# The document is static: read it from the app itself (no database needed for that).
+schema = schemathesis.openapi.from_dict(create_app(Settings(run_worker=False)).openapi())
+for _path in NOT_FUZZED:
+    schema = schema.exclude(path=_path)
+
+
+@schema.parametrize()
+@settings(
+    max_examples=30,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
+def test_no_5xx_and_every_answer_matches_the_schema(
+    case: schemathesis.Case, live_server: LiveServer
+) -> None:
+    # A schema-valid request may still break a domain rule (a deadline in the past, a room
+    # the world has not), so "valid must be accepted" is not a property of this API.
+    case.call_and_validate(
+        base_url=live_server.base_url,
+        headers=live_server.member,
+        excluded_checks=[positive_data_acceptance],
+    )
+
+
+def test_member_a_never_touches_member_bs_delivery(live_server: LiveServer) -> None:
+    """Whatever A sends to B's delivery, A gets no 2xx and B's note never shows."""
+    d = live_server.foreign_delivery
+    with httpx.Client(base_url=live_server.base_url, headers=live_server.member) as client:
+        answers = [
+            client.get(f"/api/deliveries/{d}"),
+            client.post(f"/api/deliveries/{d}/feedback", json={"kind": "critical"}),
+            client.post(f"/api/deliveries/{d}/feedback", json={"kind": "wait"}),
+            client.post(f"/api/deliveries/{d}/cancel"),
+            client.post(f"/api/deliveries/{d}/sequence", json={"definition": {"subtasks": []}}),
+            client.get("/api/deliveries"),
+            client.get("/api/deliveries?mine=false"),
+            client.get("/api/queue"),
+        ]
+    assert [a.status_code for a in answers[:5]] == [404] * 5
+    assert all("B's" not in a.text for a in answers)
+    with httpx.Client(base_url=live_server.base_url, headers=live_server.other_member) as b:
+        still = b.get(f"/api/deliveries/{d}").json()
+    assert still["status"] == "queued" and still["feedback"] is None
+
+
+def test_oversized_bodies_are_refused_cleanly(live_server: LiveServer) -> None:
+    big = "x" * 2_000_000
+    with httpx.Client(base_url=live_server.base_url, headers=live_server.member) as client:
+        r = client.post(
+            "/api/deliveries",
+            json={"from_room": "room2", "to_room": "room1", "due_in_s": 60, "note": big},
+        )
+    assert r.status_code == 413
+    assert r.json()["detail"][0]["type"] == "too_large"
