@@ -18,6 +18,7 @@ from __future__ import annotations
 import asyncio
 import json
 import tempfile
+import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime, timedelta
@@ -185,6 +186,8 @@ class RunResult:
     collisions: int
     completed: bool
     trail: list[tuple[float, float]] = field(default_factory=list)
+    wall_s: float = 0.0
+    """Wall-clock seconds the robot loop ran (set-up excluded)."""
 
     @property
     def delivered(self) -> int:
@@ -303,7 +306,9 @@ async def _run(
     await door_wishes()
     for room, open_ in doors.items():
         sim.set_door(room, open_)
+    started = time.perf_counter()
     stats = await worker.run(stop, until_idle=True)
+    wall_s = time.perf_counter() - started
 
     results = []
     for delivery_id, task in ids.items():
@@ -334,6 +339,7 @@ async def _run(
         collisions=truth.collisions,
         completed=all(r.status in {"done", "failed", "cancelled"} for r in results),
         trail=list(sim.trail),
+        wall_s=wall_s,
     )
 
 

@@ -1,0 +1,66 @@
+"""Benchmark: the whole robot loop (planner + modules + simulator + database) against the
+simulator alone, in the same run.
+
+Run: ``.venv/bin/python bench/worker.py [--rounds R]``
+
+The loop runs a room2→room1 delivery through ``run_scenario`` (temporary SQLite, the
+real QueueService, RobotWorker and behaviour modules, speed 0).  The baseline steps a
+fresh simulator the same number of times with a fixed wheel command (full sensing:
+IR, light, camera, vision, tracker).  The last line of stdout is JSON with the figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import logging
+import time
+
+from app.core.percept import MotorCommand
+from app.experiments.runner import run_scenario, tasks_from_pairs
+from app.robot import Simulator, load_world
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rounds", type=int, default=3)
+    args = parser.parse_args()
+    logging.disable(logging.INFO)
+    world = load_world()
+    loop_rates: list[float] = []
+    sim_rates: list[float] = []
+    steps = 0
+    for _ in range(args.rounds):
+        result = asyncio.run(run_scenario(tasks_from_pairs([("room2", "room1")]), seed=1))
+        steps = result.total_steps
+        loop_rates.append(steps / result.wall_s)  # the robot loop only, not the set-up
+
+        sim = Simulator(world, seed=1, start="corridor")
+        command = MotorCommand(0.6, 0.55)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            sim.step(command)
+        sim_rates.append(steps / (time.perf_counter() - t0))
+    loop, alone = max(loop_rates), max(sim_rates)
+    realtime = loop * 0.064
+    print(f"delivery room2->room1: {steps} steps, {args.rounds} rounds (best reported)")
+    print(f"whole loop      : {loop:8.0f} steps/s  (x{realtime:.0f} real time)")
+    print(f"simulator alone : {alone:8.0f} steps/s")
+    print(f"loop / simulator: {loop / alone:.2f}")
+    print(
+        json.dumps(
+            {
+                "bench": "worker",
+                "steps": steps,
+                "loop_steps_per_s": round(loop, 1),
+                "simulator_steps_per_s": round(alone, 1),
+                "ratio_loop_to_simulator": round(loop / alone, 3),
+                "loop_real_time_factor": round(realtime, 1),
+            }
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()

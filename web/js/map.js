@@ -1,0 +1,409 @@
+// The live office map: a canvas drawn from GET /api/world (mm, y up).
+//
+// Two layers: the static one (rooms, labels, lights, walls) is drawn once per world or
+// size change into an offscreen canvas; every frame copies it and draws what moves
+// (doors, objects, the route, the trail and the robots) on top. Frames are requested
+// only when something changed, so an idle map costs nothing.
+
+import { cssColour } from "./util.js";
+
+const PAD = 14; // px around the office
+const TRAIL_MAX = 500; // points per robot
+const TRAIL_MIN_STEP_MM = 3; // skip telemetry that barely moved
+const TWEEN_MS = 110; // telemetry comes at ≤ 10 Hz; glide between samples
+const DOOR_HIT_MM = 45;
+
+const INK = {
+  room: "#f7f8fb",
+  corridor: "#e9edf3",
+  wall: "#4a5568",
+  label: "#2d3748",
+  robot: "#6b46c1",
+  robotEdge: "#3c1f8c",
+  route: "#d9480f",
+  object: "#8a5a00",
+  held: "#6b46c1",
+};
+
+export class OfficeMap {
+  /**
+   * @param {HTMLCanvasElement} canvas
+   * @param {{onDoorClick?: (room: string) => void}} options
+   */
+  constructor(canvas, { onDoorClick } = {}) {
+    this.canvas = canvas;
+    this.ctx = canvas.getContext("2d");
+    this.world = null;
+    this.doors = new Map(); // room -> {colour, a, b, open}
+    this.robots = new Map(); // id -> {target, from, shown, t0, trail, objects}
+    this.route = []; // [{x, y, label, state}]
+    this.doorsClickable = false;
+    this.onDoorClick = onDoorClick ?? (() => {});
+    this.staticLayer = document.createElement("canvas");
+    this.scale = 1;
+    this.frameRequested = false;
+
+    canvas.addEventListener("click", (e) => this.#click(e));
+    canvas.addEventListener("mousemove", (e) => {
+      canvas.style.cursor = this.doorsClickable && this.#doorAt(e) ? "pointer" : "";
+    });
+    new ResizeObserver(() => this.#resize()).observe(canvas.parentElement);
+  }
+
+  setWorld(world) {
+    this.world = world;
+    this.doors = new Map(world.doors.map((d) => [d.room, { ...d }]));
+    this.#resize();
+  }
+
+  setDoor(room, open) {
+    const door = this.doors.get(room);
+    if (!door || door.open === open) return;
+    door.open = open;
+    this.invalidate();
+  }
+
+  /** A robot telemetry event (or a GET /api/robots entry with a pose). */
+  updateRobot(t) {
+    if (!t.pose) return;
+    const id = t.robot_id ?? t.id;
+    const now = performance.now();
+    let r = this.robots.get(id);
+    if (!r) {
+      r = { target: t.pose, from: t.pose, shown: { ...t.pose }, t0: now, trail: [], objects: null };
+      this.robots.set(id, r);
+    } else {
+      r.from = { ...r.shown };
+      r.target = t.pose;
+      r.t0 = now;
+    }
+    const last = r.trail[r.trail.length - 1];
+    if (!last || Math.hypot(last.x - t.pose.x, last.y - t.pose.y) >= TRAIL_MIN_STEP_MM) {
+      r.trail.push({ x: t.pose.x, y: t.pose.y });
+      if (r.trail.length > TRAIL_MAX) r.trail.splice(0, r.trail.length - TRAIL_MAX);
+    }
+    if (Array.isArray(t.objects)) r.objects = t.objects;
+    // The authoritative pose, for tests and for anyone inspecting the page.
+    this.canvas.dataset.robotX = t.pose.x.toFixed(1);
+    this.canvas.dataset.robotY = t.pose.y.toFixed(1);
+    this.invalidate();
+  }
+
+  setRoute(points) {
+    this.route = points;
+    this.invalidate();
+  }
+
+  setDoorsClickable(on) {
+    this.doorsClickable = on;
+    this.canvas.setAttribute(
+      "aria-label",
+      on ? "Map of the office with the robot; click a door to open or close it" : "Map of the office with the robot",
+    );
+  }
+
+  /** Map mm (y up) to canvas CSS pixels. */
+  toCanvas(x, y) {
+    const [, height] = this.world.size;
+    return [PAD + x * this.scale, PAD + (height - y) * this.scale];
+  }
+
+  /** RGB at `n` points along a door, as drawn (for tests checking the rendered colour). */
+  sampleDoor(room, n = 5) {
+    const door = this.doors.get(room);
+    if (!door) return [];
+    const dpr = this.canvas.width / this.canvas.clientWidth;
+    const out = [];
+    for (let i = 1; i <= n; i += 1) {
+      const f = i / (n + 1);
+      const [cx, cy] = this.toCanvas(door.a[0] + (door.b[0] - door.a[0]) * f, door.a[1] + (door.b[1] - door.a[1]) * f);
+      const px = this.ctx.getImageData(Math.round(cx * dpr), Math.round(cy * dpr), 1, 1).data;
+      out.push([px[0], px[1], px[2]]);
+    }
+    return out;
+  }
+
+  invalidate() {
+    if (this.frameRequested || !this.world) return;
+    this.frameRequested = true;
+    requestAnimationFrame((now) => this.#frame(now));
+  }
+
+  #resize() {
+    if (!this.world) return;
+    const [w, h] = this.world.size;
+    const cssWidth = this.canvas.parentElement.clientWidth;
+    if (cssWidth <= 0) return;
+    this.scale = (cssWidth - 2 * PAD) / w;
+    const cssHeight = Math.round(h * this.scale + 2 * PAD);
+    const dpr = window.devicePixelRatio || 1;
+    for (const c of [this.canvas, this.staticLayer]) {
+      c.width = Math.round(cssWidth * dpr);
+      c.height = Math.round(cssHeight * dpr);
+    }
+    this.canvas.style.height = `${cssHeight}px`;
+    this.dpr = dpr;
+    this.#drawStatic();
+    this.invalidate();
+  }
+
+  #drawStatic() {
+    const ctx = this.staticLayer.getContext("2d");
+    const world = this.world;
+    ctx.setTransform(this.dpr, 0, 0, this.dpr, 0, 0);
+    ctx.clearRect(0, 0, this.staticLayer.width, this.staticLayer.height);
+
+    for (const region of world.regions) {
+      const [x0, y0, x1, y1] = region.rect;
+      const [ax, ay] = this.toCanvas(x0, y1);
+      const [bx, by] = this.toCanvas(x1, y0);
+      ctx.fillStyle = region.kind === "corridor" ? INK.corridor : INK.room;
+      ctx.fillRect(ax, ay, bx - ax, by - ay);
+    }
+
+    for (const light of world.lights) {
+      const [cx, cy] = this.toCanvas(...light.at);
+      const radius = 150 * this.scale * Math.max(0.5, light.intensity);
+      const glow = ctx.createRadialGradient(cx, cy, 0, cx, cy, radius);
+      glow.addColorStop(0, "rgba(255, 214, 10, 0.55)");
+      glow.addColorStop(1, "rgba(255, 214, 10, 0)");
+      ctx.fillStyle = glow;
+      ctx.beginPath();
+      ctx.arc(cx, cy, radius, 0, 2 * Math.PI);
+      ctx.fill();
+    }
+
+    const fontPx = Math.max(11, Math.min(15, 40 * this.scale));
+    ctx.font = `600 ${fontPx}px system-ui, sans-serif`;
+    ctx.textBaseline = "top";
+    for (const region of world.regions) {
+      const [x0, y0, , y1] = region.rect;
+      const door = this.doors.get(region.name);
+      // Room labels sit at the far side from the corridor, out of the robot's way.
+      const top = region.kind === "corridor" || y0 >= world.size[1] / 2;
+      const [lx, ly] = this.toCanvas(x0, top ? y1 : y0);
+      const x = lx + 8;
+      const y = top ? ly + 6 : ly - fontPx - 6;
+      if (door) {
+        ctx.fillStyle = cssColour(door.colour);
+        ctx.fillRect(x, y + 2, fontPx * 0.7, fontPx * 0.7);
+      }
+      ctx.fillStyle = INK.label;
+      ctx.fillText(region.name, x + (door ? fontPx : 0), y);
+    }
+
+    ctx.strokeStyle = INK.wall;
+    ctx.lineWidth = Math.max(2, 12 * this.scale);
+    ctx.lineCap = "square";
+    ctx.beginPath();
+    for (const wall of world.walls) {
+      ctx.moveTo(...this.toCanvas(...wall.a));
+      ctx.lineTo(...this.toCanvas(...wall.b));
+    }
+    ctx.stroke();
+  }
+
+  #frame(now) {
+    this.frameRequested = false;
+    const ctx = this.ctx;
+    ctx.setTransform(1, 0, 0, 1, 0, 0);
+    ctx.clearRect(0, 0, this.canvas.width, this.canvas.height);
+    ctx.drawImage(this.staticLayer, 0, 0);
+    ctx.setTransform(this.dpr, 0, 0, this.dpr, 0, 0);
+
+    let moving = false;
+    for (const r of this.robots.values()) moving = this.#tween(r, now) || moving;
+
+    this.#drawDoors();
+    this.#drawObjects();
+    this.#drawRoute();
+    for (const r of this.robots.values()) this.#drawTrail(r);
+    for (const r of this.robots.values()) this.#drawRobot(r);
+
+    if (moving) this.invalidate();
+  }
+
+  #tween(r, now) {
+    const f = Math.min(1, (now - r.t0) / TWEEN_MS);
+    r.shown.x = r.from.x + (r.target.x - r.from.x) * f;
+    r.shown.y = r.from.y + (r.target.y - r.from.y) * f;
+    let dh = r.target.heading - r.from.heading;
+    dh = Math.atan2(Math.sin(dh), Math.cos(dh)); // the short way round
+    r.shown.heading = r.from.heading + dh * f;
+    return f < 1;
+  }
+
+  #drawDoors() {
+    const ctx = this.ctx;
+    ctx.lineCap = "butt";
+    ctx.lineWidth = Math.max(5, 26 * this.scale);
+    for (const [room, door] of this.doors) {
+      ctx.strokeStyle = door.open ? cssColour(door.colour) : "#000000";
+      ctx.beginPath();
+      ctx.moveTo(...this.toCanvas(...door.a));
+      ctx.lineTo(...this.toCanvas(...door.b));
+      ctx.stroke();
+      // What the map shows, readable from the page.
+      this.canvas.dataset[`door${room[0].toUpperCase()}${room.slice(1)}`] = door.open ? "open" : "closed";
+    }
+  }
+
+  #drawObjects() {
+    const ctx = this.ctx;
+    // Live object positions come with telemetry; until then, the spots from the world.
+    const live = [...this.robots.values()].find((r) => r.objects)?.objects;
+    const objects = live ?? this.world.objects.map((o) => ({ x: o.at[0], y: o.at[1], held: false }));
+    const size = Math.max(6, 24 * this.scale);
+    for (const o of objects) {
+      const [cx, cy] = this.toCanvas(o.x, o.y);
+      ctx.fillStyle = o.held ? INK.held : INK.object;
+      ctx.strokeStyle = "#ffffff";
+      ctx.lineWidth = 1.5;
+      ctx.fillRect(cx - size / 2, cy - size / 2, size, size);
+      ctx.strokeRect(cx - size / 2, cy - size / 2, size, size);
+    }
+  }
+
+  #drawRoute() {
+    if (this.route.length === 0) return;
+    const ctx = this.ctx;
+    const robot = this.robots.values().next().value;
+    const pending = this.route.filter((p) => p.state !== "done");
+    ctx.save();
+    ctx.strokeStyle = INK.route;
+    ctx.lineWidth = 2;
+    ctx.setLineDash([7, 6]);
+    ctx.beginPath();
+    if (robot) ctx.moveTo(...this.toCanvas(robot.shown.x, robot.shown.y));
+    for (const [i, p] of pending.entries()) {
+      const [x, y] = this.toCanvas(p.x, p.y);
+      if (i === 0 && !robot) ctx.moveTo(x, y);
+      else ctx.lineTo(x, y);
+    }
+    ctx.stroke();
+    ctx.setLineDash([]);
+    ctx.font = "600 11px system-ui, sans-serif";
+    ctx.textBaseline = "middle";
+    for (const [i, p] of this.route.entries()) {
+      if (p.via) continue; // a door passed on the way, not a module's place
+      // Points are numbered like the module list in the robot panel.
+      const [x, y] = this.toCanvas(p.x, p.y);
+      ctx.fillStyle = p.state === "done" ? "#a0aec0" : p.state === "current" ? INK.route : "#ffffff";
+      ctx.strokeStyle = p.state === "done" ? "#a0aec0" : INK.route;
+      ctx.lineWidth = 2;
+      ctx.beginPath();
+      ctx.arc(x, y, 9, 0, 2 * Math.PI);
+      ctx.fill();
+      ctx.stroke();
+      ctx.fillStyle = p.state === "current" ? "#ffffff" : p.state === "done" ? "#ffffff" : INK.route;
+      ctx.textAlign = "center";
+      ctx.fillText(String(p.n ?? i + 1), x, y + 0.5);
+    }
+    ctx.restore();
+  }
+
+  #drawTrail(r) {
+    const ctx = this.ctx;
+    const n = r.trail.length;
+    if (n < 2) return;
+    ctx.lineCap = "round";
+    ctx.lineJoin = "round";
+    ctx.lineWidth = Math.max(2, 10 * this.scale);
+    // Older segments fade out: strokes of a few points each, alpha rising with age order.
+    const chunk = 8;
+    for (let start = 0; start < n - 1; start += chunk) {
+      const end = Math.min(n - 1, start + chunk);
+      ctx.strokeStyle = `rgba(107, 70, 193, ${(0.05 + 0.55 * (end / n) ** 2).toFixed(3)})`;
+      ctx.beginPath();
+      ctx.moveTo(...this.toCanvas(r.trail[start].x, r.trail[start].y));
+      for (let i = start + 1; i <= end; i += 1) ctx.lineTo(...this.toCanvas(r.trail[i].x, r.trail[i].y));
+      ctx.stroke();
+    }
+  }
+
+  #drawRobot(r) {
+    const ctx = this.ctx;
+    const [cx, cy] = this.toCanvas(r.shown.x, r.shown.y);
+    const radius = Math.max(7, 35 * this.scale); // Khepera II: 70 mm across
+    ctx.fillStyle = INK.robot;
+    ctx.strokeStyle = INK.robotEdge;
+    ctx.lineWidth = 2;
+    ctx.beginPath();
+    ctx.arc(cx, cy, radius, 0, 2 * Math.PI);
+    ctx.fill();
+    ctx.stroke();
+    // Heading: counter-clockwise from +x in the world; the canvas y axis points down.
+    const hx = Math.cos(r.shown.heading);
+    const hy = -Math.sin(r.shown.heading);
+    ctx.strokeStyle = "#ffffff";
+    ctx.lineWidth = 2.5;
+    ctx.beginPath();
+    ctx.moveTo(cx, cy);
+    ctx.lineTo(cx + hx * radius * 0.95, cy + hy * radius * 0.95);
+    ctx.stroke();
+  }
+
+  #doorAt(event) {
+    if (!this.world) return null;
+    const rect = this.canvas.getBoundingClientRect();
+    const [, height] = this.world.size;
+    const x = (event.clientX - rect.left - PAD) / this.scale;
+    const y = height - (event.clientY - rect.top - PAD) / this.scale;
+    for (const [room, door] of this.doors) {
+      if (distanceToSegment([x, y], door.a, door.b) <= DOOR_HIT_MM) return room;
+    }
+    return null;
+  }
+
+  #click(event) {
+    if (!this.doorsClickable) return;
+    const room = this.#doorAt(event);
+    if (room) this.onDoorClick(room);
+  }
+}
+
+function distanceToSegment([px, py], [ax, ay], [bx, by]) {
+  const dx = bx - ax;
+  const dy = by - ay;
+  const len2 = dx * dx + dy * dy;
+  const t = len2 === 0 ? 0 : Math.max(0, Math.min(1, ((px - ax) * dx + (py - ay) * dy) / len2));
+  return Math.hypot(px - (ax + t * dx), py - (ay + t * dy));
+}
+
+/**
+ * Waypoints of a module sequence on the map: where each module takes the robot.
+ * `sequence` is [{modules: [{module, params, state}]}] with rooms already resolved.
+ */
+export function routeOf(sequence, world, fromRoom) {
+  const regions = new Map(world.regions.map((r) => [r.name, r]));
+  const doors = new Map(world.doors.map((d) => [d.room, d]));
+  const centre = (room) => {
+    const r = regions.get(room);
+    return r ? [(r.rect[0] + r.rect[2]) / 2, (r.rect[1] + r.rect[3]) / 2] : null;
+  };
+  const points = [];
+  let room = fromRoom;
+  let n = 0; // module number, as in the robot panel's list
+  for (const subtask of sequence) {
+    for (const m of subtask.modules) {
+      n += 1;
+      let at = null;
+      if (m.module === "go_to_room" && m.params?.room) {
+        // Leave the current room through its own door: the route follows the walls.
+        const exit = room !== m.params.room && doors.get(room);
+        if (exit) points.push({ x: (exit.a[0] + exit.b[0]) / 2, y: (exit.a[1] + exit.b[1]) / 2, via: true, state: m.state ?? "pending" });
+        room = m.params.room;
+        const door = doors.get(room);
+        at = door ? [(door.a[0] + door.b[0]) / 2, (door.a[1] + door.b[1]) / 2] : centre(room);
+      } else if (m.module === "find_object") {
+        const spot = world.objects.find((o) => o.room === room);
+        at = spot ? spot.at : centre(room);
+      } else if (m.module === "release_object") {
+        at = centre(room);
+      }
+      // navigate and avoid_obstacles have no place of their own.
+      if (at) points.push({ x: at[0], y: at[1], n, label: m.module, state: m.state ?? "pending" });
+    }
+  }
+  return points;
+}

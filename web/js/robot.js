@@ -1,0 +1,102 @@
+// The robot panel: the active task, module and behaviour, and the behaviour network's
+// activation levels as bars against the selection threshold θ. Telemetry arrives at up
+// to 10 Hz; the panel redraws at most once per animation frame, reusing its elements.
+
+import { fmtNum, h } from "./util.js";
+
+export class RobotPanel {
+  constructor() {
+    this.el = {
+      status: document.getElementById("robot-status"),
+      task: document.getElementById("robot-task"),
+      module: document.getElementById("robot-module"),
+      behaviour: document.getElementById("robot-behaviour"),
+      room: document.getElementById("robot-room"),
+      carrying: document.getElementById("robot-carrying"),
+      step: document.getElementById("robot-step"),
+      threshold: document.getElementById("robot-threshold"),
+      bars: document.getElementById("robot-bars"),
+      route: document.getElementById("robot-route"),
+    };
+    this.latest = null;
+    this.bars = new Map(); // behaviour -> {row, fill, value}
+    this.pending = false;
+    this.describeTask = (id) => (id ? `#${id}` : "—");
+  }
+
+  update(t) {
+    this.latest = t;
+    if (this.pending) return;
+    this.pending = true;
+    requestAnimationFrame(() => {
+      this.pending = false;
+      this.#draw(this.latest);
+    });
+  }
+
+  /** The module sequence of the active delivery: [{module, params, state}]. */
+  setRoute(modules) {
+    this.el.route.replaceChildren(
+      ...modules.map((m, i) =>
+        h(
+          "li",
+          { class: `route-step rs-${m.state}` },
+          h("span", { class: "rs-n" }, i + 1),
+          m.module.replaceAll("_", " "),
+          m.params?.room ? ` ${m.params.room}` : "",
+        ),
+      ),
+    );
+  }
+
+  #draw(t) {
+    const e = this.el;
+    setText(e.status, t.status ?? "—");
+    e.status.dataset.status = t.status ?? "";
+    setText(e.task, this.describeTask(t.delivery_id));
+    setText(e.module, t.module?.replaceAll("_", " ") ?? "—");
+    setText(e.behaviour, t.behaviour?.replaceAll("_", " ") ?? "—");
+    const believed = t.believed_room ?? "?";
+    const truth = t.true_room ?? "?";
+    setText(e.room, believed === truth ? believed : `believes ${believed} (is in ${truth})`);
+    setText(e.carrying, t.carrying ? `object of #${t.carrying}` : "nothing");
+    setText(e.step, t.step != null ? String(t.step) : "—");
+
+    const activations = t.activations ?? {};
+    const names = Object.keys(activations);
+    const threshold = typeof t.threshold === "number" ? t.threshold : null;
+    setText(e.threshold, threshold != null ? `θ = ${fmtNum(threshold, 1)}` : "");
+    // A scale that holds both the largest activation and θ, so the line stays in view.
+    const top = Math.max(1e-9, threshold ?? 0, ...names.map((n) => activations[n])) * 1.1;
+    e.bars.style.setProperty("--threshold", threshold != null ? `${((100 * threshold) / top).toFixed(2)}%` : "-10%");
+
+    for (const [name, bar] of this.bars) {
+      if (!(name in activations)) {
+        bar.row.remove();
+        this.bars.delete(name);
+      }
+    }
+    for (const name of names) {
+      let bar = this.bars.get(name);
+      if (!bar) {
+        const fill = h("span", { class: "bar-fill" });
+        const value = h("span", { class: "bar-value num" });
+        const row = h("div", { class: "bar", role: "meter", "aria-label": name, "aria-valuemin": "0" }, h("span", { class: "bar-name" }, name.replaceAll("_", " ")), h("span", { class: "bar-track" }, fill, h("span", { class: "bar-threshold" })), value);
+        e.bars.append(row);
+        bar = { row, fill, value };
+        this.bars.set(name, bar);
+      }
+      const a = activations[name];
+      bar.fill.style.width = `${Math.max(0, (100 * a) / top).toFixed(2)}%`;
+      setText(bar.value, fmtNum(a, 1));
+      bar.row.setAttribute("aria-valuenow", a.toFixed(2));
+      bar.row.setAttribute("aria-valuemax", top.toFixed(2));
+      bar.row.classList.toggle("chosen", name === t.behaviour);
+      bar.row.classList.toggle("over", threshold != null && a >= threshold);
+    }
+  }
+}
+
+function setText(el, text) {
+  if (el.textContent !== text) el.textContent = text;
+}
