@@ -59,7 +59,7 @@ class EngineConfig:
     w_g: float = 2.0
     w_p: float = 0.3
     w_s: float = 0.3
-    w_c: float = 0.2
+    w_c: float = 0.1
     rounds: int = 3
     theta: float = 3.0
     theta_lowering: float = 0.1

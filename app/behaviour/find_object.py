@@ -14,7 +14,8 @@
 *release_object* — goal ``object_released`` (true once nothing is held):
 
 * ``move_clear_of_door``: holding, not settled → settled.  Drives ``settle_steps``
-  steps forward, so the object is not dropped in the door frame;
+  steps on into the room, bending toward the room's lamp, so the object is not dropped
+  in the door frame;
 * ``release_object``: holding and settled → released.  Stops and opens the gripper.
 """
 
@@ -47,9 +48,9 @@ class FindObjectConfig:
     """...and |front-left - front-right| / (front-left + front-right) is at most this."""
     face_turn: float = 0.4
     """Turn on the spot toward the light (fraction of top wheel speed)."""
-    approach_speed: float = 0.5
+    approach_speed: float = 0.9
     """Forward speed toward a faint (far) light."""
-    min_approach_speed: float = 0.15
+    min_approach_speed: float = 0.3
     """Forward speed as the front light reading nears 1023."""
     approach_gain: float = 0.5
     """Turn per unit of front imbalance while approaching."""
@@ -71,10 +72,14 @@ class FindObjectConfig:
 class ReleaseObjectConfig:
     """Parameters of *release object*."""
 
-    settle_steps: int = 15
-    """Steps to drive forward before releasing (0 releases at once)."""
-    settle_speed: float = 0.3
+    settle_steps: int = 30
+    """Steps to drive on into the room before releasing (0 releases at once): at
+    ``settle_speed`` about 115 mm, so the parcel lies well clear of the doorway."""
+    settle_speed: float = 0.6
     """Forward speed while settling."""
+    settle_light_gain: float = 0.4
+    """Turn per unit of left/right light imbalance while settling: toward the room's
+    lamp, into the middle of the room rather than along a wall."""
     stuck_after: int = 60
     """Steps without progress (still holding after settling) before STUCK."""
 
@@ -247,8 +252,11 @@ class ReleaseObjectModule(BehaviourModule):
     def _definition(self) -> NetworkDefinition:
         c = self.config
 
-        def settle(_: Percept) -> MotorCommand:
-            return wheels(c.settle_speed, 0.0)
+        def settle(percept: Percept) -> MotorCommand:
+            left, right = light_sides(percept)
+            total = left + right
+            imbalance = (left - right) / total if total > 0 else 0.0
+            return wheels(c.settle_speed, clip_unit(c.settle_light_gain * imbalance))
 
         def release(_: Percept) -> MotorCommand:
             return MotorCommand(0.0, 0.0, GripperAction.RELEASE)

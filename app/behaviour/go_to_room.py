@@ -12,6 +12,13 @@ Behaviours (preconditions → add list):
 * ``pass_through_door``: at the door, not closed → in the target room.  Drives through,
   centring between the door posts with the side IR sensors, for ``pass_steps`` after the
   door last filled the view (it leaves the image as the robot enters the frame);
+* ``slide_to_door``: an oblique approach met the wall beside the door (side IR, door
+  recently seen but not yet wide) → beside the doorway.  Follows the wall at a fixed IR
+  distance until the 90° sensor on the wall side looks into the doorway, then drives
+  on ``gap_steps`` so the robot stands in front of the door's middle;
+* ``turn_into_door``: beside the doorway → the door centred.  Turns on the spot toward
+  the wall side until the door fills the view, then the approach and the passage
+  follow, square to the door frame;
 * ``approach_closed_door``: target door closed, far → near;
 * ``wait_at_closed_door`` (wait): target door closed and near → stops the wheels.
 
@@ -62,16 +69,16 @@ class GoToRoomConfig:
     """Forward speed while turning to face the door."""
     centred_bearing: float = 0.15
     """|bearing| (rad, ~9°) under which the door counts as straight ahead."""
-    approach_speed: float = 0.6
+    approach_speed: float = 0.9
     """Forward speed toward a door that looks small (far)."""
-    min_approach_speed: float = 0.2
+    min_approach_speed: float = 0.3
     """Forward speed as the door's width reaches ``near_width``."""
     near_width: float = 0.7
     """Apparent width at which the robot is "at the door" (~200 mm from a 160 mm door)."""
-    pass_speed: float = 0.5
+    pass_speed: float = 0.7
     """Forward speed while passing through the door frame."""
-    pass_steps: int = 90
-    """Steps to keep passing after the door last filled ``near_width`` (~290 mm at 0.5)."""
+    pass_steps: int = 60
+    """Steps to keep passing after the door last filled ``near_width`` (~270 mm at 0.7)."""
     pass_steer_gain: float = 0.5
     """Turn per radian of bearing while passing (when the door is still in view)."""
     centring_gain: float = 0.0005
@@ -88,6 +95,28 @@ class GoToRoomConfig:
     """Growth of the target door's width that counts as progress."""
     stuck_after: int = 400
     """Steps without progress before the module reports STUCK."""
+    wall_level: float = 60.0
+    """A side IR reading (left or right half, 45°/90° sensors) this high means a wall
+    alongside (~45 mm from the rim): an oblique approach has met the door's wall."""
+    slide_speed: float = 0.6
+    """Forward speed while sliding along the wall toward the door."""
+    slide_setpoint: float = 150.0
+    """Side IR reading the slide keeps (~36 mm from the rim)."""
+    slide_gain: float = 0.002
+    """Turn per IR unit of error from ``slide_setpoint`` while sliding."""
+    gap_level: float = 15.0
+    """The 90° sensor on the wall side below this means it looks into the doorway."""
+    gap_steps: int = 14
+    """Steps to drive on after the doorway opened beside the robot (~55 mm at 0.6),
+    so the robot stands in front of the door's middle before it turns in."""
+    turn_in_speed: float = 0.6
+    """Turn on the spot toward the doorway after the slide."""
+    slide_max_steps: int = 80
+    """A slide that has found no doorway after this many steps (~300 mm) is given up."""
+    slide_min_width: float = 0.1
+    """Only a door that looked at least this wide (near) may start a slide."""
+    slide_memory_steps: int = 15
+    """A target sighting at most this old may start a slide."""
 
 
 def _approach(door: DoorSighting | None, config: GoToRoomConfig, forward: float) -> MotorCommand:
@@ -101,6 +130,12 @@ def _approach(door: DoorSighting | None, config: GoToRoomConfig, forward: float)
 
 def _largest_black(percept: Percept) -> DoorSighting | None:
     return largest_door(percept, BLACK)
+
+
+def _side_wall(percept: Percept, side: int) -> float:
+    """The nearer-wall reading on one side: ``side`` +1 left (sensors 0, 1), -1 right (4, 5)."""
+    ir = percept.ir
+    return max(ir[0], ir[1]) if side > 0 else max(ir[4], ir[5])
 
 
 class GoToRoomModule(BehaviourModule):
@@ -158,6 +193,18 @@ class GoToRoomModule(BehaviourModule):
         def scan(_: Percept) -> MotorCommand:
             return wheels(0.0, c.scan_turn)
 
+        def slide(percept: Percept) -> MotorCommand:
+            side = self._slide_side
+            if self._gap_step is not None:
+                # The wall beside has opened into the doorway: go straight on.
+                return wheels(c.slide_speed, 0.0)
+            error = c.slide_setpoint - _side_wall(percept, side)
+            # side +1 (wall on the left): too close (error < 0) turns right.
+            return wheels(c.slide_speed, clip_unit(side * c.slide_gain * error))
+
+        def turn_in(_: Percept) -> MotorCommand:
+            return wheels(0.0, self._slide_side * c.turn_in_speed)
+
         def wait(_: Percept) -> MotorCommand:
             return MotorCommand.stop()
 
@@ -175,6 +222,8 @@ class GoToRoomModule(BehaviourModule):
                 "target_door_not_closed",
                 "closed_door_near",
                 "closed_door_far",
+                "beside_door_wall",
+                "beside_doorway",
             ),
             goals=("in_target_room",),
             behaviours=(
@@ -208,6 +257,20 @@ class GoToRoomModule(BehaviourModule):
                     pass_through,
                 ),
                 Behaviour(
+                    "slide_to_door",
+                    ("beside_door_wall",),
+                    ("beside_doorway",),
+                    ("beside_door_wall",),
+                    slide,
+                ),
+                Behaviour(
+                    "turn_into_door",
+                    ("beside_doorway",),
+                    ("target_door_centred",),
+                    ("beside_doorway",),
+                    turn_in,
+                ),
+                Behaviour(
                     "approach_closed_door",
                     ("target_door_closed", "closed_door_far"),
                     ("closed_door_near",),
@@ -230,12 +293,62 @@ class GoToRoomModule(BehaviourModule):
         self._t = 0
         self._last_target_step: int | None = None
         self._last_target_bearing = 0.0
+        self._last_target_width = 0.0
         self._last_near_step: int | None = None
         self._colours_seen: set[str] = set()
         self._colours_counted = 0
         self._best_width = 0.0
         self._last_room: str | None = None
         self._seen_any_room = False
+        self._slide_side = 0
+        self._slide_start = 0
+        self._gap_step: int | None = None
+
+    def _update_slide(self, percept: Percept, target: DoorSighting | None) -> None:
+        """Start, advance or end the slide along the door's wall (see the module docstring)."""
+        c = self.config
+        if target is not None and target.width >= c.near_width:
+            self._slide_side = 0  # square in front of the door: the approach takes over
+            return
+        if self._slide_side == 0:
+            recent = (
+                self._last_target_step is not None
+                and self._t - self._last_target_step <= c.slide_memory_steps
+            )
+            passing = (
+                self._last_near_step is not None and self._t - self._last_near_step <= c.pass_steps
+            )
+            if not recent or passing:
+                return
+            left = _side_wall(percept, 1)
+            right = _side_wall(percept, -1)
+            if max(left, right) < c.wall_level:
+                return
+            side = 1 if left >= right else -1
+            # The door must lie on the wall's side (or ahead), not across the corridor.
+            if (
+                side * self._last_target_bearing < 0.0
+                or self._last_target_width < c.slide_min_width
+            ):
+                return
+            self._slide_side = side
+            self._slide_start = self._t
+            self._gap_step = None
+            return
+        side = self._slide_side
+        if self._t - self._slide_start > c.slide_max_steps:
+            self._slide_side = 0
+            return
+        if self._gap_step is None:
+            beside = percept.ir[0] if side > 0 else percept.ir[5]
+            if beside < c.gap_level and self._t - self._slide_start > 2:
+                self._gap_step = self._t
+        elif (
+            self._t - self._gap_step > c.gap_steps
+            and target is not None
+            and abs(target.bearing) <= c.centred_bearing
+        ):
+            self._slide_side = 0  # turned in and facing the door
 
     def _closed_target(self, percept: Percept) -> DoorSighting | None:
         blacks = [d for d in percept.doors if d.colour == BLACK]
@@ -264,6 +377,7 @@ class GoToRoomModule(BehaviourModule):
         if target is not None:
             self._last_target_step = self._t
             self._last_target_bearing = target.bearing
+            self._last_target_width = target.width
             if target.width >= c.near_width:
                 self._last_near_step = self._t
         else:
@@ -273,6 +387,14 @@ class GoToRoomModule(BehaviourModule):
                 self._last_target_step = self._t
                 self._last_target_bearing = closed.bearing
                 self._last_near_step = None
+        if closed is None:
+            self._update_slide(percept, target)
+        else:
+            self._slide_side = 0
+        sliding = self._slide_side != 0
+        turning_in = (
+            sliding and self._gap_step is not None and self._t - self._gap_step > c.gap_steps
+        )
         seen = target is not None
         passing = (
             self._last_near_step is not None and self._t - self._last_near_step <= c.pass_steps
@@ -284,21 +406,23 @@ class GoToRoomModule(BehaviourModule):
         else:
             # The door leaves the image as the robot enters its frame: keep passing.
             at_door = passing
-        far = target is not None and target.width < c.near_width
+        far = target is not None and target.width < c.near_width and not sliding
         centred = target is not None and abs(target.bearing) <= c.centred_bearing
         closed_near = closed is not None and closed.width >= c.wait_width
         return {
             "in_target_room": percept.believed_room == self.room,
             "target_door_seen": seen,
-            "target_door_unseen": not seen and not at_door and closed is None,
+            "target_door_unseen": not seen and not at_door and closed is None and not sliding,
             "target_door_centred": centred,
-            "target_door_off_centre": seen and not centred,
+            "target_door_off_centre": seen and not centred and not sliding,
             "target_door_far": far,
             "at_target_door": at_door,
             "target_door_closed": closed is not None,
             "target_door_not_closed": closed is None,
             "closed_door_near": closed_near,
             "closed_door_far": closed is not None and not closed_near,
+            "beside_door_wall": sliding and not turning_in,
+            "beside_doorway": turning_in,
         }
 
     def _progressed(self, percept: Percept, state: Mapping[str, bool]) -> bool:

@@ -11,11 +11,17 @@ sweeps both corridor walls regularly.
 Behaviours (preconditions → add list):
 
 * ``exit_room``: in a room, an open door seen (from inside, any door is the room's
-  own exit) → in the corridor.  Steers at it, then drives through, centring on IR;
+  own exit) → in the corridor.  Steers at it, then drives through, centring on IR,
+  and on for ``clear_steps`` after the room tracker reports the corridor, so the robot
+  (and a held object) is clear of the door frame when the goal holds;
 * ``approach_closed_exit`` / ``wait_at_closed_exit`` (wait): in a room whose only door
   in view is black → drive up to it, then stop in front of it until it opens;
 * ``look_for_exit`` / ``wander_room``: in a room, no door seen → turn / drive (by phase);
-* ``scan_corridor`` / ``cruise_corridor``: outside rooms (or unknown) → turn / drive.
+* ``scan_corridor`` / ``cruise_corridor``: outside rooms → turn / drive.
+
+With the room unknown (a robot put down without being told where), the robot first
+scans, as in the corridor; if a full turn has not shown it the corridor (two door
+colours), it acts as in a room and leaves through the door it sees.
 """
 
 from __future__ import annotations
@@ -41,13 +47,13 @@ from app.core.percept import BLACK, DoorSighting, MotorCommand, Percept
 class NavigateConfig:
     """Gains and rhythm of *navigate* (speeds: fractions of top wheel speed; steps: 64 ms)."""
 
-    cruise_speed: float = 0.6
+    cruise_speed: float = 0.9
     """Forward speed when cruising or wandering."""
-    cruise_steps: int = 50
-    """Steps of driving between two scans (~190 mm at 0.6)."""
-    scan_steps: int = 44
-    """Steps of turning per scan (~one full turn at ``scan_turn`` for a 53 mm wheel base)."""
-    scan_turn: float = 0.6
+    cruise_steps: int = 40
+    """Steps of driving between two scans (~230 mm at 0.9)."""
+    scan_steps: int = 27
+    """Steps of turning per scan (one full turn at ``scan_turn``: 0.23 rad a step)."""
+    scan_turn: float = 0.95
     """Turn on the spot while scanning (+ = left)."""
     steer_gain: float = 1.0
     """Turn per radian of exit-door bearing."""
@@ -55,15 +61,15 @@ class NavigateConfig:
     """Forward speed while turning toward an exit that is off to the side."""
     centred_bearing: float = 0.25
     """|bearing| (rad) beyond which the robot turns toward the exit before driving at it."""
-    approach_speed: float = 0.6
+    approach_speed: float = 0.9
     """Forward speed toward a far exit."""
     min_approach_speed: float = 0.2
     """Forward speed as the exit's width reaches ``near_width``."""
     near_width: float = 0.7
     """Apparent width at which the robot is in front of the exit and starts passing."""
-    pass_speed: float = 0.5
+    pass_speed: float = 0.7
     """Forward speed through the door frame."""
-    pass_steps: int = 90
+    pass_steps: int = 60
     """Steps to keep passing after the exit last filled ``near_width``."""
     centring_gain: float = 0.0005
     """Turn per IR unit of left/right imbalance while passing."""
@@ -73,6 +79,19 @@ class NavigateConfig:
     """Growth of the exit's width that counts as progress."""
     stuck_after: int = 400
     """Steps without progress before the module reports STUCK."""
+    doorway_ahead_width: float = 0.45
+    """Outside rooms, an open door at least this wide near the middle of the view is a
+    doorway right ahead: the robot turns instead of cruising into a room that is not
+    its target (the room tracker counts a door passed only when crossed head on)."""
+    clear_steps: int = 15
+    """Steps to keep driving out after the room tracker reports the corridor (~65 mm at
+    ``pass_speed``): the tracker flips 60 mm past the door line, where a held object
+    would still catch the door frame if the robot turned on the spot."""
+    lost_look_steps: int = 27
+    """With the room unknown, look around this long (one scan) before acting as if in a
+    room: in the corridor two door colours come into view within one turn and the
+    room tracker knows it is there; if they do not, the robot is most likely in a room
+    and leaves it through the only door it sees."""
 
 
 def _drive_at(door: DoorSighting, config: NavigateConfig) -> MotorCommand:
@@ -107,7 +126,7 @@ class NavigateModule(BehaviourModule):
         c = self.config
 
         def exit_room(percept: Percept) -> MotorCommand:
-            door = largest_open_door(percept)
+            door = None if self._clearing else largest_open_door(percept)
             if door is None or door.width >= c.near_width:
                 turn = ir_centring_turn(percept, c.centring_gain)
                 if door is not None:
@@ -198,13 +217,29 @@ class NavigateModule(BehaviourModule):
         self._last_room: str | None = None
         self._seen_any_room = False
         self._colours_seen: set[str] = set()
+        self._lost_steps = 0
+        self._clear_until: int | None = None
+        self._clearing = False
+        self._was_in_room = False
 
     def _observe(self, percept: Percept) -> Mapping[str, bool]:
         c = self.config
         self._t += 1
         room = percept.believed_room
-        in_room = room is not None and room != CORRIDOR
-        exit_door = largest_open_door(percept) if in_room else None
+        self._lost_steps = self._lost_steps + 1 if room is None else 0
+        lost_in_room = room is None and self._lost_steps > c.lost_look_steps
+        in_room = (room is not None and room != CORRIDOR) or lost_in_room
+        if in_room:
+            self._clear_until = None
+        elif self._was_in_room and self._last_near_step is not None:
+            # Just came out through the exit: finish clearing the door frame first.
+            self._clear_until = self._t + c.clear_steps
+        self._was_in_room = in_room
+        clearing = self._clear_until is not None and self._t <= self._clear_until
+        self._clearing = clearing
+        in_room = in_room or clearing
+        # While clearing, the doors in view are the corridor's, not the exit.
+        exit_door = largest_open_door(percept) if in_room and not clearing else None
         if exit_door is not None and exit_door.width >= c.near_width:
             self._last_near_step = self._t
         if not in_room:
@@ -212,14 +247,24 @@ class NavigateModule(BehaviourModule):
         passing = (
             self._last_near_step is not None and self._t - self._last_near_step <= c.pass_steps
         )
-        exit_seen = in_room and (exit_door is not None or passing)
+        exit_seen = in_room and (exit_door is not None or passing or clearing)
         black = largest_door(percept, BLACK)
         closed = in_room and not exit_seen and black is not None
         closed_near = closed and black is not None and black.width >= c.wait_width
+        # Look around first: a fresh start (a module just begun, a robot just put
+        # down) scans before it drives, so a door already in sight is found at once.
         phase = (self._t - 1) % (c.cruise_steps + c.scan_steps)
-        scanning = phase >= c.cruise_steps
+        scanning = phase < c.scan_steps
+        if not in_room:
+            ahead = largest_open_door(percept)
+            if (
+                ahead is not None
+                and ahead.width >= c.doorway_ahead_width
+                and abs(ahead.bearing) <= c.centred_bearing
+            ):
+                scanning = True
         return {
-            "in_corridor": room == CORRIDOR,
+            "in_corridor": room == CORRIDOR and not clearing,
             "in_room": in_room,
             "outside_rooms": not in_room,
             "exit_door_seen": exit_seen,

@@ -81,6 +81,17 @@ def avoid_obstacles(
     return AvoidObstaclesModule(config=config, engine_config=engine_config)
 
 
+GRIPPING_AVOID = AvoidObstaclesConfig(front_threshold=800.0)
+"""The safety helper's thresholds while *find_object* runs.
+
+The object sits in the front IR beams from about 27 mm away, just before it comes
+into the gripper's reach (25 mm): with the default front threshold (300) avoid
+obstacles would turn the robot away from the very object it approaches.  800 trips
+at about 6 mm, which still stops the robot before a wall (the lamps, and so the
+objects, stand well clear of the walls).
+"""
+
+
 MODULE_FACTORIES: Mapping[str, Callable[..., BehaviourModule]] = MappingProxyType(
     {
         "navigate": navigate,
@@ -127,11 +138,18 @@ def create_controller(
     itself); ``go_to_room`` also gets ``navigate`` as its fallback, which searches the
     corridor and leaves wrong rooms while the target door is out of sight.  The other
     modules get no fallback: navigate would lead the robot out of the room that
-    find_object must search or release_object must deliver to.
+    find_object must search or release_object must deliver to.  find_object's
+    avoid_obstacles uses :data:`GRIPPING_AVOID`, so it lets the robot close in on the
+    object.
     """
     if engine_config is not None:
         params["engine_config"] = engine_config
     specific = create_module(name, **params)
-    safety = () if name == "avoid_obstacles" else (avoid_obstacles(engine_config=engine_config),)
+    avoid_config = GRIPPING_AVOID if name == "find_object" else None
+    safety = (
+        ()
+        if name == "avoid_obstacles"
+        else (avoid_obstacles(config=avoid_config, engine_config=engine_config),)
+    )
     fallback = (navigate(engine_config=engine_config),) if name == "go_to_room" else ()
     return ModuleController(specific, safety=safety, fallback=fallback)

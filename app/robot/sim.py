@@ -50,7 +50,7 @@ from app.robot.sensors import FloatArray, IrModel, LightModel, Segments, cast_di
 from app.robot.vision import DoorDetector, VisionConfig
 from app.robot.world import StartPose, World
 
-SNAPSHOT_FORMAT = 1
+SNAPSHOT_FORMAT = 2
 """Version of the :meth:`Simulator.snapshot` dictionary layout."""
 
 # Collision categories (bit masks).  A held object is lifted clear of the floor, so
@@ -74,6 +74,9 @@ _SNAPSHOT_TRAIL = 500
 
 _NOISE_BANK_FRAMES = 64
 """Camera noise is drawn from this many pre-generated frames (one RNG draw a frame)."""
+
+PARCEL_SPOT_TOLERANCE = 30.0
+"""An object whose centre is this close (mm) to a room's object spot "lies at the spot"."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -169,6 +172,10 @@ class _Object:
     name: str
     body: pymunk.Body
     shape: pymunk.Circle
+
+
+class ParcelError(ValueError):
+    """A parcel action that cannot be done: unknown room or object, or the robot holds it."""
 
 
 class Simulator:
@@ -300,20 +307,25 @@ class Simulator:
         self._control = control
         self._joints: list[pymunk.Constraint] = []
 
-        self._objects: list[_Object] = []
-        for spot in self.world.objects:
-            ob = pymunk.Body(
-                cfg.object_mass, pymunk.moment_for_circle(cfg.object_mass, 0.0, spot.radius)
-            )
-            ob.position = spot.at
-            oshape = pymunk.Circle(ob, spot.radius)
-            oshape.filter = _OBJECT_FILTER
-            oshape.friction = 0.5
-            space.add(ob, oshape)
-            self._objects.append(_Object(spot.name, ob, oshape))
-
         space.on_collision(_CT_ROBOT, _CT_WALL, begin=self._on_bump)
         self._space = space
+        self._objects: list[_Object] = []
+        for spot in self.world.objects:
+            self._add_object(spot.name, spot.at, spot.radius)
+        # Names of objects placed later: parcel<n>, n counting on from the world's objects.
+        self._next_parcel = len(self.world.objects) + 1
+
+    def _add_object(self, name: str, at: tuple[float, float], radius: float) -> _Object:
+        mass = self.config.object_mass
+        body = pymunk.Body(mass, pymunk.moment_for_circle(mass, 0.0, radius))
+        body.position = at
+        shape = pymunk.Circle(body, radius)
+        shape.filter = _OBJECT_FILTER
+        shape.friction = 0.5
+        self._space.add(body, shape)
+        obj = _Object(name, body, shape)
+        self._objects.append(obj)
+        return obj
 
     def _on_bump(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
         self._collisions += 1
@@ -587,6 +599,56 @@ class Simulator:
         self._door_shapes[room].filter = _OPEN_DOOR_FILTER if open else _WALL_FILTER
         self._rebuild_door_geometry()
 
+    # --- parcels (world actions: the office's users, not the robot) -----------------------
+
+    def place_parcel(self, room: str) -> str:
+        """A user puts a parcel at ``room``'s object spot (under its light); returns its id.
+
+        When a free object already lies at the spot (within
+        :data:`PARCEL_SPOT_TOLERANCE`), nothing is added and that object's id is
+        returned, so calling this before every pick-up is safe.  New parcels are named
+        ``parcel<n>`` with ``n`` counting on from the world file's objects.  Takes
+        effect from the next step's sensing.  Raises :class:`ParcelError` for a room
+        without an object spot.
+        """
+        spots = [spot for spot in self.world.objects if spot.room == room]
+        if not spots:
+            raise ParcelError(f"room {room!r} has no object spot")
+        spot = spots[0]
+        for obj in self._objects:
+            if obj is self._held:
+                continue
+            x, y = obj.body.position
+            if math.hypot(x - spot.at[0], y - spot.at[1]) <= PARCEL_SPOT_TOLERANCE:
+                return obj.name
+        name = f"parcel{self._next_parcel}"
+        self._next_parcel += 1
+        self._add_object(name, spot.at, spot.radius)
+        return name
+
+    def held_object(self) -> str | None:
+        """The id of the object in the gripper (ground truth), or ``None``."""
+        return None if self._held is None else self._held.name
+
+    def object_ids(self) -> tuple[str, ...]:
+        """The ids of every object in the office, in placement order."""
+        return tuple(o.name for o in self._objects)
+
+    def collect(self, object_id: str) -> None:
+        """The recipient takes object ``object_id`` away: it leaves the world.
+
+        Raises :class:`ParcelError` when there is no such object or the robot holds it.
+        """
+        for obj in self._objects:
+            if obj.name == object_id:
+                break
+        else:
+            raise ParcelError(f"no object {object_id!r} in the office")
+        if obj is self._held:
+            raise ParcelError(f"object {object_id!r} is in the robot's gripper")
+        self._space.remove(obj.body, obj.shape)
+        self._objects.remove(obj)
+
     def pose(self) -> Pose:
         """The robot's true pose (ground truth); heading wrapped to [-π, π)."""
         body = self._robot
@@ -641,7 +703,11 @@ class Simulator:
             "seed": self.seed,
             "step": self._step,
             "robot": body_state(self._robot),
-            "objects": {o.name: body_state(o.body) for o in self._objects},
+            "objects": [
+                {"name": o.name, "radius": float(o.shape.radius), **body_state(o.body)}
+                for o in self._objects
+            ],
+            "next_parcel": self._next_parcel,
             "held": self._held.name if self._held else None,
             "grip_anchor": anchor,
             "doors": dict(self._door_open),
@@ -680,9 +746,22 @@ class Simulator:
         for room, is_open in snap["doors"].items():
             sim.set_door(room, bool(is_open))
         _set_body(sim._robot, r)
+        # The world file's objects were built afresh; keep those still in the office and
+        # add the placed ones, in the snapshot's order.
+        kept = {o["name"] for o in snap["objects"]}
+        for obj in [o for o in sim._objects if o.name not in kept]:
+            sim._space.remove(obj.body, obj.shape)
+            sim._objects.remove(obj)
         by_name = {o.name: o for o in sim._objects}
-        for name, state in snap["objects"].items():
+        for state in snap["objects"]:
+            name = str(state["name"])
+            if name not in by_name:
+                x, y = float(state["x"]), float(state["y"])
+                by_name[name] = sim._add_object(name, (x, y), float(state["radius"]))
             _set_body(by_name[name].body, state)
+        order = {str(state["name"]): i for i, state in enumerate(snap["objects"])}
+        sim._objects.sort(key=lambda o: order[o.name])
+        sim._next_parcel = int(snap["next_parcel"])
         if snap["held"] is not None:
             ax, ay = snap["grip_anchor"]
             sim._attach(by_name[snap["held"]], (float(ax), float(ay)))

@@ -23,8 +23,9 @@ from tests.unit.behaviour.percepts import door, percept
 def test_navigate_searches_while_the_target_door_is_out_of_sight() -> None:
     controller = create_controller("go_to_room", room="room1", colour="red")
     step = controller.step(percept())
-    assert (step.module, step.behaviour) == ("navigate", "cruise_corridor")
-    assert step.command == MotorCommand(0.6, 0.6)
+    # navigate looks around first (a full scan), then cruises.
+    assert (step.module, step.behaviour) == ("navigate", "scan_corridor")
+    assert step.command == MotorCommand(-0.95, 0.95)
     # go_to_room's own network still ran and chose its blind search.
     assert step.steps["go_to_room"].behaviour == "scan_for_target_door"
     assert step.status is ModuleStatus.RUNNING
@@ -71,7 +72,7 @@ def test_a_scripted_approach_gives_the_module_and_behaviour_sequences() -> None:
     ]
     steps = [controller.step(p) for p in script]
     assert [(s.module, s.behaviour) for s in steps] == [
-        ("navigate", "cruise_corridor"),
+        ("navigate", "scan_corridor"),
         ("go_to_room", "steer_to_target_door"),
         ("go_to_room", "approach_target_door"),
         ("go_to_room", "pass_through_door"),

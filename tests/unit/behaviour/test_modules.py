@@ -77,9 +77,9 @@ def test_centred_target_door_is_approached_slower_as_it_grows() -> None:
     far = module.step(percept(doors=(door("red", 0.0, 0.14),)))
     near = module.step(percept(doors=(door("red", 0.0, 0.56),)))
     assert far.behaviour == near.behaviour == "approach_target_door"
-    # 0.2 + 0.4·(1 - w/0.7): 0.52 at w=0.14, 0.28 at w=0.56
-    assert _wheels(far.command) == pytest.approx((0.52, 0.52))
-    assert _wheels(near.command) == pytest.approx((0.28, 0.28))
+    # 0.3 + 0.6·(1 - w/0.7): 0.78 at w=0.14, 0.42 at w=0.56
+    assert _wheels(far.command) == pytest.approx((0.78, 0.78))
+    assert _wheels(near.command) == pytest.approx((0.42, 0.42))
 
 
 def test_target_door_turning_black_makes_the_robot_wait_with_wheels_stopped() -> None:
@@ -122,10 +122,10 @@ def test_robot_keeps_passing_after_the_door_leaves_the_image() -> None:
     assert module.step(percept(doors=(door("red", 0.0, 0.8),))).behaviour == "pass_through_door"
     # Inside the frame the door is out of sight; the right post is closer (IR 300 vs 100).
     inside = percept(ir=(100, 0, 0, 0, 0, 300, 0, 0))
-    steps = [module.step(inside) for _ in range(4)]
+    steps = [module.step(inside) for _ in range(3)] + [module.step(percept())]
     assert [s.behaviour for s in steps] == ["pass_through_door"] * 3 + ["scan_for_target_door"]
-    # 0.5 forward, turn 0.0005·(300-100) = 0.1 to the left, away from the right post.
-    assert _wheels(steps[0].command) == pytest.approx((0.4, 0.6))
+    # 0.7 forward, turn 0.0005·(300-100) = 0.1 to the left, away from the right post.
+    assert _wheels(steps[0].command) == pytest.approx((0.6, 0.8))
 
 
 def test_go_to_room_reports_goal_reached_and_stuck() -> None:
@@ -161,8 +161,8 @@ def test_light_strongest_on_the_left_turns_the_robot_left() -> None:
 def test_light_ahead_is_approached() -> None:
     step = FindObjectModule().step(percept(light=(10, 50, 400, 380, 50, 10, 0, 0)))
     assert step.behaviour == "approach_light"
-    # speed 0.15 + 0.35·(1 - 400/1023) = 0.363; turn 0.5·20/780 = 0.0128 to the left
-    assert _wheels(step.command) == pytest.approx((0.350, 0.376), abs=1e-3)
+    # speed 0.3 + 0.6·(1 - 400/1023) = 0.665; turn 0.5·20/780 = 0.0128 to the left
+    assert _wheels(step.command) == pytest.approx((0.652, 0.678), abs=1e-3)
 
 
 def test_no_light_searches_by_turning_then_by_wandering() -> None:
@@ -202,7 +202,7 @@ def test_release_drives_clear_of_the_door_then_lets_go() -> None:
         "move_clear_of_door",
         "release_object",
     ]
-    assert _wheels(steps[0].command) == pytest.approx((0.3, 0.3))
+    assert _wheels(steps[0].command) == pytest.approx((0.6, 0.6))  # no light: straight on
     assert steps[2].command == MotorCommand(0.0, 0.0, GripperAction.RELEASE)
     assert module.step(percept(room="room1")).status is ModuleStatus.SUCCEEDED
 
@@ -219,8 +219,8 @@ def test_release_is_stuck_when_the_object_will_not_let_go() -> None:
 def test_navigate_heads_for_the_exit_of_a_room() -> None:
     step = NavigateModule().step(percept(doors=(door("green", 0.1, 0.3),), room="room2"))
     assert step.behaviour == "exit_room"
-    # speed 0.2 + 0.4·(1 - 0.3/0.7) = 0.4286, turn 0.1 to the left
-    assert _wheels(step.command) == pytest.approx((0.3286, 0.5286), abs=1e-4)
+    # speed 0.2 + 0.7·(1 - 0.3/0.7) = 0.6, turn 0.1 to the left
+    assert _wheels(step.command) == pytest.approx((0.5, 0.7), abs=1e-4)
 
 
 def test_navigate_waits_in_front_of_a_closed_exit() -> None:
@@ -230,17 +230,37 @@ def test_navigate_waits_in_front_of_a_closed_exit() -> None:
     assert step.status is ModuleStatus.BLOCKED
 
 
-def test_navigate_cruises_then_scans_the_corridor() -> None:
+def test_navigate_scans_then_cruises_the_corridor() -> None:
     module = NavigateModule(config=NavigateConfig(cruise_steps=2, scan_steps=1))
-    steps = [module.step(percept(room=None)) for _ in range(3)]
-    assert [s.behaviour for s in steps] == ["cruise_corridor", "cruise_corridor", "scan_corridor"]
-    assert _wheels(steps[0].command) == pytest.approx((0.6, 0.6))
-    assert _wheels(steps[2].command) == pytest.approx((-0.6, 0.6))
+    steps = [module.step(percept(room=None)) for _ in range(4)]
+    assert [s.behaviour for s in steps] == [
+        "scan_corridor",
+        "cruise_corridor",
+        "cruise_corridor",
+        "scan_corridor",
+    ]
+    assert _wheels(steps[0].command) == pytest.approx((-0.95, 0.95))
+    assert _wheels(steps[1].command) == pytest.approx((0.9, 0.9))
+
+
+def test_navigate_leaves_a_room_it_does_not_know_after_one_look_around() -> None:
+    module = NavigateModule(config=NavigateConfig(lost_look_steps=2))
+    exit_seen = percept(doors=(door("green", 0.0, 0.3),), room=None)
+    steps = [module.step(exit_seen) for _ in range(3)]
+    assert [s.behaviour for s in steps] == ["scan_corridor", "scan_corridor", "exit_room"]
+
+
+def test_navigate_does_not_cruise_into_a_doorway_from_the_corridor() -> None:
+    module = NavigateModule(config=NavigateConfig(scan_steps=1))
+    module.step(percept(room=None))
+    doorway = percept(doors=(door("yellow", 0.0, 0.6),), room=None)
+    assert module.step(doorway).behaviour == "scan_corridor"
+    assert module.step(percept(room=None)).behaviour == "cruise_corridor"
 
 
 def test_navigate_reports_goal_reached_and_stuck() -> None:
     assert NavigateModule().step(percept(room="corridor")).status is ModuleStatus.SUCCEEDED
     module = NavigateModule(config=NavigateConfig(stuck_after=5))
     steps = [module.step(percept(room="room3")) for _ in range(6)]
-    assert steps[0].behaviour == "wander_room"
+    assert steps[0].behaviour == "look_for_exit"  # it looks around first
     assert [s.status for s in steps] == [ModuleStatus.RUNNING] * 5 + [ModuleStatus.STUCK]
