@@ -7,6 +7,7 @@ command line); everything else receives the pieces it needs.
 from __future__ import annotations
 
 import asyncio
+from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
@@ -27,6 +28,36 @@ from app.scheduler.batcher import SubmitBatcher
 from app.scheduler.model import Actor
 from app.scheduler.service import QueueService
 from app.scheduler.views import DeliveryView, SubmitRequest
+
+
+class QueueCache:
+    """Serialised ``GET /api/queue`` answers for one queue version, per viewer.
+
+    Single flight: while one request builds the answer for a (version, viewer), the
+    others wait for that build instead of repeating it.
+    """
+
+    def __init__(self) -> None:
+        self.version: tuple[int, int] = (-1, -1)
+        self._answers: dict[int, asyncio.Future[bytes]] = {}
+
+    async def get_or_build(
+        self, version: tuple[int, int], user_id: int, build: Callable[[], Awaitable[bytes]]
+    ) -> bytes:
+        if version != self.version:
+            self.version, self._answers = version, {}
+        future = self._answers.get(user_id)
+        if future is None:
+            future = asyncio.get_running_loop().create_future()
+            self._answers[user_id] = future
+            try:
+                future.set_result(await build())
+            except BaseException as exc:
+                self._answers.pop(user_id, None)
+                future.set_exception(exc)
+                future.exception()  # retrieved here; the caller re-raises below
+                raise
+        return await asyncio.shield(future)
 
 
 def load_world_setting(value: str) -> World:
@@ -53,6 +84,7 @@ class Container:
     batcher: SubmitBatcher
     sign_in_limiter: SignInLimiter = field(default_factory=SignInLimiter)
     work_available: asyncio.Event = field(default_factory=asyncio.Event)
+    queue_cache: QueueCache = field(default_factory=QueueCache)
 
     @classmethod
     def build(cls, settings: Settings, clock: Clock | None = None) -> Container:

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Path
+from fastapi import APIRouter, Path, Response
 
+from app.accounts.service import User
 from app.api.deps import ContainerDep, CurrentUser, OperatorUser
 from app.api.errors import responses
 from app.api.routes.deliveries import actor_of, priority_public
@@ -17,6 +18,8 @@ from app.api.schemas import (
     QueueItemPublic,
     QueuePublic,
 )
+from app.container import Container
+from app.db.feed import latest_event_id
 from app.scheduler.model import LibraryEntry
 
 router = APIRouter(prefix="/api", tags=["queue"])
@@ -25,8 +28,22 @@ Command = Annotated[str, Path(min_length=1, max_length=32, pattern=r"^[a-z][a-z0
 
 
 @router.get("/queue", response_model=QueuePublic, responses=responses(401))
-async def get_queue(user: CurrentUser, container: ContainerDep) -> QueuePublic:
-    """Every open delivery in dispatch order, with its priority and the terms behind it."""
+async def get_queue(user: CurrentUser, container: ContainerDep) -> Response:
+    """Every open delivery in dispatch order, with its priority and the terms behind it.
+
+    The answer is at most one second old: it is computed once per change of the queue
+    (or per second, as priorities move with time) and per viewer, then reused.
+    """
+    version = (await latest_event_id(container.db), int(container.clock.now().timestamp()))
+
+    async def build() -> bytes:
+        return (await build_queue(user, container)).model_dump_json().encode()
+
+    answer = await container.queue_cache.get_or_build(version, user.id, build)
+    return Response(answer, media_type="application/json")
+
+
+async def build_queue(user: User, container: Container) -> QueuePublic:
     items = await container.queue.queue()
     names = await container.accounts.usernames({i.user_id for i in items})
     data = []
