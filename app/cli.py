@@ -142,6 +142,7 @@ async def _run_worker(settings: Settings, robot_id: str | None) -> None:
     import signal
 
     from app.container import Container, build_worker
+    from app.db.notify import listen
 
     container = Container.build(settings)
     worker = build_worker(container, robot_id)
@@ -149,10 +150,16 @@ async def _run_worker(settings: Settings, robot_id: str | None) -> None:
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, stop.set)
+    # other processes' submissions, feedback and door changes wake this worker at once
+    listener = asyncio.create_task(
+        listen(settings.database_url, lambda _t: worker.wake.set(), stop)
+    )
     print(f"robot {worker.robot_id} working (Ctrl-C stops it)", flush=True)
     try:
         await worker.run(stop)
     finally:
+        stop.set()
+        await listener
         await container.close()
 
 

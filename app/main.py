@@ -23,6 +23,7 @@ from app.container import Container, build_worker
 from app.core.clock import Clock
 from app.core.config import Settings
 from app.db.feed import latest_event_id
+from app.db.notify import listen
 
 log = logging.getLogger("errand")
 
@@ -52,6 +53,12 @@ def create_app(settings: Settings | None = None, clock: Clock | None = None) -> 
         tasks: list[asyncio.Task[Any]] = [
             asyncio.create_task(container.feed.run(stop), name="queue-feed")
         ]
+        tasks.append(
+            asyncio.create_task(
+                listen(settings.database_url, lambda _table: container.wake_workers(), stop),
+                name="change-listener",
+            )
+        )
         if settings.run_worker:
             worker = build_worker(container)
             tasks.append(asyncio.create_task(worker.run(stop), name=f"robot-{worker.robot_id}"))

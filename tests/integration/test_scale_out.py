@@ -1,0 +1,230 @@
+"""Several API processes and robot workers over one PostgreSQL, as real processes.
+
+Each worker process owns its robot and its own copy of the simulated office; the
+database is the only thing they share (see docs/DEPLOY.md).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+from collections import Counter, defaultdict
+from collections.abc import AsyncIterator, Iterator
+from pathlib import Path
+
+import httpx
+import pytest
+from sqlalchemy import select
+
+from app.db.engine import Database
+from app.db.tables import DeliveryEventRow, DeliveryRow
+
+pytestmark = [
+    pytest.mark.postgres,
+    pytest.mark.parametrize("backend", ["postgres"], indirect=True),
+]
+
+ADMIN = "scale-admin-password"
+PAIRS = [("room2", "room1"), ("room3", "room4"), ("room1", "room3"), ("room4", "room2")]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class Processes:
+    """Starts ``errand`` processes against one database and always stops them."""
+
+    def __init__(self, url: str, logs: Path) -> None:
+        self.url = url
+        self.logs = logs
+        self.running: list[subprocess.Popen[bytes]] = []
+
+    def env(self, **extra: str) -> dict[str, str]:
+        return {
+            **os.environ,
+            "ERRAND_DATABASE_URL": self.url,
+            "ERRAND_ADMIN_PASSWORD": ADMIN,
+            "ERRAND_LOG_LEVEL": "INFO",
+            **extra,
+        }
+
+    def start(self, name: str, args: list[str], **env: str) -> subprocess.Popen[bytes]:
+        with (self.logs / f"{name}.log").open("ab") as log:
+            process = subprocess.Popen(
+                [sys.executable, "-m", "app.cli", *args],
+                env=self.env(**env),
+                stdout=log,
+                stderr=subprocess.STDOUT,
+            )
+        self.running.append(process)
+        return process
+
+    def api(self, name: str) -> str:
+        port = free_port()
+        self.start(name, ["serve", "--port", str(port)], ERRAND_RUN_WORKER="false")
+        return f"http://127.0.0.1:{port}"
+
+    def worker(self, robot: str, **env: str) -> subprocess.Popen[bytes]:
+        return self.start(robot, ["worker", "--robot", robot], ERRAND_SIM_SPEED="0", **env)
+
+    def stop_all(self) -> None:
+        for p in self.running:
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        for p in self.running:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=10)
+
+
+@pytest.fixture
+def procs(database_url: str, tmp_path: Path) -> Iterator[Processes]:
+    processes = Processes(database_url, tmp_path)
+    try:
+        yield processes
+    finally:
+        processes.stop_all()
+
+
+async def healthy(base: str) -> None:
+    async with httpx.AsyncClient(base_url=base, timeout=5) as client:
+        for _ in range(300):  # bounded: 30 s
+            with contextlib.suppress(httpx.TransportError):
+                if (await client.get("/healthz")).status_code == 200:
+                    return
+            await asyncio.sleep(0.1)
+    raise AssertionError(f"{base} did not come up")
+
+
+async def sign_in(base: str, name: str, password: str) -> dict[str, str]:
+    async with httpx.AsyncClient(base_url=base) as client:
+        r = await client.post("/api/auth/token", data={"username": name, "password": password})
+        r.raise_for_status()
+        return {"Authorization": f"Bearer {r.json()['access_token']}"}
+
+
+async def add_members(base: str, names: list[str]) -> dict[str, dict[str, str]]:
+    admin = await sign_in(base, "admin", ADMIN)
+    async with httpx.AsyncClient(base_url=base) as client:
+        for name in names:
+            r = await client.post(
+                "/api/users", json={"username": name, "password": f"{name}-password"}, headers=admin
+            )
+            r.raise_for_status()
+    return {name: await sign_in(base, name, f"{name}-password") for name in names}
+
+
+@contextlib.asynccontextmanager
+async def sse(
+    base: str, headers: dict[str, str]
+) -> AsyncIterator[asyncio.Queue[dict[str, object]]]:
+    events: asyncio.Queue[dict[str, object]] = asyncio.Queue()
+    opened = asyncio.Event()
+    token = headers["Authorization"].removeprefix("Bearer ")
+
+    async def reader() -> None:
+        async with (
+            httpx.AsyncClient(base_url=base, timeout=60) as client,
+            client.stream("GET", f"/api/events?access_token={token}") as response,
+        ):
+            opened.set()
+            kind = ""
+            async for line in response.aiter_lines():
+                if line.startswith("event:"):
+                    kind = line[6:].strip()
+                elif line.startswith("data:") and kind == "queue":
+                    await events.put(json.loads(line[5:]))
+
+    task = asyncio.create_task(reader())
+    await asyncio.wait_for(opened.wait(), timeout=10)
+    try:
+        yield events
+    finally:
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await task
+
+
+async def test_a_change_in_one_api_process_reaches_the_stream_of_another(
+    procs: Processes,
+) -> None:
+    a, b = procs.api("api-a"), procs.api("api-b")
+    await healthy(a)
+    await healthy(b)
+    members = await add_members(a, ["alice"])
+    async with sse(a, members["alice"]) as events, httpx.AsyncClient(base_url=b) as client:
+        r = await client.post(
+            "/api/deliveries",
+            json={"from_room": "room2", "to_room": "room1", "due_in_s": 600},
+            headers=members["alice"],
+        )
+        assert r.status_code == 201
+        while True:
+            event = await asyncio.wait_for(events.get(), timeout=10)
+            if event["kind"] == "submitted":
+                break
+    assert event["delivery_id"] == r.json()["id"]
+
+
+@pytest.mark.slow
+async def test_fifty_deliveries_through_two_apis_and_two_robots(
+    procs: Processes, db: Database
+) -> None:
+    a, b = procs.api("api-a"), procs.api("api-b")
+    await healthy(a)
+    await healthy(b)
+    members = await add_members(a, [f"m{i}" for i in range(5)])
+    procs.worker("r1")
+    procs.worker("r2")
+
+    async def submit(i: int) -> int:
+        base = a if i % 2 else b
+        name = f"m{i % 5}"
+        src, dst = PAIRS[i % len(PAIRS)]
+        async with httpx.AsyncClient(base_url=base, timeout=30) as client:
+            r = await client.post(
+                "/api/deliveries",
+                json={"from_room": src, "to_room": dst, "due_in_s": 3600},
+                headers=members[name],
+            )
+        assert r.status_code == 201, r.text
+        return int(r.json()["id"])
+
+    ids = await asyncio.gather(*(submit(i) for i in range(50)))
+    assert len(set(ids)) == 50
+
+    for _ in range(1800):  # bounded: 180 s
+        async with db.read_session() as session:
+            statuses = Counter(
+                await session.scalars(select(DeliveryRow.status).where(DeliveryRow.id.in_(ids)))
+            )
+        if sum(n for s, n in statuses.items() if s.is_terminal) == 50:
+            break
+        await asyncio.sleep(0.1)
+    assert {s.value: n for s, n in statuses.items()} == {"done": 50}
+
+    async with db.read_session() as session:
+        events = list(
+            await session.scalars(
+                select(DeliveryEventRow).where(DeliveryEventRow.delivery_id.in_(ids))
+            )
+        )
+    done = Counter(e.delivery_id for e in events if e.kind == "done")
+    assert set(done.values()) == {1} and len(done) == 50
+    robots: dict[int, set[str]] = defaultdict(set)
+    for e in events:
+        if e.kind == "module_done" and e.robot_id:
+            robots[e.delivery_id].add(e.robot_id)
+    assert all(len(r) == 1 for r in robots.values())  # each delivered by exactly one robot
+    assert {r for rs in robots.values() for r in rs} == {"r1", "r2"}  # both worked
