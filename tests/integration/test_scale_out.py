@@ -10,6 +10,7 @@ import asyncio
 import contextlib
 import json
 import os
+import random
 import signal
 import socket
 import subprocess
@@ -20,7 +21,7 @@ from pathlib import Path
 
 import httpx
 import pytest
-from sqlalchemy import select
+from sqlalchemy import select, text
 
 from app.db.engine import Database
 from app.db.tables import DeliveryEventRow, DeliveryRow
@@ -74,7 +75,7 @@ class Processes:
         return f"http://127.0.0.1:{port}"
 
     def worker(self, robot: str, **env: str) -> subprocess.Popen[bytes]:
-        return self.start(robot, ["worker", "--robot", robot], ERRAND_SIM_SPEED="0", **env)
+        return self.start(robot, ["worker", "--robot", robot], **{"ERRAND_SIM_SPEED": "0", **env})
 
     def stop_all(self) -> None:
         for p in self.running:
@@ -228,3 +229,112 @@ async def test_fifty_deliveries_through_two_apis_and_two_robots(
             robots[e.delivery_id].add(e.robot_id)
     assert all(len(r) == 1 for r in robots.values())  # each delivered by exactly one robot
     assert {r for rs in robots.values() for r in rs} == {"r1", "r2"}  # both worked
+
+
+async def submit_direct(base: str, headers: dict[str, str], n: int) -> list[int]:
+    async with httpx.AsyncClient(base_url=base, timeout=30) as client:
+        ids = []
+        for i in range(n):
+            src, dst = PAIRS[i % len(PAIRS)]
+            r = await client.post(
+                "/api/deliveries",
+                json={"from_room": src, "to_room": dst, "due_in_s": 3600},
+                headers=headers,
+            )
+            r.raise_for_status()
+            ids.append(int(r.json()["id"]))
+        return ids
+
+
+async def wait_all_terminal(db: Database, ids: list[int], seconds: float) -> Counter[str]:
+    statuses: Counter[str] = Counter()
+    for _ in range(int(seconds * 10)):
+        async with db.read_session() as session:
+            rows = await session.scalars(select(DeliveryRow.status).where(DeliveryRow.id.in_(ids)))
+            statuses = Counter(s.value for s in rows)
+        if sum(statuses[s] for s in ("done", "failed", "cancelled")) == len(ids):
+            return statuses
+        await asyncio.sleep(0.1)
+    raise AssertionError(f"not all finished: {statuses}")
+
+
+async def terminal_events(db: Database, ids: list[int]) -> Counter[int]:
+    async with db.read_session() as session:
+        events = await session.scalars(
+            select(DeliveryEventRow).where(
+                DeliveryEventRow.delivery_id.in_(ids),
+                DeliveryEventRow.kind.in_(("done", "failed", "cancelled")),
+            )
+        )
+        return Counter(e.delivery_id for e in events if e.delivery_id is not None)
+
+
+async def active_on(db: Database, robot: str) -> int | None:
+    async with db.read_session() as session:
+        return await session.scalar(
+            select(DeliveryRow.id).where(
+                DeliveryRow.robot_id == robot, DeliveryRow.status == "active"
+            )
+        )
+
+
+@pytest.mark.slow
+async def test_sigkill_three_times_and_expired_leases_are_taken_over(
+    procs: Processes, db: Database
+) -> None:
+    rng = random.Random(7)
+    api = procs.api("api")
+    await healthy(api)
+    members = await add_members(api, ["alice"])
+    fast = {"ERRAND_SIM_SPEED": "4", "ERRAND_PLANNER_LEASE_S": "3"}
+    r1 = procs.worker("r1", **fast)
+    procs.worker("r2", **fast)
+    ids = await submit_direct(api, members["alice"], 8)
+    for _ in range(3):
+        await asyncio.sleep(rng.uniform(1.0, 4.0))  # a seeded random point in the work
+        for _wait in range(300):  # kill only while r1 holds a delivery (bounded: 30 s)
+            if await active_on(db, "r1") is not None:
+                break
+            await asyncio.sleep(0.1)
+        r1.send_signal(signal.SIGKILL)
+        r1.wait(timeout=10)
+        await asyncio.sleep(4.0)  # let r1's lease (3 s) expire so r2 may take its task
+        r1 = procs.worker("r1", **fast)
+    statuses = await wait_all_terminal(db, ids, seconds=240)
+    assert statuses["done"] >= 7, statuses  # a parcel lost in a crash may fail, with reason
+    assert set((await terminal_events(db, ids)).values()) == {1}
+    async with db.read_session() as session:
+        kinds = Counter(
+            await session.scalars(
+                select(DeliveryEventRow.kind).where(DeliveryEventRow.delivery_id.in_(ids))
+            )
+        )
+    assert kinds["taken_over"] >= 1, kinds  # r2 took over a task whose lease had run out
+
+
+@pytest.mark.slow
+async def test_workers_survive_their_database_sessions_being_terminated(
+    procs: Processes, db: Database
+) -> None:
+    api = procs.api("api")
+    await healthy(api)
+    members = await add_members(api, ["alice"])
+    procs.worker("r1", ERRAND_SIM_SPEED="4")
+    procs.worker("r2", ERRAND_SIM_SPEED="4")
+    ids = await submit_direct(api, members["alice"], 6)
+    for _ in range(2):
+        await asyncio.sleep(3.0)
+        async with db.engine.connect() as conn:
+            killed = (
+                await conn.execute(
+                    text(
+                        "SELECT count(pg_terminate_backend(pid)) FROM pg_stat_activity "
+                        "WHERE datname = current_database() AND pid <> pg_backend_pid() "
+                        "AND application_name NOT LIKE 'pytest%'"
+                    )
+                )
+            ).scalar_one()
+        assert killed >= 2  # at least the two workers' sessions
+    statuses = await wait_all_terminal(db, ids, seconds=240)
+    assert statuses == Counter({"done": 6})
+    assert set((await terminal_events(db, ids)).values()) == {1}
