@@ -1,4 +1,4 @@
-"""The ``errand`` command: serve, users, db (and, as they land, worker, simulate, experiment).
+"""The ``errand`` command: serve, worker, users, db, simulate and experiment.
 
 Every failure a user can cause (a bad setting, an unreachable database, a taken user
 name) ends in one line on stderr and a non-zero exit code, never a traceback.
