@@ -9,21 +9,34 @@ The public API::
     truth = sim.ground_truth()
     snap = sim.snapshot(); sim2 = Simulator.restore(world, snap)
     render_png(sim, "office.png")
+    fleet = Fleet(world, seed=1)               # the world file's robots in one office
+    fleet.step({"r1": MotorCommand(1, 1)})     # one tick for every robot
 
 Only this package imports pymunk.
 """
 
 from __future__ import annotations
 
+from app.robot.fleet import Fleet, FleetRobot
 from app.robot.localisation import RoomTracker, TrackerConfig
 from app.robot.render import render_image, render_png
 from app.robot.sim import GroundTruth, ObjectTruth, Pose, SimConfig, Simulator, StepResult
-from app.robot.world import World, WorldError, load_world, parse_world, world_data
+from app.robot.world import (
+    RobotPlacement,
+    World,
+    WorldError,
+    load_world,
+    parse_world,
+    world_data,
+)
 
 __all__ = [
+    "Fleet",
+    "FleetRobot",
     "GroundTruth",
     "ObjectTruth",
     "Pose",
+    "RobotPlacement",
     "RoomTracker",
     "SimConfig",
     "Simulator",

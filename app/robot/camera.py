@@ -2,10 +2,12 @@
 
 One ray per image column, from the camera (at the robot's centre) through the
 column's centre on a pin-hole image plane.  Each column shows the colour of the
-nearest wall or door, as a vertical band whose height is ``focal·surface_height/z``
-pixels for a surface ``z`` mm away (perpendicular distance, so straight walls look
-straight), centred on the horizon; above it is ceiling, below it floor.  Objects
-on the floor are below the camera's view and are not drawn.
+nearest wall, door or other robot, as a vertical band whose height is
+``focal·surface_height/z`` pixels for a surface ``z`` mm away (perpendicular
+distance, so straight walls look straight), centred on the horizon; above it is
+ceiling, below it floor.  Another robot is a disc that hides whatever is behind it
+in the columns it covers (it is close whenever it matters, so it fills them).
+Objects on the floor are below the camera's view and are not drawn.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import numpy as np
 import numpy.typing as npt
 
 from app.robot.colours import CEILING, FLOOR
-from app.robot.sensors import FloatArray, Segments, cast_segments
+from app.robot.sensors import FloatArray, Segments, cast_discs, cast_segments
 
 Image = npt.NDArray[np.uint8]
 
@@ -75,12 +77,17 @@ class CameraRenderer:
         heading: float,
         segs: Segments,
         colours: FloatArray,
+        *,
+        discs: tuple[FloatArray, FloatArray, FloatArray] | None = None,
+        disc_colour: FloatArray | None = None,
     ) -> Image:
         """The image seen from ``(x, y)`` (mm) facing ``heading`` (radians).
 
         ``colours`` is an ``(S, 3)`` BGR array, one row per segment of ``segs``.
-        Surfaces are shaded by the angle they are seen at (a wall seen edge-on is up
-        to a quarter darker), which changes brightness but not hue.
+        ``discs`` are upright cylinders ``(cx, cy, r)`` (mm; other robots) drawn in
+        ``disc_colour`` (BGR) where they are nearer than any segment.  Surfaces are
+        shaded by the angle they are seen at (a wall seen edge-on is up to a quarter
+        darker), which changes brightness but not hue.
         """
         m = self.model
         angles = heading + self._rel
@@ -100,6 +107,25 @@ class CameraRenderer:
         square_on = np.abs(dx * sy[safe_idx] - dy * sx[safe_idx]) / seg_len
         shade = 0.75 + 0.25 * square_on
         col_colour = colours[safe_idx] * shade[:, None]
+        if discs is not None and discs[0].shape[0] > 0 and disc_colour is not None:
+            cx, cy, r = discs
+            disc_d = cast_discs(ox, oy, dx, dy, cx, cy, r)
+            nearer = disc_d < dist
+            if np.any(nearer):
+                hit = hit | nearer
+                z = np.where(nearer, disc_d * self._cos_rel, z)
+                band = m.focal * m.surface_height / np.maximum(z, 1.0)
+                # A cylinder is seen square-on where the ray meets its surface head-on.
+                along = np.where(nearer, disc_d, 0.0)  # finite everywhere: no inf - inf
+                hx = x + dx * along
+                hy = y + dy * along
+                dist_c = np.hypot(hx[:, None] - cx[None, :], hy[:, None] - cy[None, :])
+                near = np.argmin(np.abs(dist_c - r[None, :]), axis=1)
+                nx = (hx - cx[near]) / r[near]
+                ny = (hy - cy[near]) / r[near]
+                facing = np.where(nearer, np.abs(dx * nx + dy * ny), 1.0)
+                disc_rows = disc_colour[None, :] * (0.75 + 0.25 * facing)[:, None]
+                col_colour = np.where(nearer[:, None], disc_rows, col_colour)
         in_band = (self._row_offset < band[None, :] / 2.0) & hit[None, :]
         img = np.where(in_band[..., None], col_colour[None, :, :], self._background)
         result: Image = np.clip(img + 0.5, 0.0, 255.0).astype(np.uint8)

@@ -14,7 +14,11 @@ Three levels, each built on the one before:
   step budget is spent;
 * :func:`run_sequence` — a module sequence such as the default library's *deliver*
   (:func:`delivery_calls`) or *go* (:func:`go_calls`), one module after the other
-  within one shared budget.
+  within one shared budget;
+* :func:`run_fleet` / :func:`deliver_fleet` — a sequence for each of several robots
+  of one :class:`~app.robot.fleet.Fleet`, all advancing together, tick by tick
+  (:class:`ModuleRunner` and :class:`SequenceRunner` are the runs one cycle at a
+  time, split into ``decide`` and ``apply`` so one loop can drive many robots).
 
 Every run keeps a :data:`TimelineRow` per step — plain tuples, so thousands of steps
 cost little — for the paper's Fig. 10 (module and behaviour sequences over steps, with
@@ -36,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from app.behaviour import ControlStep, ModuleController, ModuleStatus, create_controller
+from app.robot.fleet import Fleet
 from app.robot.khepera import KHEPERA_II
 from app.robot.sim import Pose, Simulator, StepResult
 from app.robot.world import World
@@ -128,9 +133,20 @@ class ModuleSession:
         The controller sees the percept the simulator's previous step produced (not a
         fresh reading: a percept is computed once per step).
         """
+        control = self.decide()
+        return self.apply(control, self.sim.step(control.command))
+
+    def decide(self) -> ControlStep:
+        """The first half of a cycle: the controller's choice on the latest percept.
+
+        Hand ``control.command`` to the simulator (or submit it to a fleet's tick),
+        then give the step's result to :meth:`apply`.
+        """
+        return self.controller.step(self.sim.percept())
+
+    def apply(self, control: ControlStep, result: StepResult) -> DriveStep:
+        """The second half of a cycle: record what the step with ``control`` produced."""
         sim = self.sim
-        control = self.controller.step(sim.percept())
-        result = sim.step(control.command)
         self.steps += 1
         drive = DriveStep(result.step, control, result)
         self.last = drive
@@ -198,6 +214,83 @@ class SequenceRun:
         return tuple(row for run in self.runs for row in run.timeline)
 
 
+class ModuleRunner:
+    """:func:`run_module` one cycle at a time: for loops that drive several robots.
+
+    Each cycle is :meth:`decide` (the command to execute) and then :meth:`apply` (the
+    step's result); :attr:`done` tells when the run is over and :attr:`result` is
+    then its :class:`ModuleRun`.  Arguments as for :func:`run_module`.
+    """
+
+    def __init__(
+        self,
+        sim: Simulator,
+        module: str,
+        params: Mapping[str, str] | None = None,
+        *,
+        budget: int,
+        stop_on_stuck: bool = True,
+        record: bool = True,
+        **options: Any,
+    ) -> None:
+        if budget < 0:
+            raise ValueError(f"budget must be >= 0, got {budget}")
+        self.sim = sim
+        self.session = ModuleSession(sim, module, params, record=record, **options)
+        self.budget = budget
+        self.stop_on_stuck = stop_on_stuck
+        self._outcome = RunOutcome.EXHAUSTED
+        self._blocked = 0
+        self.result: ModuleRun | None = None
+        if budget == 0:
+            self._finish()
+
+    @property
+    def done(self) -> bool:
+        """Whether the run is over (its goal reached, stuck, or its budget spent)."""
+        return self.result is not None
+
+    def decide(self) -> ControlStep:
+        """The controller's choice for the next cycle (only while not :attr:`done`)."""
+        assert self.result is None, "the module run is over"
+        return self.session.decide()
+
+    def apply(self, control: ControlStep, result: StepResult) -> DriveStep:
+        """Record the cycle's result and decide whether the run is over."""
+        drive = self.session.apply(control, result)
+        status = drive.status
+        if status is ModuleStatus.SUCCEEDED:
+            self._outcome = RunOutcome.SUCCEEDED
+            self._finish()
+        elif status is ModuleStatus.STUCK and self.stop_on_stuck:
+            self._outcome = RunOutcome.STUCK
+            self._finish()
+        else:
+            if status is ModuleStatus.BLOCKED:
+                self._blocked += 1
+            if self.session.steps >= self.budget:
+                self._finish()
+        return drive
+
+    def step(self) -> DriveStep:
+        """One whole cycle on the runner's own simulator."""
+        control = self.decide()
+        return self.apply(control, self.sim.step(control.command))
+
+    def _finish(self) -> None:
+        session = self.session
+        self.result = ModuleRun(
+            module=session.module,
+            params=dict(session.params),
+            steps=session.steps,
+            outcome=self._outcome,
+            status=session.status,
+            blocked_steps=self._blocked,
+            held=self.sim.held_object(),
+            timeline=tuple(session.timeline),
+        )
+
+
 def run_module(
     sim: Simulator,
     module: str,
@@ -214,31 +307,94 @@ def run_module(
     With ``stop_on_stuck`` False a STUCK report does not end the run (the module keeps
     acting, as the controller allows).  ``budget`` must be ≥ 0.
     """
-    if budget < 0:
-        raise ValueError(f"budget must be >= 0, got {budget}")
-    session = ModuleSession(sim, module, params, record=record, **options)
-    outcome = RunOutcome.EXHAUSTED
-    blocked = 0
-    while session.steps < budget:
-        status = session.step().status
-        if status is ModuleStatus.SUCCEEDED:
-            outcome = RunOutcome.SUCCEEDED
-            break
-        if status is ModuleStatus.BLOCKED:
-            blocked += 1
-        elif status is ModuleStatus.STUCK and stop_on_stuck:
-            outcome = RunOutcome.STUCK
-            break
-    return ModuleRun(
-        module=module,
-        params=dict(session.params),
-        steps=session.steps,
-        outcome=outcome,
-        status=session.status,
-        blocked_steps=blocked,
-        held=sim.held_object(),
-        timeline=tuple(session.timeline),
+    runner = ModuleRunner(
+        sim, module, params, budget=budget, stop_on_stuck=stop_on_stuck, record=record, **options
     )
+    while runner.result is None:
+        runner.step()
+    return runner.result
+
+
+class SequenceRunner:
+    """:func:`run_sequence` one cycle at a time (see :class:`ModuleRunner`).
+
+    Between cycles :attr:`done` tells whether the sequence is over and :attr:`result`
+    is then its :class:`SequenceRun`.  Arguments as for :func:`run_sequence`.
+    """
+
+    def __init__(
+        self,
+        sim: Simulator,
+        calls: Sequence[ModuleCall],
+        *,
+        budget: int,
+        stop_on_stuck: bool = True,
+        record: bool = True,
+        **options: Any,
+    ) -> None:
+        if budget < 0:
+            raise ValueError(f"budget must be >= 0, got {budget}")
+        self.sim = sim
+        self.calls = list(calls)
+        self._left = budget
+        self._kwargs: dict[str, Any] = {"stop_on_stuck": stop_on_stuck, "record": record}
+        self._options = options
+        self._runs: list[ModuleRun] = []
+        self._outcome = RunOutcome.SUCCEEDED
+        self._current: ModuleRunner | None = None
+        self.result: SequenceRun | None = None
+        self._advance()
+
+    @property
+    def done(self) -> bool:
+        """Whether the sequence is over."""
+        return self.result is not None
+
+    @property
+    def module(self) -> str | None:
+        """The module running now (``None`` when the sequence is over)."""
+        return None if self._current is None else self._current.session.module
+
+    def decide(self) -> ControlStep:
+        """The running module's choice for the next cycle (only while not :attr:`done`)."""
+        assert self._current is not None, "the sequence is over"
+        return self._current.decide()
+
+    def apply(self, control: ControlStep, result: StepResult) -> DriveStep:
+        """Record the cycle's result; start the next module when this one is over."""
+        assert self._current is not None, "the sequence is over"
+        drive = self._current.apply(control, result)
+        self._advance()
+        return drive
+
+    def step(self) -> DriveStep:
+        """One whole cycle on the runner's own simulator."""
+        control = self.decide()
+        return self.apply(control, self.sim.step(control.command))
+
+    def _advance(self) -> None:
+        # Start modules (a zero budget ends one at once) until one needs a cycle.
+        while True:
+            current = self._current
+            if current is not None:
+                if current.result is None:
+                    return
+                run = current.result
+                self._runs.append(run)
+                self._left -= run.steps
+                self._current = None
+                if not run.succeeded:
+                    self._outcome = run.outcome
+                    break
+            if len(self._runs) == len(self.calls):
+                break
+            module, params = self.calls[len(self._runs)]
+            self._current = ModuleRunner(
+                self.sim, module, params, budget=self._left, **self._kwargs, **self._options
+            )
+        self.result = SequenceRun(
+            runs=tuple(self._runs), outcome=self._outcome, calls=len(self.calls)
+        )
 
 
 def run_sequence(
@@ -256,27 +412,12 @@ def run_sequence(
     sequence ends at the first module that does not succeed.  ``options`` go to every
     module's controller (see :class:`ModuleSession`).
     """
-    if budget < 0:
-        raise ValueError(f"budget must be >= 0, got {budget}")
-    runs: list[ModuleRun] = []
-    left = budget
-    outcome = RunOutcome.SUCCEEDED
-    for module, params in calls:
-        run = run_module(
-            sim,
-            module,
-            params,
-            budget=left,
-            stop_on_stuck=stop_on_stuck,
-            record=record,
-            **options,
-        )
-        runs.append(run)
-        left -= run.steps
-        if not run.succeeded:
-            outcome = run.outcome
-            break
-    return SequenceRun(runs=tuple(runs), outcome=outcome, calls=len(calls))
+    runner = SequenceRunner(
+        sim, calls, budget=budget, stop_on_stuck=stop_on_stuck, record=record, **options
+    )
+    while runner.result is None:
+        runner.step()
+    return runner.result
 
 
 def delivery_calls(from_room: str, to_room: str) -> list[ModuleCall]:
@@ -338,6 +479,11 @@ def deliver(
     run = run_sequence(
         sim, delivery_calls(from_room, to_room), budget=budget, record=record, **options
     )
+    return _judge(sim, from_room, to_room, parcel, run)
+
+
+def _judge(sim: Simulator, from_room: str, to_room: str, parcel: str, run: SequenceRun) -> Delivery:
+    """A finished *deliver* run as the user sees it (ground truth: where the parcel lies)."""
     fetched = [r for r in run.runs if r.module == "find_object" and r.succeeded]
     gripped = fetched[0].held if fetched else None
     delivered = False
@@ -345,6 +491,93 @@ def deliver(
         where = {o.name: o.region for o in sim.ground_truth().objects}
         delivered = where.get(gripped) == to_room
     return Delivery(from_room, to_room, parcel, gripped, delivered, run)
+
+
+@dataclass(frozen=True, slots=True)
+class FleetRun:
+    """The result of :func:`run_fleet`: each robot's sequence run, and the ticks used.
+
+    ``ticks`` is the number of fleet steps until the last robot finished (or the budget
+    ran out); each robot's own ``runs[id].steps`` counts the cycles it drove.
+    """
+
+    runs: Mapping[str, SequenceRun]
+    ticks: int
+
+    @property
+    def succeeded(self) -> bool:
+        """Whether every robot's sequence succeeded."""
+        return all(run.succeeded for run in self.runs.values())
+
+
+def run_fleet(
+    fleet: Fleet,
+    plans: Mapping[str, Sequence[ModuleCall]],
+    *,
+    budget: int,
+    stop_on_stuck: bool = True,
+    record: bool = True,
+    **options: Any,
+) -> FleetRun:
+    """Run a module sequence on each of several robots of ``fleet``, all at once.
+
+    ``plans`` maps robot ids to their sequences; each robot has ``budget`` steps for
+    its own sequence.  Every tick, each robot still working decides on its latest
+    percept, then the fleet runs one tick with all the commands (robots that are done,
+    and robots without a plan, hold still).  Deterministic: robots act in fleet order.
+    """
+    runners = {
+        robot_id: SequenceRunner(
+            fleet.robot(robot_id),
+            calls,
+            budget=budget,
+            stop_on_stuck=stop_on_stuck,
+            record=record,
+            **options,
+        )
+        for robot_id, calls in plans.items()
+    }
+    order = [robot_id for robot_id in fleet.robot_ids if robot_id in runners]
+    ticks = 0
+    while True:
+        active = [robot_id for robot_id in order if not runners[robot_id].done]
+        if not active:
+            break
+        controls = {robot_id: runners[robot_id].decide() for robot_id in active}
+        results = fleet.step({robot_id: c.command for robot_id, c in controls.items()})
+        ticks += 1
+        for robot_id in active:
+            runners[robot_id].apply(controls[robot_id], results[robot_id])
+    runs: dict[str, SequenceRun] = {}
+    for robot_id in order:
+        result = runners[robot_id].result
+        assert result is not None
+        runs[robot_id] = result
+    return FleetRun(runs=runs, ticks=ticks)
+
+
+def deliver_fleet(
+    fleet: Fleet,
+    tasks: Mapping[str, tuple[str, str]],
+    *,
+    budget: int,
+    record: bool = True,
+    **options: Any,
+) -> dict[str, Delivery]:
+    """Several deliveries at once, one per robot: ``tasks`` maps a robot id to
+    ``(from_room, to_room)``.
+
+    Each parcel is placed as in :func:`deliver`, then every robot runs its *deliver*
+    sequence (:func:`run_fleet`, ``budget`` steps each); each delivery is judged by
+    ground truth as in :func:`deliver`.
+    """
+    parcels = {robot_id: fleet.place_parcel(src) for robot_id, (src, _) in tasks.items()}
+    plan = {robot_id: delivery_calls(src, dst) for robot_id, (src, dst) in tasks.items()}
+    result = run_fleet(fleet, plan, budget=budget, record=record, **options)
+    return {
+        robot_id: _judge(fleet.robot(robot_id), src, dst, parcels[robot_id], result.runs[robot_id])
+        for robot_id, (src, dst) in tasks.items()
+    }
 
 
 def random_start(world: World, rng: np.random.Generator, *, clearance: float = 15.0) -> Pose:

@@ -3,7 +3,8 @@
 North (+y) is up.  Walls are dark grey, each door is drawn in its colour (black
 when closed), lamps are pale yellow discs with their glow, objects are brown
 discs, the robot is a white disc with a line showing its heading, and its trail is
-a thin blue line.  Region names are written at their centres.
+a thin blue line.  Region names are written at their centres.  A fleet's robots
+each get their own outline and trail colour and are labelled with their ids.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import numpy as np
 
 from app.robot.camera import Image
 from app.robot.colours import CLOSED_DOOR, DOOR_COLOURS, FLOOR_TOP_DOWN
+from app.robot.fleet import Fleet, FleetRobot
 from app.robot.sim import Simulator
 
 _MARGIN = 20
@@ -25,18 +27,31 @@ _LAMP_BGR = (150, 240, 255)
 _OBJECT_BGR = (40, 90, 150)
 _TRAIL_BGR = (200, 120, 40)
 _ROBOT_BGR = (255, 255, 255)
+_OUTLINE_BGR = (30, 30, 30)
+_FLEET_BGR = ((30, 30, 30), (170, 40, 170), (0, 120, 230), (120, 90, 0), (60, 60, 180))
+"""Outline and trail colours of a fleet's robots, in fleet order (then repeating)."""
 
 
 def render_image(
-    sim: Simulator,
+    sim: Simulator | Fleet,
     *,
     trail: Sequence[tuple[float, float]] | None = None,
     scale: float = 0.5,
 ) -> Image:
-    """Draw the simulator's current state; ``scale`` is pixels per mm.
+    """Draw the simulator's (or the whole fleet's) current state; ``scale`` is px per mm.
 
-    ``trail`` defaults to the simulator's own trail; pass ``()`` for none.
+    ``trail`` defaults to the simulator's own trail; pass ``()`` for none.  For a fleet
+    (or one robot of a fleet) every robot is drawn with its own trail, outline colour
+    and id label, and ``trail`` is ignored.
     """
+    fleet: Fleet | None
+    views: tuple[Simulator, ...]
+    if isinstance(sim, Fleet):
+        fleet, views = sim, sim.robots()
+    elif isinstance(sim, FleetRobot):
+        fleet, views = sim.fleet, sim.fleet.robots()
+    else:
+        fleet, views = None, (sim,)
     world = sim.world
     w_px = round(world.size[0] * scale) + 2 * _MARGIN
     h_px = round(world.size[1] * scale) + 2 * _MARGIN
@@ -79,35 +94,51 @@ def render_image(
         )
     for lamp in world.lights:
         cv2.circle(img, px(*lamp.at), 5, (0, 200, 255), thickness=-1, lineType=cv2.LINE_AA)
-    points = sim.trail if trail is None else list(trail)
-    if len(points) >= 2:
-        poly = np.array([px(x, y) for x, y in points], dtype=np.int32).reshape(-1, 1, 2)
-        cv2.polylines(img, [poly], False, _TRAIL_BGR, thickness=1, lineType=cv2.LINE_AA)
-    truth = sim.ground_truth()
+    robot_radius = sim.config.robot.radius
+    for i, view in enumerate(views):
+        points = view.trail if trail is None or fleet is not None else list(trail)
+        colour = _TRAIL_BGR if fleet is None else _FLEET_BGR[i % len(_FLEET_BGR)]
+        if len(points) >= 2:
+            poly = np.array([px(x, y) for x, y in points], dtype=np.int32).reshape(-1, 1, 2)
+            cv2.polylines(img, [poly], False, colour, thickness=1, lineType=cv2.LINE_AA)
+    truth = views[0].ground_truth()
     for obj in truth.objects:
         radius = max(2, round(10 * scale))
         cv2.circle(img, px(obj.x, obj.y), radius, _OBJECT_BGR, thickness=-1, lineType=cv2.LINE_AA)
-    pose = truth.pose
-    r_px = max(3, round(sim.config.robot.radius * scale))
-    centre = px(pose.x, pose.y)
-    cv2.circle(img, centre, r_px, _ROBOT_BGR, thickness=-1, lineType=cv2.LINE_AA)
-    cv2.circle(img, centre, r_px, (30, 30, 30), thickness=2, lineType=cv2.LINE_AA)
-    tip = px(
-        pose.x + sim.config.robot.radius * math.cos(pose.heading),
-        pose.y + sim.config.robot.radius * math.sin(pose.heading),
-    )
-    cv2.line(img, centre, tip, (30, 30, 30), thickness=2, lineType=cv2.LINE_AA)
+    r_px = max(3, round(robot_radius * scale))
+    for i, view in enumerate(views):
+        outline = _OUTLINE_BGR if fleet is None else _FLEET_BGR[i % len(_FLEET_BGR)]
+        pose = view.pose()
+        centre = px(pose.x, pose.y)
+        cv2.circle(img, centre, r_px, _ROBOT_BGR, thickness=-1, lineType=cv2.LINE_AA)
+        cv2.circle(img, centre, r_px, outline, thickness=2, lineType=cv2.LINE_AA)
+        tip = px(
+            pose.x + robot_radius * math.cos(pose.heading),
+            pose.y + robot_radius * math.sin(pose.heading),
+        )
+        cv2.line(img, centre, tip, outline, thickness=2, lineType=cv2.LINE_AA)
+        if fleet is not None:
+            cv2.putText(
+                img,
+                view.robot_id,
+                (centre[0] + r_px + 2, centre[1] - r_px),
+                cv2.FONT_HERSHEY_SIMPLEX,
+                0.4,
+                outline,
+                1,
+                cv2.LINE_AA,
+            )
     return img
 
 
 def render_png(
-    sim: Simulator,
+    sim: Simulator | Fleet,
     path: str | Path,
     *,
     trail: Sequence[tuple[float, float]] | None = None,
     scale: float = 0.5,
 ) -> Path:
-    """Draw the simulator (see :func:`render_image`) and save it as a PNG at ``path``."""
+    """Draw the simulator or fleet (see :func:`render_image`) and save it as a PNG."""
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     if not cv2.imwrite(str(out), render_image(sim, trail=trail, scale=scale)):

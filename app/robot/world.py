@@ -122,6 +122,21 @@ class StartPose:
 
 
 @dataclass(frozen=True, slots=True)
+class RobotPlacement:
+    """A robot of the office: its id and the name of the start pose it is put down at."""
+
+    id: str
+    start: str
+
+
+DEFAULT_ROBOTS: tuple[RobotPlacement, ...] = (RobotPlacement("r1", "corridor"),)
+"""The robots of a world file without a ``robots`` section: one robot ``r1`` at ``corridor``."""
+
+START_CLEARANCE = 10.0
+"""Two robots' start positions must be at least two radii plus this (mm) apart."""
+
+
+@dataclass(frozen=True, slots=True)
 class World:
     """A validated office.  Build it with :func:`load_world` or :func:`parse_world`."""
 
@@ -133,6 +148,8 @@ class World:
     lights: tuple[Light, ...]
     objects: tuple[ObjectSpot, ...]
     starts: tuple[StartPose, ...]
+    robots: tuple[RobotPlacement, ...] = DEFAULT_ROBOTS
+    """The robots the office starts with, in fleet order (see :class:`RobotPlacement`)."""
 
     @property
     def rooms(self) -> tuple[str, ...]:
@@ -267,8 +284,9 @@ def parse_world(data: Any, *, source: str = "<world>") -> World:
     not exactly one corridor, a door whose room is unknown, whose colour is not a
     known door colour or is shared with another door, that is not in a gap between
     walls, not between its room and the corridor, or too narrow for the robot, a
-    room without exactly one door, a light, object or start outside its region, or
-    a start pose where the robot would overlap a wall.
+    room without exactly one door, a light, object or start outside its region, a
+    start pose where the robot would overlap a wall, or a ``robots`` entry with a
+    duplicate id, an unknown start, or a start too close to another robot's.
     """
     w = _Where(source)
     if not isinstance(data, Mapping):
@@ -316,6 +334,7 @@ def parse_world(data: Any, *, source: str = "<world>") -> World:
         objects.append(ObjectSpot(obj_name, room, at, radius))
 
     starts = _parse_starts(_field(data, "starts", "world", w), by_name, walls, w)
+    robots = _parse_robots(data.get("robots"), starts, w)
     return World(
         name=name,
         size=size,
@@ -325,6 +344,7 @@ def parse_world(data: Any, *, source: str = "<world>") -> World:
         lights=tuple(lights),
         objects=tuple(objects),
         starts=tuple(starts),
+        robots=robots,
     )
 
 
@@ -423,6 +443,53 @@ def _parse_starts(
         if required not in names:
             raise w.fail("starts", f"missing start {required!r}")
     return starts
+
+
+def _parse_robots(raw: Any, starts: Sequence[StartPose], w: _Where) -> tuple[RobotPlacement, ...]:
+    if raw is None:
+        return DEFAULT_ROBOTS
+    if not isinstance(raw, list) or not raw:
+        raise w.fail("robots", "must be a non-empty list of {id, start}")
+    robots: list[RobotPlacement] = []
+    by_start = {s.name: s for s in starts}
+    for i, entry in enumerate(raw):
+        robot_id = _string(_field(entry, "id", f"robots[{i}]", w), f"robots[{i}]", w)
+        where = f"robots[{i}] {robot_id!r}"
+        start = _string(_field(entry, "start", where, w), where, w)
+        if start not in by_start:
+            raise w.fail(where, f"unknown start {start!r}")
+        robots.append(RobotPlacement(robot_id, start))
+    check_robot_positions(
+        [(r.id, by_start[r.start].x, by_start[r.start].y) for r in robots], w.source, "robots"
+    )
+    return tuple(robots)
+
+
+def check_robot_positions(
+    positions: Sequence[tuple[str, float, float]], source: str, where: str = "robots"
+) -> None:
+    """Check a fleet's robot ids and start positions (mm).
+
+    Raises :class:`WorldError` (``"<source>: <where>[i] 'id': ..."``) for an empty id,
+    an id used twice, or two robots whose centres are closer than two radii plus
+    :data:`START_CLEARANCE` (they would overlap, or touch, when put down).
+    """
+    w = _Where(source)
+    min_gap = 2.0 * KHEPERA_II.radius + START_CLEARANCE
+    for i, (robot_id, x, y) in enumerate(positions):
+        entry = f"{where}[{i}] {robot_id!r}"
+        if not robot_id:
+            raise w.fail(f"{where}[{i}]", "robot id must be a non-empty string")
+        for j, (other, ox, oy) in enumerate(positions[:i]):
+            if other == robot_id:
+                raise w.fail(entry, f"id used twice ({where}[{j}] has it)")
+            if math.hypot(x - ox, y - oy) < min_gap:
+                raise w.fail(
+                    entry,
+                    f"start overlaps {where}[{j}] {other!r} "
+                    f"(centres {math.hypot(x - ox, y - oy):.0f} mm apart, "
+                    f"need {min_gap:.0f} mm)",
+                )
 
 
 def _check_inside(

@@ -1,0 +1,327 @@
+"""Several robots sharing one simulated office.
+
+A :class:`Fleet` is one office (one pymunk space, its doors and objects) with N
+robots, each with its own body, wheels, gripper, sensors, noise generator (seeded
+per robot, see :func:`~app.robot.sim.robot_seed`), room tracker, energy and
+collision counts.  The robots see each other with their IR and camera (a robot is
+a mid-grey cylinder, never a door colour) and physics keeps them apart.
+
+A fleet advances in **ticks**: one tick is one control step (64 ms) for every robot
+at once; the physics runs once per tick with every robot's command.  Commands are
+collected per tick and committed together:
+
+* :meth:`Fleet.step` takes ``{robot_id: command}`` and runs one tick: the way for one
+  loop that drives every robot (tests, experiments, :func:`~app.robot.driver.run_fleet`);
+* :meth:`Fleet.submit` records one robot's command for the pending tick and
+  :meth:`Fleet.commit` runs it; a robot without a command in a tick holds still
+  (wheels stopped, gripper idle);
+* :meth:`FleetRobot.step` (the :class:`~app.robot.sim.Simulator` interface) submits
+  and commits at once: one robot driven alone, the others still or with what they
+  submitted;
+* :meth:`FleetRobot.step_async` is a barrier for several asyncio loops in one
+  process (one robot worker each): the tick runs when every *engaged* robot has
+  submitted.  Every robot starts engaged (so the first tick waits for every loop);
+  :meth:`FleetRobot.disengage` (parked, stopping) takes a robot out until its next
+  ``step_async``, so a parked robot never holds the others up.  The commands of a
+  tick depend only on the percepts, never on the order the loops happen to run in,
+  so a fleet driven this way is deterministic too.
+
+Nothing here blocks or reads a clock.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Mapping
+from typing import Any
+
+from app.core.percept import MotorCommand, Percept
+from app.robot.sim import (
+    GroundTruth,
+    Pose,
+    SimConfig,
+    Simulator,
+    StepResult,
+    _Office,
+    check_snapshot,
+    resolve_start,
+)
+from app.robot.world import World, WorldError, check_robot_positions
+
+FLEET_SNAPSHOT_FORMAT = "fleet-1"
+"""Version of the :meth:`Fleet.snapshot` dictionary layout."""
+
+
+class Fleet:
+    """N robots in one office.
+
+    ``robots`` maps robot ids to starts (a start name or a :class:`Pose`), in fleet
+    order; by default the world file's ``robots`` section (one robot ``r1`` at
+    ``corridor`` when it has none).  Ids must be unique and the robots must not
+    overlap (:class:`~app.robot.world.WorldError`).  ``tell_start`` is as for
+    :class:`~app.robot.sim.Simulator`.  The same world, seed, robots, config and
+    commands give bit-identical results; a one-robot fleet gives exactly what
+    ``Simulator(world, seed, start)`` gives.
+    """
+
+    def __init__(
+        self,
+        world: World,
+        seed: int = 0,
+        *,
+        robots: Mapping[str, str | Pose] | None = None,
+        config: SimConfig | None = None,
+        tell_start: bool = True,
+    ) -> None:
+        starts: Mapping[str, str | Pose] = (
+            robots if robots is not None else {r.id: r.start for r in world.robots}
+        )
+        if not starts:
+            raise ValueError("a fleet needs at least one robot")
+        spawns: list[tuple[str, Pose, str | None]] = []
+        for i, (robot_id, start) in enumerate(starts.items()):
+            try:
+                spawns.append((str(robot_id), *resolve_start(world, start, tell_start)))
+            except KeyError:
+                raise WorldError(
+                    f"{world.name}: robots[{i}] {robot_id!r}: unknown start {start!r}"
+                ) from None
+        check_robot_positions(
+            [(robot_id, pose.x, pose.y) for robot_id, pose, _ in spawns], world.name, "robots"
+        )
+        self._build(_Office(world, int(seed), spawns, config or SimConfig()))
+
+    def _build(self, office: _Office) -> None:
+        self._office = office
+        self.world = office.world
+        self.seed = office.seed
+        self.config = office.config
+        self._robots = {bot.id: FleetRobot._view(self, office, bot) for bot in office.bots}
+        self._pending: dict[str, MotorCommand] = {}
+        # Every robot starts engaged, so the first tick waits for every loop; a loop that
+        # parks or stops disengages its robot.
+        self._engaged: set[str] = set(self._robots)
+        self._waiters: dict[str, asyncio.Future[StepResult]] = {}
+
+    # --- robots -----------------------------------------------------------------------
+
+    @property
+    def robot_ids(self) -> tuple[str, ...]:
+        """The robots' ids, in fleet order (the order of every per-robot operation)."""
+        return tuple(self._robots)
+
+    def robot(self, robot_id: str) -> FleetRobot:
+        """The view of one robot, with the single-robot simulator's interface."""
+        try:
+            return self._robots[robot_id]
+        except KeyError:
+            raise KeyError(f"no robot {robot_id!r} in the fleet") from None
+
+    def robots(self) -> tuple[FleetRobot, ...]:
+        """Every robot's view, in fleet order."""
+        return tuple(self._robots.values())
+
+    def percept(self, robot_id: str) -> Percept:
+        """``robot_id``'s latest percept (from the last tick, or the start)."""
+        return self.robot(robot_id).percept()
+
+    def pose(self, robot_id: str) -> Pose:
+        """``robot_id``'s true pose (ground truth)."""
+        return self.robot(robot_id).pose()
+
+    def ground_truth(self) -> dict[str, GroundTruth]:
+        """Every robot's ground truth, by id (objects and doors are the shared office's)."""
+        return {robot_id: view.ground_truth() for robot_id, view in self._robots.items()}
+
+    @property
+    def step_count(self) -> int:
+        """Ticks run since the start."""
+        return self._office.step
+
+    # --- ticks ------------------------------------------------------------------------
+
+    def submit(self, robot_id: str, command: MotorCommand) -> None:
+        """Record ``robot_id``'s command for the pending tick (replacing an earlier one)."""
+        self.robot(robot_id)
+        self._pending[robot_id] = command
+
+    @property
+    def pending(self) -> tuple[str, ...]:
+        """The robots that have a command for the pending tick, in fleet order."""
+        return tuple(r for r in self._robots if r in self._pending)
+
+    def commit(self) -> dict[str, StepResult]:
+        """Run the pending tick: every robot executes its submitted command, the others
+        hold still.  Wakes every :meth:`FleetRobot.step_async` waiting for this tick."""
+        commands = [self._pending.get(robot_id, MotorCommand.stop()) for robot_id in self._robots]
+        self._pending = {}
+        results = dict(zip(self._robots, self._office.tick(commands), strict=True))
+        waiters, self._waiters = self._waiters, {}
+        for robot_id, future in waiters.items():
+            if not future.done():
+                future.set_result(results[robot_id])
+        return results
+
+    def step(self, commands: Mapping[str, MotorCommand]) -> dict[str, StepResult]:
+        """One tick with ``commands`` (robots not in it hold still); returns every result."""
+        for robot_id, command in commands.items():
+            self.submit(robot_id, command)
+        return self.commit()
+
+    def _commit_if_ready(self) -> None:
+        if self._engaged and self._engaged.issubset(self._pending):
+            self.commit()
+
+    # --- the shared office ------------------------------------------------------------
+
+    def set_door(self, room: str, open: bool) -> None:
+        """Open or close ``room``'s door for everyone (takes effect from the next tick)."""
+        self._office.set_door(room, open)
+
+    def door_open(self, room: str) -> bool:
+        """Whether ``room``'s door is open now; ``KeyError`` for an unknown room."""
+        return self._office.door_open[room]
+
+    def doors(self) -> dict[str, bool]:
+        """Every room's door state, ``True`` = open."""
+        return dict(self._office.door_open)
+
+    def place_parcel(self, room: str) -> str:
+        """A user puts a parcel in ``room`` (see :meth:`Simulator.place_parcel`)."""
+        return self._office.place_parcel(room)
+
+    def collect(self, object_id: str) -> None:
+        """The recipient takes an object away (see :meth:`Simulator.collect`)."""
+        self._office.collect(object_id)
+
+    def object_ids(self) -> tuple[str, ...]:
+        """The ids of every object in the office, in placement order."""
+        return tuple(o.name for o in self._office.objects)
+
+    # --- snapshot / restore -----------------------------------------------------------
+
+    def snapshot(self) -> dict[str, Any]:
+        """The whole office and every robot as a JSON-serialisable dict.
+
+        Taken between ticks (commands submitted but not committed are not saved).
+        """
+        office = self._office
+        return {
+            "format": FLEET_SNAPSHOT_FORMAT,
+            "world": self.world.name,
+            "seed": self.seed,
+            **office.shared_state(),
+            "robots": [{"id": bot.id, **office.robot_state(bot)} for bot in office.bots],
+        }
+
+    @classmethod
+    def restore(
+        cls, world: World, snap: Mapping[str, Any], *, config: SimConfig | None = None
+    ) -> Fleet:
+        """A fleet in the state ``snap`` was taken in (same world and config).
+
+        Ticking the restored fleet gives exactly what ticking the original would have.
+        Raises ``ValueError`` for a snapshot of another format or world.
+        """
+        check_snapshot(world, snap, FLEET_SNAPSHOT_FORMAT)
+        spawns = [
+            (
+                str(r["id"]),
+                Pose(float(r["robot"]["x"]), float(r["robot"]["y"]), float(r["robot"]["angle"])),
+                None,
+            )
+            for r in snap["robots"]
+        ]
+        fleet = cls.__new__(cls)
+        # Built directly: robots in contact may be closer than a fresh start allows.
+        fleet._build(_Office(world, int(snap["seed"]), spawns, config or SimConfig()))
+        fleet._office.load(snap, snap["robots"])
+        return fleet
+
+
+class FleetRobot(Simulator):
+    """One robot of a :class:`Fleet`, with the single-robot simulator's interface.
+
+    ``percept``, ``pose``, ``ground_truth``, ``trail``, ``held_object``,
+    ``camera_image`` and ``tracker`` are this robot's; ``step_count``, doors and
+    parcels are the shared office's.  :meth:`step` submits this robot's command and
+    runs the tick at once; :meth:`step_async` waits for the other engaged robots.
+    ``snapshot`` saves the whole fleet (restore it with :meth:`Fleet.restore`).
+    Made by the fleet, not directly.
+    """
+
+    fleet: Fleet
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        raise TypeError("a FleetRobot is made by its Fleet (Fleet.robot(robot_id))")
+
+    @classmethod
+    def _view(cls, fleet: Fleet, office: _Office, bot: Any) -> FleetRobot:
+        view = cls.__new__(cls)
+        view.fleet = fleet
+        view._attach_view(office, bot)
+        return view
+
+    def step(self, command: MotorCommand) -> StepResult:
+        """Submit ``command`` and run the tick now (robots without a command hold still).
+
+        Never blocks.  Any :meth:`step_async` waiting for this tick is woken.
+        """
+        self.fleet.submit(self.robot_id, command)
+        return self.fleet.commit()[self.robot_id]
+
+    def advance(self, command: MotorCommand) -> None:
+        """Only the physics of a tick in which this robot drives and the others hold still."""
+        self.fleet._pending.clear()
+        super().advance(command)
+
+    def engage(self) -> None:
+        """Make the fleet's ticks wait for this robot's :meth:`step_async` again."""
+        self.fleet._engaged.add(self.robot_id)
+
+    async def step_async(self, command: MotorCommand) -> StepResult:
+        """Engage this robot, submit ``command`` and wait until the tick has run.
+
+        The tick runs when every engaged robot has submitted (the last one to submit
+        runs it, without waiting).  Call from the event loop's thread only.
+        """
+        fleet = self.fleet
+        fleet._engaged.add(self.robot_id)
+        fleet.submit(self.robot_id, command)
+        future: asyncio.Future[StepResult] = asyncio.get_running_loop().create_future()
+        fleet._waiters[self.robot_id] = future
+        fleet._commit_if_ready()
+        try:
+            return await future
+        except asyncio.CancelledError:
+            # A cancelled loop takes its command back and stops holding the others up.
+            fleet._waiters.pop(self.robot_id, None)
+            fleet._pending.pop(self.robot_id, None)
+            self.disengage()
+            raise
+
+    @property
+    def engaged(self) -> bool:
+        """Whether the fleet's ticks wait for this robot's :meth:`step_async`."""
+        return self.robot_id in self.fleet._engaged
+
+    def disengage(self) -> None:
+        """Stop waiting for this robot (it parks: it holds still in the ticks that follow).
+
+        If every other engaged robot has already submitted, the tick runs now.  The next
+        :meth:`step_async` engages the robot again.
+        """
+        fleet = self.fleet
+        fleet._engaged.discard(self.robot_id)
+        fleet._commit_if_ready()
+
+    def snapshot(self) -> dict[str, Any]:
+        """The whole fleet's snapshot (:meth:`Fleet.snapshot`): the office is shared."""
+        return self.fleet.snapshot()
+
+    @classmethod
+    def restore(
+        cls, world: World, snap: Mapping[str, Any], *, config: SimConfig | None = None
+    ) -> Simulator:
+        """Not for a single robot: restore the fleet (:meth:`Fleet.restore`) instead."""
+        raise TypeError("restore the whole fleet with Fleet.restore(world, snapshot)")
