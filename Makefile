@@ -27,9 +27,12 @@ run: $(VENV)/.run-installed
 	$(BIN)/alembic upgrade head
 	$(BIN)/errand serve
 
+# The browser tests run in a pytest process of their own: Playwright's synchronous API
+# keeps an event loop running in the main thread, which the asyncio tests cannot share.
 test: $(VENV)/.dev-installed
 	@scripts/ensure-chromium.sh
-	$(BIN)/pytest -m "$(TEST_MARKERS)"
+	$(BIN)/pytest -m "($(TEST_MARKERS)) and not browser"
+	$(BIN)/pytest -m "($(TEST_MARKERS)) and browser" tests/browser
 
 test-postgres: $(VENV)/.dev-installed
 	$(BIN)/pytest -m postgres

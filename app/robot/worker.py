@@ -40,7 +40,8 @@ from app.core.clock import Clock
 from app.core.percept import GripperAction, MotorCommand
 from app.core.robot_state import RobotState
 from app.robot.driver import DriveStep, ModuleSession
-from app.robot.sim import ParcelError, Pose, Simulator
+from app.robot.fleet import FleetRobot
+from app.robot.sim import ParcelError, Pose, Simulator, StepResult
 from app.robot.world import World
 from app.scheduler.errors import DomainError, LeaseLost, ReportMismatch
 from app.scheduler.service import QueueService
@@ -158,6 +159,10 @@ class Pacer:
 class RobotWorker:
     """One robot: claims modules from the planner and runs them on the simulator.
 
+    Several robots of one shared office (a :class:`~app.robot.fleet.Fleet`) each get a
+    worker with ``sim=fleet.robot(id)``; their ticks meet in ``step_async``.  Give
+    ``advance_time`` (simulated time) to one of them only: a tick is one step for all.
+
     Lifecycle: construct, then ``await run(stop)``; it returns when ``stop`` is set
     (or, with ``until_idle``, when the robot parks with nothing to do).  ``wake`` is
     set by whoever changes the queue, the doors or the speed in this process, so the
@@ -180,6 +185,7 @@ class RobotWorker:
         advance_time: Callable[[float], object] | None = None,
         on_step: Callable[[Simulator, int], None] | None = None,
         wake: asyncio.Event | None = None,
+        sim: Simulator | None = None,
     ) -> None:
         self.world = world
         self.queue = queue
@@ -195,7 +201,10 @@ class RobotWorker:
         self._advance_time = advance_time
         self._on_step = on_step
         self.wake = wake or asyncio.Event()
-        self.sim: Simulator | None = None
+        self.sim: Simulator | None = sim
+        self._given_sim = sim is not None
+        self._loaded = False
+        self._doors: dict[str, bool] = {}
         self.assignment: Assignment | None = None
         self.session: ModuleSession | None = None
         self.stats = WorkerStats()
@@ -214,14 +223,23 @@ class RobotWorker:
     # set-up
 
     async def load(self) -> Simulator:
-        """Restore the robot's world from its last snapshot, or start a fresh one."""
-        snapshot = await self.robots.snapshot(self.robot_id)
-        if snapshot is not None:
+        """Restore the robot's world from its last snapshot, or start a fresh one.
+
+        A simulator given at construction (one robot of a shared :class:`Fleet`, which
+        its owner restores as a whole) is used as it is.
+        """
+        snapshot = None if self._given_sim else await self.robots.snapshot(self.robot_id)
+        if self._given_sim:
+            assert self.sim is not None
+            sim = self.sim
+        elif snapshot is not None:
             sim = Simulator.restore(self.world, snapshot)
             log.info("robot %s restored at step %d", self.robot_id, sim.step_count)
         else:
             sim = Simulator(self.world, seed=self.seed, start=self.start)
         self.sim = sim
+        self._loaded = True
+        self._doors = dict(sim.doors())
         self._believed = sim.percept().believed_room
         self.stats.locations.append((sim.step_count, self._believed))
         return sim
@@ -231,7 +249,14 @@ class RobotWorker:
 
     async def run(self, stop: asyncio.Event, *, until_idle: bool = False) -> WorkerStats:
         """Work until ``stop`` is set (or until idle); returns what was done."""
-        sim = self.sim or await self.load()
+        sim = self.sim if self._loaded and self.sim is not None else await self.load()
+        try:
+            return await self._loop(sim, stop, until_idle)
+        finally:
+            if isinstance(sim, FleetRobot):
+                sim.disengage()  # the other robots of the office go on without this one
+
+    async def _loop(self, sim: Simulator, stop: asyncio.Event, until_idle: bool) -> WorkerStats:
         await self._refresh_speed()
         await self._apply_doors(force=True)
         while not stop.is_set():
@@ -272,13 +297,14 @@ class RobotWorker:
     async def _step(self, sim: Simulator) -> None:
         assert self.assignment is not None and self.session is not None
         if self.assignment.paused:
-            sim.step(MotorCommand.stop())
+            await self._sim_step(sim, MotorCommand.stop())
             self._after_step(sim, None)
             self.status = "paused"
             await self._heartbeat()
             self._telemetry(sim, None)
             return
-        drive = self.session.step()
+        control = self.session.decide()
+        drive = self.session.apply(control, await self._sim_step(sim, control.command))
         self._module_steps += 0 if drive.status is ModuleStatus.BLOCKED else 1
         self._after_step(sim, drive)
         self.status = "waiting_at_door" if drive.status is ModuleStatus.BLOCKED else "working"
@@ -370,7 +396,7 @@ class RobotWorker:
         self._last_heartbeat = self._now_s()
         self._finish(sim, directive)
         await self._take(directive.assignment, previous=self.assignment)
-        self._drop_orphan_object(sim)
+        await self._drop_orphan_object(sim)
 
     def _finish(self, sim: Simulator, directive: Directive) -> None:
         if directive.decision is not None and directive.decision.switch:
@@ -383,7 +409,14 @@ class RobotWorker:
                 with contextlib.suppress(ParcelError):
                     sim.collect(stats.object_name)  # the recipient takes the parcel
 
-    def _drop_orphan_object(self, sim: Simulator) -> None:
+    @staticmethod
+    async def _sim_step(sim: Simulator, command: MotorCommand) -> StepResult:
+        """One step: alone, at once; in a shared office, when every robot has moved."""
+        if isinstance(sim, FleetRobot):
+            return await sim.step_async(command)
+        return sim.step(command)
+
+    async def _drop_orphan_object(self, sim: Simulator) -> None:
         """Holding an object no task of ours carries (its task failed or was cancelled)?
 
         Put it down where the robot stands, so the next pick-up is not fooled by a full
@@ -393,7 +426,7 @@ class RobotWorker:
             return
         if self.assignment is not None and self.assignment.carrying:
             return
-        sim.step(MotorCommand(0.0, 0.0, GripperAction.RELEASE))
+        await self._sim_step(sim, MotorCommand(0.0, 0.0, GripperAction.RELEASE))
         self._after_step(sim, None)
         log.info("robot %s put down an object no task carries", self.robot_id)
 
@@ -427,8 +460,12 @@ class RobotWorker:
         self._last_doors = now
         wishes = await self._door_wishes()
         for room, open_ in wishes.items():
-            if self.sim.door_open(room) != open_:
-                self.sim.set_door(room, open_)
+            if self._doors.get(room) != open_:
+                # Each worker reports a change it learns of, even when another robot of
+                # the same office already applied it to the shared world.
+                self._doors[room] = open_
+                if self.sim.door_open(room) != open_:
+                    self.sim.set_door(room, open_)
                 log.info(
                     "robot %s: door of %s %s", self.robot_id, room, "opened" if open_ else "closed"
                 )
@@ -476,6 +513,8 @@ class RobotWorker:
     # parking, saving, telemetry
 
     async def _park(self, sim: Simulator) -> None:
+        if isinstance(sim, FleetRobot):
+            sim.disengage()
         if self.status != "parked":
             self.status = "parked"
             await self._save(sim, with_snapshot=True)
