@@ -22,6 +22,8 @@ from app.db.queue_repository import SqlQueueStore
 from app.db.robot_repository import SqlRobotStore
 from app.events import ROBOT, EventHub, LiveEvent, QueueFeed
 from app.office.service import OfficeService
+from app.robot.fleet import FLEET_SNAPSHOT_FORMAT, Fleet
+from app.robot.sim import Simulator
 from app.robot.worker import RobotWorker, WorkerConfig
 from app.robot.world import World, load_world
 from app.scheduler.batcher import SubmitBatcher
@@ -151,8 +153,10 @@ class Container:
         await self.db.dispose()
 
 
-def build_worker(container: Container, robot_id: str | None = None) -> RobotWorker:
-    """The robot worker of this process, wired to the container's services."""
+def build_worker(
+    container: Container, robot_id: str | None = None, sim: Simulator | None = None
+) -> RobotWorker:
+    """A robot worker wired to the container's services (``sim``: one robot of a fleet)."""
     settings = container.settings
     hub = container.hub
 
@@ -170,4 +174,26 @@ def build_worker(container: Container, robot_id: str | None = None) -> RobotWork
         door_wishes=container.office.door_wishes,
         publish=publish,
         wake=container.work_available,
+        sim=sim,
     )
+
+
+async def build_workers(container: Container) -> list[RobotWorker]:
+    """The workers of ``errand serve``: one, or one per robot of the world's shared office.
+
+    A shared office is restored from the newest fleet snapshot any of its robots saved
+    (each saves the whole office), so a restart resumes every robot where it was.
+    """
+    world = container.world
+    if len(world.robots) <= 1:
+        return [build_worker(container)]
+    states = {s.id: s for s in await container.robots.all()}
+    ids = [r.id for r in world.robots]
+    newest = max((states[i] for i in ids if i in states), key=lambda s: s.step, default=None)
+    snapshot = await container.robots.snapshot(newest.id) if newest is not None else None
+    fleet = (
+        Fleet.restore(world, snapshot)
+        if snapshot is not None and snapshot.get("format") == FLEET_SNAPSHOT_FORMAT
+        else Fleet(world, seed=container.settings.seed)
+    )
+    return [build_worker(container, i, sim=fleet.robot(i)) for i in ids]

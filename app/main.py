@@ -19,7 +19,7 @@ from app.api.errors import install_error_handlers
 from app.api.limits import BodySizeLimit
 from app.api.routes import auth, deliveries, events, health, queue, robots, users, world
 from app.api.routes.web import mount_dashboard
-from app.container import Container, build_worker
+from app.container import Container, build_workers
 from app.core.clock import Clock
 from app.core.config import Settings
 from app.db.feed import latest_event_id
@@ -60,8 +60,8 @@ def create_app(settings: Settings | None = None, clock: Clock | None = None) -> 
             )
         )
         if settings.run_worker:
-            worker = build_worker(container)
-            tasks.append(asyncio.create_task(worker.run(stop), name=f"robot-{worker.robot_id}"))
+            for worker in await build_workers(container):
+                tasks.append(asyncio.create_task(worker.run(stop), name=f"robot-{worker.robot_id}"))
         try:
             yield
         finally:

@@ -87,3 +87,39 @@ async def test_two_members_critical_reorders_and_everything_is_delivered(live_ap
     assert done_at[third] < done_at[second]
     robots = (await api.client.get("/api/robots", headers=alice)).json()["data"]
     assert robots[0]["id"] == "r1" and robots[0]["pose"] is not None
+
+
+async def test_two_robots_share_one_office_and_split_the_work(database_url: str) -> None:
+    settings = Settings(
+        database_url=database_url,
+        admin_password=ADMIN_PASSWORD,
+        run_worker=True,
+        sim_speed=0,
+        world="office-two-robots",
+    )
+    app = create_app(settings)
+    async with LifespanManager(app):
+        transport = httpx.ASGITransport(app=app)
+        async with httpx.AsyncClient(transport=transport, base_url="http://errand") as client:
+            api = Api(app, client, ManualClock())
+            alice = await api.add_user("alice", Role.MEMBER)
+            ids = []
+            for a, b in (
+                ("room3", "room1"),
+                ("room4", "room2"),
+                ("room1", "room4"),
+                ("room2", "room3"),
+            ):
+                r = await client.post(
+                    "/api/deliveries",
+                    json={"from_room": a, "to_room": b, "due_in_s": 3600},
+                    headers=alice,
+                )
+                ids.append(r.json()["id"])
+            operator = await api.sign_in("admin", ADMIN_PASSWORD)
+            views = await wait_until_done(api, operator, ids)
+            robots = (await client.get("/api/robots", headers=alice)).json()["data"]
+    assert [v["status"] for v in views] == ["done"] * 4
+    workers = {e["robot_id"] for v in views for e in v["events"] if e["kind"] == "module_done"}
+    assert workers == {"r1", "r2"}
+    assert sorted(r["id"] for r in robots) == ["r1", "r2"]
