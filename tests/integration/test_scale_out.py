@@ -21,7 +21,7 @@ from pathlib import Path
 
 import httpx
 import pytest
-from sqlalchemy import select, text
+from sqlalchemy import func, select, text
 
 from app.db.engine import Database
 from app.db.tables import DeliveryEventRow, DeliveryRow
@@ -338,3 +338,42 @@ async def test_workers_survive_their_database_sessions_being_terminated(
     statuses = await wait_all_terminal(db, ids, seconds=240)
     assert statuses == Counter({"done": 6})
     assert set((await terminal_events(db, ids)).values()) == {1}
+
+
+@pytest.mark.slow
+async def test_64_clients_submit_for_30_seconds_while_the_robots_work(
+    procs: Processes, db: Database
+) -> None:
+    a, b = procs.api("api-a"), procs.api("api-b")
+    await healthy(a)
+    await healthy(b)
+    members = await add_members(a, [f"m{i}" for i in range(8)])
+    procs.worker("r1", ERRAND_SIM_SPEED="1")
+    procs.worker("r2", ERRAND_SIM_SPEED="1")
+    statuses: Counter[int] = Counter()
+    latencies: list[float] = []
+    loop = asyncio.get_running_loop()
+    stop_at = loop.time() + 30.0
+
+    async def client(i: int) -> None:
+        base = a if i % 2 else b
+        src, dst = PAIRS[i % len(PAIRS)]
+        async with httpx.AsyncClient(base_url=base, timeout=30) as http:
+            while loop.time() < stop_at:  # bounded by the 30 s window
+                t0 = loop.time()
+                r = await http.post(
+                    "/api/deliveries",
+                    json={"from_room": src, "to_room": dst, "due_in_s": 3600},
+                    headers=members[f"m{i % 8}"],
+                )
+                latencies.append(loop.time() - t0)
+                statuses[r.status_code] += 1
+
+    await asyncio.gather(*(client(i) for i in range(64)))
+    async with db.read_session() as session:
+        rows = await session.scalar(select(func.count()).select_from(DeliveryRow))
+    latencies.sort()
+    p99 = latencies[int(0.99 * (len(latencies) - 1))]
+    print(f"\n64 clients, 30 s: {dict(statuses)}, p99 {p99 * 1000:.0f} ms, rows {rows}")
+    assert not [code for code in statuses if code >= 500]
+    assert statuses[201] == rows and rows > 0
