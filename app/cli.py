@@ -200,6 +200,27 @@ def cmd_simulate(args: argparse.Namespace) -> None:
         raise CliError(f"errand: stopped at the step limit ({args.max_steps})", 1)
 
 
+def cmd_experiment(args: argparse.Namespace) -> None:
+    import time
+    from pathlib import Path
+
+    from app.experiments.runner import TaskFileError
+    from app.experiments.suite import run_experiment
+
+    out = Path(args.out or f"var/experiments/{args.name}")
+    tasks = Path(args.tasks) if args.tasks else None
+    started = time.perf_counter()
+    try:
+        run_experiment(args.name, out, seed=args.seed, tasks=tasks)
+    except TaskFileError as exc:
+        raise CliError(f"errand: {exc}", EXIT_USAGE) from None
+    elapsed = time.perf_counter() - started
+    reports = sorted(out.rglob("report.md"))
+    for report in reports:
+        print(report.read_text(encoding="utf-8"))
+    print(f"wrote {out} ({len(reports)} report(s)) in {elapsed:.0f} s")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="errand", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -225,6 +246,15 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--no-adjustment", action="store_true", help="turn Eq (5) off")
     simulate.add_argument("--max-steps", type=int, default=30_000)
     simulate.set_defaults(func=cmd_simulate)
+
+    experiment = sub.add_parser(
+        "experiment", help="reproduce the paper's experiments (results.json, report.md, PNGs)"
+    )
+    experiment.add_argument("name", choices=["single", "seven", "changing", "random", "all"])
+    experiment.add_argument("--seed", type=int, default=1)
+    experiment.add_argument("--tasks", help="task file replacing the seven tasks (JSON)")
+    experiment.add_argument("--out", help="output folder (default var/experiments/NAME)")
+    experiment.set_defaults(func=cmd_experiment)
 
     db = sub.add_parser("db", help="migrate the database (ERRAND_DATABASE_URL)")
     db.add_argument("action", choices=["upgrade", "downgrade"])

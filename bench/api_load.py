@@ -133,7 +133,8 @@ async def run(clients: int, seconds: float, workdir: Path) -> dict[str, object]:
         "ERRAND_SIM_SPEED": "1",
         "ERRAND_LOG_LEVEL": "WARNING",
     }
-    subprocess.run(
+    await asyncio.to_thread(
+        subprocess.run,
         [sys.executable, "-m", "app.cli", "db", "upgrade"],
         env=env,
         check=True,

@@ -83,6 +83,52 @@ def locations_png(
     return path
 
 
+def task_steps_png(without: RunResult, with_: RunResult, path: Path) -> Path:
+    """Steps each task was worked on, without and with sequence adjustment (Fig. 11a)."""
+    orders = [t.order for t in without.tasks]
+    width = 0.38
+    fig, ax = plt.subplots(figsize=(9, 3.6))
+    xs = range(len(orders))
+    ax.bar([x - width / 2 for x in xs], [t.steps for t in without.tasks], width, label="without")
+    ax.bar([x + width / 2 for x in xs], [t.steps for t in with_.tasks], width, label="with")
+    labels = [f"{t.order}: {t.from_room[-1]}→{t.to_room[-1]}" for t in without.tasks]
+    ax.set_xticks(list(xs), labels, fontsize=8)
+    ax.set_ylabel("steps")
+    ax.set_title(
+        f"steps per task: without {without.total_steps}, with {with_.total_steps} in total"
+    )
+    ax.legend()
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def speed_png(
+    runs: Sequence[tuple[str, Sequence[float]]], opens_at: int, path: Path, *, title: str = ""
+) -> Path:
+    """Fig. 12: mean |wheel speed| per step of each controller; the door opens at a line."""
+    fig, axes = plt.subplots(len(runs), 1, figsize=(11, 2.2 * len(runs)), squeeze=False)
+    longest = max(len(s) for _, s in runs)
+    for ax, (label, speeds) in zip(axes[:, 0], runs, strict=True):
+        ax.plot(range(1, len(speeds) + 1), speeds, lw=0.8, color="#3b6ea8")
+        ax.axvline(opens_at, color="#c2553a", ls="--", lw=1)
+        ax.set_xlim(0, longest)
+        ax.set_ylim(-0.05, 1.05)
+        ax.set_ylabel("|wheel|")
+        ax.set_title(f"{label}: {len(speeds)} steps, energy {sum(speeds) * 2:.0f}", fontsize=10)
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("step (dashed: the door opens)")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def trajectory_png(result: RunResult, path: Path) -> Path:
     """Fig. 9: the office with the robot's whole trail."""
     return render_png(result.sim, path, trail=result.trail)

@@ -34,6 +34,7 @@ from app.scheduler.adjustment import (
     Candidate,
     HeldTask,
     SwitchDecision,
+    decide_next,
     decide_switch,
     pick_resume,
     robot_load,
@@ -835,21 +836,25 @@ class QueueService:
                         robot_id=robot_id,
                     )
                 )
+        if evaluate and current is None and self.settings.adjustment:
+            # A boundary (the robot finished here): Eq (5)'s natural next.  A bare claim
+            # keeps Eq (3)-(4)'s order.
+            chained = await self._natural_next(unit, robot_id, robot_room, held, now, lease, events)
+            if chained is not None:
+                if chained[1] is not None:
+                    return chained
+                decision = chained[0]
         # A suspended task that Wait holds stays where it is until its hold ends.
         suspended = [
             d
             for d in held
             if d.suspended and d is not current and d.status is DeliveryStatus.ACTIVE
         ]
+        if current is not None and robot_room is not None and current.next_room == robot_room:
+            # Work here first: the current task is not left where its next subtask is.
+            suspended = []
         if at_boundary and suspended:
-            load = robot_load([self._held_task(d, current=d is current) for d in held])
-            priorities = {d.id: d.priority for d in suspended}
-            choice = pick_resume(
-                [self._held_task(d, current=False) for d in suspended],
-                priorities,
-                load,
-                self.settings.gripper_capacity,
-            )
+            choice = await self._resume_choice(unit, robot_room, held, current, now)
             if choice is not None:
                 resumed = next(d for d in suspended if d.id == choice.id)
                 if current is not None:
@@ -893,6 +898,145 @@ class QueueService:
             unit, robot_id, robot_room, held, now, lease, events
         )
 
+    async def _resume_choice(
+        self,
+        unit: QueueUnit,
+        robot_room: str | None,
+        held: list[Delivery],
+        current: Delivery | None,
+        now: datetime,
+    ) -> HeldTask | None:
+        """The suspended task to resume now, if any (None: claim or continue instead).
+
+        The highest-P' suspended task that fits the gripper, unless a ready Critical task
+        is waiting and the suspended one is not: Critical beats everything.
+        """
+        suspended = [
+            d
+            for d in held
+            if d.suspended and d is not current and d.status is DeliveryStatus.ACTIVE
+        ]
+        if not suspended:
+            return None
+        load = robot_load([self._held_task(d, current=d is current) for d in held])
+        choice = pick_resume(
+            [self._held_task(d, current=False) for d in suspended],
+            {d.id: d.priority for d in suspended},
+            load,
+            self.settings.gripper_capacity,
+        )
+        if choice is None or choice.critical:
+            return choice
+        ranking = await self._ranking_for(unit, now, robot_room)
+        for delivery_id in ranking.ready():
+            _, components, _ = ranking.positions()[delivery_id]
+            if components.feedback > 0:
+                return None  # a Critical task waits in the queue: claim it first
+            break
+        return choice
+
+    async def _next_up(
+        self,
+        unit: QueueUnit,
+        robot_room: str | None,
+        held: list[Delivery],
+        now: datetime,
+        ranking: Ranking,
+    ) -> HeldTask | None:
+        """What Eq (3)-(4) would run next with no current task: resume, else claim."""
+        resume = await self._resume_choice(unit, robot_room, held, None, now)
+        if resume is not None:
+            return resume
+        load = robot_load([self._held_task(d, current=False) for d in held])
+        for delivery_id in ranking.ready():
+            d = await unit.get_delivery(delivery_id)
+            if d is None or d.sequence is None:
+                continue
+            subtask = lib.next_subtask(d.sequence, d.checkpoint)
+            if subtask is not None and lib.fits_gripper(
+                subtask, load, self.settings.gripper_capacity
+            ):
+                return self._held_task(d, current=False)
+        return None
+
+    async def _natural_next(
+        self,
+        unit: QueueUnit,
+        robot_id: str,
+        robot_room: str | None,
+        held: list[Delivery],
+        now: datetime,
+        lease: timedelta,
+        events: list[NewEvent],
+    ) -> tuple[SwitchDecision, Assignment | None] | None:
+        """Eq (5) at a boundary: claim a task that starts where the robot is, or not.
+
+        None when there is no candidate in the robot's room (nothing to decide);
+        otherwise the decision and, when it switched, the chained task's assignment.
+        """
+        found = [] if robot_room is None else await unit.queued_at(robot_room)
+        if not found:
+            return None
+        ranking = await self._ranking_for(unit, now, robot_room)
+        priorities = {i: c.total for i, (_, c, _) in ranking.positions().items()}
+        next_up = await self._next_up(unit, robot_room, held, now, ranking)
+        decision = decide_next(
+            robot_room=robot_room,
+            held=[self._held_task(d, current=False) for d in held],
+            next_up=next_up,
+            candidates=self._candidates(found, priorities),
+            now=now,
+            costs=TravelCosts(await unit.travel_costs()),
+            step_s=self.settings.step_s,
+            threshold_s=self.settings.slack_threshold_s,
+            capacity=self.settings.gripper_capacity,
+            enabled=self.settings.adjustment,
+        )
+        if decision.switch and decision.to_task is not None:
+            switched_in = NewEvent(
+                decision.to_task, EventKind.SWITCHED_IN, now, decision.to_json(), robot_id=robot_id
+            )
+            assignment = await self._claim_fresh(
+                unit,
+                robot_id,
+                robot_room,
+                held,
+                now,
+                lease,
+                events,
+                only=(decision.to_task,),
+                reason="chained",
+                before=switched_in,
+            )
+            if assignment is not None:
+                return decision, assignment
+        for task, _ in decision.declined:
+            events.append(
+                NewEvent(
+                    task, EventKind.SWITCH_DECLINED, now, decision.to_json(), robot_id=robot_id
+                )
+            )
+        return decision, None
+
+    @staticmethod
+    def _candidates(found: Sequence[Delivery], priorities: Mapping[int, float]) -> list[Candidate]:
+        return [
+            Candidate(
+                d.id,
+                d.sequence,
+                d.checkpoint,
+                priorities.get(d.id, 0.0),
+                critical=d.feedback is FeedbackKind.CRITICAL,
+            )
+            for d in found
+            if d.sequence is not None
+        ]
+
+    async def _ranking_for(self, unit: QueueUnit, now: datetime, robot_room: str | None) -> Ranking:
+        """The open queue ranked for one robot in ``robot_room``."""
+        rooms = {robot_room} if robot_room else set()
+        return Ranking.compute(await unit.open_entries(), now, rooms, self.weights)
+
     async def _claim_fresh(
         self,
         unit: QueueUnit,
@@ -902,14 +1046,23 @@ class QueueService:
         now: datetime,
         lease: timedelta,
         events: list[NewEvent],
+        *,
+        only: Collection[int] | None = None,
+        reason: str = "claimed",
+        before: NewEvent | None = None,
     ) -> Assignment | None:
-        """Claim the best ready task for this robot that fits its gripper."""
-        entries = await unit.open_entries()
-        rooms = {robot_room} if robot_room else set()
-        ranking = Ranking.compute(entries, now, rooms, self.weights)
+        """Claim the best ready task for this robot that fits its gripper.
+
+        ``only`` limits the choice to those ids; ``reason`` is the assignment's (a
+        take-over says ``taken_over``); ``before`` is an event recorded just before the
+        claim's own (the Eq (5) decision that chose the task).
+        """
+        ranking = await self._ranking_for(unit, now, robot_room)
         positions = ranking.positions()
         load = robot_load([self._held_task(d, current=False) for d in held])
         for delivery_id in ranking.ready():
+            if only is not None and delivery_id not in only:
+                continue
             candidate = await unit.claim_candidate(delivery_id, now)
             if candidate is None or candidate.sequence is None:
                 continue
@@ -943,6 +1096,8 @@ class QueueService:
             position, components, _ = positions[candidate.id]
             candidate.priority = components.total
             candidate.suspended = False
+            if before is not None:
+                events.append(before)
             events.append(
                 NewEvent(
                     candidate.id,
@@ -957,8 +1112,8 @@ class QueueService:
                     robot_id=robot_id,
                 )
             )
-            reason = "taken_over" if taken_over else "claimed"
-            assignment = self._take(candidate, robot_id, robot_room, now, lease, reason, events)
+            why = "taken_over" if taken_over else reason
+            assignment = self._take(candidate, robot_id, robot_room, now, lease, why, events)
             if assignment is None:
                 await unit.save_delivery(candidate)
                 continue
@@ -1060,19 +1215,13 @@ class QueueService:
         found = [] if robot_room is None else await unit.queued_at(robot_room)
         priorities: dict[int, float] = {}
         if found:
-            ranking = Ranking.compute(
-                await unit.open_entries(), now, {robot_room} if robot_room else set(), self.weights
-            )
+            ranking = await self._ranking_for(unit, now, robot_room)
             priorities = {i: c.total for i, (_, c, _) in ranking.positions().items()}
         costs = TravelCosts(await unit.travel_costs()) if found else TravelCosts()
         return decide_switch(
             robot_room=robot_room,
             held=[self._held_task(d, current=not d.suspended) for d in held],
-            candidates=[
-                Candidate(d.id, d.sequence, d.checkpoint, priorities.get(d.id, 0.0))
-                for d in found
-                if d.sequence is not None
-            ],
+            candidates=self._candidates(found, priorities),
             now=now,
             costs=costs,
             step_s=self.settings.step_s,
@@ -1264,6 +1413,7 @@ class QueueService:
             checkpoint=d.checkpoint,
             module_index=d.module_index,
             current=current,
+            critical=d.feedback is FeedbackKind.CRITICAL,
         )
 
     @staticmethod

@@ -463,9 +463,11 @@ class QueueContract:
         )
         d = directive.decision
         assert d is not None and d.switch and d.reason is SwitchReason.SWITCH
-        # slack = 3600 s − (go_to_room 180 + find 90 + navigate 60 + go_to_room 180
-        #                   + release 15 = 525 steps × 0.064 s) = 3566.4 s
-        assert d.slack_s == pytest.approx(3566.4)
+        # slack after the detour = 3600 s − (second from room3: find 90 + navigate 60
+        #   + go_to_room 180 + release 15 = 345 steps; then first from room4: navigate 60
+        #   + go_to_room 180 + find 90 + navigate 60 + go_to_room 180 + release 15 = 585;
+        #   930 steps × 0.064 s = 59.52 s) = 3540.48 s
+        assert d.slack_s == pytest.approx(3540.48)
         b = directive.assignment
         assert b is not None and b.delivery_id == second and b.reason == "switched"
         assert b.module == "find_object"  # already in room3
@@ -485,14 +487,14 @@ class QueueContract:
     async def test_no_switch_below_threshold(
         self, service: QueueService, clock: ManualClock
     ) -> None:
-        # slack = 80 s − 33.6 s = 46.4 s ≤ 60 s
+        # slack after the detour = 80 s − 59.52 s = 20.48 s ≤ 60 s
         first, second, a = await self._passing_room3(service, clock, deadline_s=80)
         directive = await service.report(
             "r1", a.delivery_id, a.lease_token, RoomRecognised("room3")
         )
         d = directive.decision
         assert d is not None and not d.switch and d.reason is SwitchReason.LOW_SLACK
-        assert d.slack_s == pytest.approx(46.4)
+        assert d.slack_s == pytest.approx(20.48)
         assert directive.assignment is not None and directive.assignment.same_module(a)
         assert "switch_declined" in await kinds(service, first)
         assert (await service.get(OPERATOR, second)).status is DeliveryStatus.QUEUED
@@ -531,3 +533,121 @@ class QueueContract:
         assert d is not None and not d.switch and d.reason is SwitchReason.GRIPPER_FULL
         assert d.declined == ((second.id, SwitchReason.GRIPPER_FULL),)
         assert directive.assignment is not None and directive.assignment.delivery_id == first.id
+
+    async def test_a_pickup_in_the_room_the_robot_reached_is_never_put_off(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        first = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 3600)
+        )
+        other = await service.submit(
+            MEMBER_B, from_room="room2", to_room="room3", deadline=in_(clock, 7200)
+        )
+        a = await service.claim("r1", "corridor")
+        assert a is not None and a.delivery_id == first.id
+        a, _ = await run_module(service, a, "corridor")
+        assert a is not None and a.module == "go_to_room"
+        directive = await service.report(
+            "r1", a.delivery_id, a.lease_token, RoomRecognised("room2")
+        )
+        d = directive.decision
+        assert d is not None and not d.switch and d.reason is SwitchReason.WORK_HERE
+        assert directive.assignment is not None and directive.assignment.same_module(a)
+        assert (await service.get(OPERATOR, other.id)).status is DeliveryStatus.QUEUED
+
+    async def _deliver_into_room1(
+        self, service: QueueService, clock: ManualClock
+    ) -> tuple[int, Assignment]:
+        """r1 carries a room3→room1 parcel; the next check event is its release in room1."""
+        done = await service.submit(
+            MEMBER_A, from_room="room3", to_room="room1", deadline=in_(clock, 3600)
+        )
+        a = await service.claim("r1", "room3")
+        assert a is not None and a.delivery_id == done.id and a.module == "find_object"
+        room: str | None = "room3"
+        while a.module != "release_object":
+            a, room = await run_module(service, a, room)
+            assert a is not None and a.delivery_id == done.id
+        assert room == "room1"
+        return done.id, a
+
+    async def test_after_a_delivery_a_task_that_starts_there_goes_first(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        done, a = await self._deliver_into_room1(service, clock)
+        # Eq (3): the room2 task is due first, so it is next up; the room1 task waits.
+        urgent = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room3", deadline=in_(clock, 1800)
+        )
+        here = await service.submit(
+            MEMBER_B, from_room="room1", to_room="room4", deadline=in_(clock, 7200)
+        )
+        assert [i.delivery_id for i in await service.queue()][1:] == [urgent.id, here.id]
+        b, _ = await run_module(service, a, "room1")
+        assert b is not None and b.delivery_id == here.id
+        assert (b.reason, b.module) == ("chained", "find_object")
+        history = await kinds(service, here.id)
+        assert history.index("switched_in") < history.index("claimed")
+        assert (await service.get(OPERATOR, done)).status is DeliveryStatus.DONE
+        assert (await service.get(OPERATOR, urgent.id)).status is DeliveryStatus.QUEUED
+
+    async def test_without_adjustment_the_next_task_is_the_top_of_the_queue(
+        self, store_factory: StoreFactory, clock: ManualClock
+    ) -> None:
+        service = make_service(store_factory(), clock, adjustment=False)
+        _, a = await self._deliver_into_room1(service, clock)
+        urgent = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room3", deadline=in_(clock, 1800)
+        )
+        await service.submit(
+            MEMBER_B, from_room="room1", to_room="room4", deadline=in_(clock, 7200)
+        )
+        b, _ = await run_module(service, a, "room1")
+        assert b is not None and b.delivery_id == urgent.id and b.reason == "claimed"
+
+    async def test_critical_and_wait_overrule_the_natural_next(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        _, a = await self._deliver_into_room1(service, clock)
+        boss = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room3", deadline=in_(clock, 7000)
+        )
+        held = await service.submit(
+            MEMBER_B, from_room="room1", to_room="room4", deadline=in_(clock, 7200)
+        )
+        await service.feedback(MEMBER_A, boss.id, FeedbackKind.CRITICAL)
+        await service.feedback(MEMBER_B, held.id, FeedbackKind.WAIT)
+        b, _ = await run_module(service, a, "room1")
+        assert b is not None and b.delivery_id == boss.id
+        assert (await service.get(OPERATOR, held.id)).status is DeliveryStatus.WAITING
+
+    async def test_suspended_task_resumes_when_the_detour_would_make_it_late(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        # first (room2→room1) is left for second (room3→room4) while passing room3 ...
+        first, second, a = await self._passing_room3(service, clock, deadline_s=200)
+        directive = await service.report(
+            "r1", a.delivery_id, a.lease_token, RoomRecognised("room3")
+        )
+        b = directive.assignment
+        assert b is not None and b.delivery_id == second
+        # ... and while second is on its way, a room4→room3 task arrives.
+        third = await service.submit(
+            MEMBER_B, from_room="room4", to_room="room3", deadline=in_(clock, 7200)
+        )
+        for _ in range(4):  # 80 s pass, the robot's heartbeats keep its leases
+            clock.advance(20)
+            await service.heartbeat("r1", b.delivery_id, b.lease_token)
+        room: str | None = "room3"
+        while b is not None and b.delivery_id == second:
+            b, room = await run_module(service, b, room)
+        # In room4 third starts, but first has 120 s to its deadline and third's trip
+        # (345 steps) plus first's rest from room3 (605 steps, with the costs learned
+        # on the way) is 950 steps = 60.8 s: slack 59.2 s ≤ 60 s, so first resumes.
+        assert room == "room4"
+        assert b is not None and b.delivery_id == first and b.reason == "resumed"
+        assert (await service.get(OPERATOR, third.id)).status is DeliveryStatus.QUEUED
+        declined = [
+            e for e in (await service.get(OPERATOR, third.id)).events if e.kind == "switch_declined"
+        ]
+        assert declined and declined[-1].data["slack_s"] == pytest.approx(59.2)

@@ -1,0 +1,96 @@
+"""The experiments, small: real planner, queue, worker and simulator at speed 0."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from app.cli import main
+from app.experiments.limit import TravelTable, best_order, order_cost
+from app.experiments.runner import Scenario, TaskSpec, run_scenario
+from app.experiments.suite import changing
+from app.robot.world import load_world
+
+CHAIN = Scenario(
+    "corridor",
+    (
+        TaskSpec(1, "room4", "room3", 2000),
+        TaskSpec(2, "room1", "room2", 3000),
+        TaskSpec(3, "room3", "room1", 6000),
+    ),
+)
+"""Eq (3)–(4) take task 2 after task 1 (earlier deadline, older); but task 3 starts in
+room3, where task 1 ends, and task 2 starts in room1, where task 3 ends."""
+
+
+def test_single_experiment_writes_results_report_and_figures(tmp_path: Path) -> None:
+    code = main(["experiment", "single", "--out", str(tmp_path)])
+    assert code == 0
+    results = json.loads((tmp_path / "results.json").read_text())
+    runs = {(r["from"], r["to"]): r for r in results["runs"]}
+    assert set(runs) == {("room2", "room1"), ("room4", "room3")}
+    for run in runs.values():
+        assert run["delivered"] and run["steps"] < 1000
+        # Fig. 10: the modules that drove the robot, in order
+        assert run["modules"][0] == "navigate"
+        assert {"go_to_room", "find_object", "release_object"} <= set(run["modules"])
+    for name in ("trajectory_room2_room1.png", "timeline_room4_room3.png", "report.md"):
+        assert (tmp_path / name).stat().st_size > 1000
+
+
+async def test_adjustment_chains_three_tasks_and_saves_the_empty_trips() -> None:
+    without = await run_scenario(CHAIN, seed=1, adjustment=False)
+    with_ = await run_scenario(CHAIN, seed=1, adjustment=True)
+    assert without.delivered == with_.delivered == 3
+    assert with_.deadlines_met == 3
+    done = sorted(with_.tasks, key=lambda t: t.done_step or 0)
+    assert [t.order for t in done] == [1, 3, 2]
+    assert [t.order for t in sorted(without.tasks, key=lambda t: t.done_step or 0)] == [1, 2, 3]
+    # two empty corridor trips (about 250 steps each) are saved
+    assert with_.total_steps < 0.8 * without.total_steps
+
+
+def test_hybrid_waits_at_the_closed_door_and_spends_less_than_reactive(tmp_path: Path) -> None:
+    results = changing(tmp_path, opens_at=300, world=load_world())
+    for name in ("closed_door", "door_opens"):
+        reactive, hybrid = results[name]["reactive"], results[name]["hybrid"]
+        assert reactive["completed"] and hybrid["completed"]
+        assert hybrid["steps"] < reactive["steps"]
+        assert hybrid["energy"] < reactive["energy"]
+        assert reactive["futile_attempts"] >= 1 and hybrid["futile_attempts"] == 0
+    # the hybrid robot stands still facing room1's black door for most of the 300 steps
+    closed = results["closed_door"]["hybrid"]
+    assert closed["still_steps_while_closed"] > 150
+    assert closed["mean_speed_while_closed"] < 0.2
+    assert results["closed_door"]["reactive"]["mean_speed_while_closed"] > 0.5
+    saved = json.loads((tmp_path / "results.json").read_text())
+    assert set(saved["door_opens"]["hybrid"]) >= {"steps", "energy", "futile_attempts", "completed"}
+
+
+def test_exhaustive_search_finds_the_chain_with_hand_made_costs() -> None:
+    rooms = ("room1", "room2", "room3", "room4")
+    empty = {(a, b): 200 for a in (*rooms, "corridor") for b in rooms if a != b}
+    loaded = {(a, b): 400 for a in rooms for b in rooms if a != b}
+    chained = {(a, b): 350 for a in rooms for b in rooms if a != b}
+    table = TravelTable(empty, loaded, chained)
+    best, on_time, tried = best_order(CHAIN.tasks, table)
+    assert tried == 6
+    # 200 + 400 (room4→room3), 350 (room3→room1 chained), 350 (room1→room2 chained)
+    assert best.order == (1, 3, 2) and best.steps == 1300
+    assert on_time is not None and on_time.order == (1, 3, 2)
+    # the queue order: 600, then 200 + 400 = 1200, then 200 + 400 = 1800
+    assert order_cost(CHAIN.tasks, table).steps == 1800
+
+
+@pytest.mark.slow
+def test_seven_tasks_adjustment_cuts_steps_near_the_limit(tmp_path: Path) -> None:
+    code = main(["experiment", "seven", "--out", str(tmp_path)])
+    assert code == 0
+    r = json.loads((tmp_path / "results.json").read_text())
+    assert r["without"]["delivered"] == r["with"]["delivered"] == 7
+    assert r["with"]["deadlines_met"] >= r["without"]["deadlines_met"]
+    assert r["reduction_pct"] > 15.0
+    assert r["limit"]["ours_over_limit"] < 1.05
+    assert all(s["reduction_pct"] > -3.0 for s in r["other_sets"])
