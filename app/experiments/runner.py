@@ -33,8 +33,9 @@ from app.db import migrate
 from app.db.engine import Database
 from app.db.queue_repository import SqlQueueStore
 from app.db.robot_repository import SqlRobotStore
+from app.robot.fleet import Fleet
 from app.robot.sim import Pose, Simulator
-from app.robot.worker import RobotWorker, WorkerConfig, WorkerStats
+from app.robot.worker import RobotWorker, TaskStats, WorkerConfig, WorkerStats
 from app.robot.world import World, load_world
 from app.scheduler.model import Actor, DeliveryStatus
 from app.scheduler.service import QueueService
@@ -253,24 +254,7 @@ async def _run(
     speed: float = 0.0,
     observe: Callable[[Simulator, int], None] | None = None,
 ) -> RunResult:
-    clock = ManualClock(T0)
-    settings = (planner or PlannerSettings()).model_copy(
-        update={"adjustment": adjustment, "step_s": STEP_S}
-    )
-    queue = QueueService(SqlQueueStore(db), clock, settings, rooms=world.rooms)
-    accounts = AccountService(db, clock)
-    user = await accounts.create_user("simulator", "simulator-password", Role.OPERATOR)
-    actor = Actor(user.id, user.role)
-    ids: dict[int, TaskSpec] = {}
-    for task in scenario.tasks:
-        view = await queue.submit(
-            actor,
-            from_room=task.from_room,
-            to_room=task.to_room,
-            deadline=T0 + timedelta(seconds=task.deadline_steps * STEP_S),
-        )
-        ids[view.id] = task
-
+    clock, queue, actor, ids = await _queue_with_tasks(scenario, db, world, adjustment, planner)
     doors = {d.room: d.open for d in world.doors}
     schedule = list(scenario.doors)
     stop = asyncio.Event()
@@ -310,10 +294,60 @@ async def _run(
     stats = await worker.run(stop, until_idle=True)
     wall_s = time.perf_counter() - started
 
+    results = await _task_results(queue, actor, ids, stats.tasks)
+    truth = sim.ground_truth()
+    return RunResult(
+        total_steps=sim.step_count,
+        tasks=sorted(results, key=lambda r: r.order),
+        stats=stats,
+        sim=sim,
+        energy=truth.energy,
+        collisions=truth.collisions,
+        completed=all(r.status in {"done", "failed", "cancelled"} for r in results),
+        trail=list(sim.trail),
+        wall_s=wall_s,
+    )
+
+
+async def _queue_with_tasks(
+    scenario: Scenario,
+    db: Database,
+    world: World,
+    adjustment: bool,
+    planner: PlannerSettings | None,
+) -> tuple[ManualClock, QueueService, Actor, dict[int, TaskSpec]]:
+    """A planner on ``db`` with every task of ``scenario`` submitted at step 0."""
+    clock = ManualClock(T0)
+    settings = (planner or PlannerSettings()).model_copy(
+        update={"adjustment": adjustment, "step_s": STEP_S}
+    )
+    queue = QueueService(SqlQueueStore(db), clock, settings, rooms=world.rooms)
+    accounts = AccountService(db, clock)
+    user = await accounts.create_user("simulator", "simulator-password", Role.OPERATOR)
+    actor = Actor(user.id, user.role)
+    ids: dict[int, TaskSpec] = {}
+    for task in scenario.tasks:
+        view = await queue.submit(
+            actor,
+            from_room=task.from_room,
+            to_room=task.to_room,
+            deadline=T0 + timedelta(seconds=task.deadline_steps * STEP_S),
+        )
+        ids[view.id] = task
+    return clock, queue, actor, ids
+
+
+async def _task_results(
+    queue: QueueService,
+    actor: Actor,
+    ids: Mapping[int, TaskSpec],
+    stats: Mapping[int, TaskStats],
+) -> list[TaskResult]:
+    """How each task ended; delivered = done and its parcel lies in the destination."""
     results = []
     for delivery_id, task in ids.items():
         view = await queue.get(actor, delivery_id)
-        tstats = stats.tasks.get(delivery_id)
+        tstats = stats.get(delivery_id)
         done = view.status is DeliveryStatus.DONE
         results.append(
             TaskResult(
@@ -329,18 +363,99 @@ async def _run(
                 failure_reason=view.failure_reason,
             )
         )
-    truth = sim.ground_truth()
-    return RunResult(
-        total_steps=sim.step_count,
-        tasks=sorted(results, key=lambda r: r.order),
-        stats=stats,
-        sim=sim,
-        energy=truth.energy,
-        collisions=truth.collisions,
-        completed=all(r.status in {"done", "failed", "cancelled"} for r in results),
-        trail=list(sim.trail),
-        wall_s=wall_s,
-    )
+    return results
+
+
+@dataclass
+class FleetResult:
+    """A run of several robots in one office."""
+
+    total_steps: int
+    tasks: list[TaskResult]
+    stats: dict[str, WorkerStats]
+
+    @property
+    def delivered(self) -> int:
+        return sum(t.delivered for t in self.tasks)
+
+    @property
+    def deliveries_per_hour(self) -> float:
+        """Delivered tasks per simulated hour (steps × 64 ms)."""
+        return self.delivered / (self.total_steps * STEP_S / 3600.0) if self.total_steps else 0.0
+
+
+FLEET_STARTS = ("corridor_west", "corridor_east", "corridor", "room3")
+
+
+async def run_fleet_scenario(
+    scenario: Scenario,
+    robots: int,
+    *,
+    seed: int = 1,
+    adjustment: bool = True,
+    world: World | None = None,
+    step_limit: int = 30_000,
+) -> FleetResult:
+    """Run ``scenario`` with ``robots`` robots sharing one office (starts: FLEET_STARTS)."""
+    if not 1 <= robots <= len(FLEET_STARTS):
+        raise ValueError(f"robots must be 1..{len(FLEET_STARTS)}")
+    world = world or load_world()
+    with tempfile.TemporaryDirectory(prefix="errand-fleet-") as tmp:
+        url = f"sqlite+aiosqlite:///{Path(tmp) / 'fleet.db'}"
+        await asyncio.to_thread(migrate.upgrade, url)
+        db = Database.connect(url)
+        try:
+            clock, queue, actor, ids = await _queue_with_tasks(
+                scenario, db, world, adjustment, None
+            )
+            fleet = Fleet(
+                world, seed=seed, robots={f"r{k + 1}": FLEET_STARTS[k] for k in range(robots)}
+            )
+            stop = asyncio.Event()
+
+            def advance(_dt: float) -> None:
+                # one tick is one step for every robot: time follows the office's step count
+                target = T0 + timedelta(seconds=fleet.step_count * STEP_S)
+                if target > clock.now():
+                    clock.set(target)
+
+            def on_step(_sim: Simulator, step: int) -> None:
+                if step >= step_limit:
+                    stop.set()
+
+            workers = [
+                RobotWorker(
+                    world,
+                    queue,
+                    SqlRobotStore(db),
+                    clock,
+                    config=WorkerConfig(
+                        robot_id=rid, step_s=STEP_S, doors_poll_s=None, save_every=1000
+                    ),
+                    speed=0.0,
+                    advance_time=advance,
+                    on_step=on_step,
+                    sim=fleet.robot(rid),
+                )
+                for rid in fleet.robot_ids
+            ]
+            all_stats = await asyncio.gather(*(w.run(stop, until_idle=True) for w in workers))
+            merged: dict[int, TaskStats] = {}
+            for worker_stats in all_stats:
+                for delivery_id, t in worker_stats.tasks.items():
+                    mine = merged.setdefault(delivery_id, TaskStats())
+                    mine.steps += t.steps
+                    mine.object_name = t.object_name or mine.object_name
+                    mine.delivered_region = t.delivered_region or mine.delivered_region
+                    mine.done_step = t.done_step or mine.done_step
+            results = await _task_results(queue, actor, ids, merged)
+            return FleetResult(
+                total_steps=fleet.step_count,
+                tasks=sorted(results, key=lambda r: r.order),
+                stats={w.robot_id: st for w, st in zip(workers, all_stats, strict=True)},
+            )
+        finally:
+            await db.dispose()
 
 
 def format_table(result: RunResult) -> str:

@@ -1,0 +1,80 @@
+"""Benchmark: deliveries per simulated hour with 1, 2 and 4 robots sharing one office.
+
+Run: ``.venv/bin/python bench/fleet.py [--seed S] [--random N]``
+
+Each run goes through the real planner (a temporary SQLite queue, Eq 3–5 on), one
+RobotWorker per robot and one shared simulated office (robots see and avoid each
+other).  Workloads: the seven tasks of ``experiments/seven_tasks.json`` and N seeded
+random room pairs, all submitted at step 0.  "Simulated hour" = steps × 64 ms.  The
+scaling is reported against the one-robot run of the same workload, in the same run.
+The last line of stdout is JSON with the figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import logging
+import random
+import time
+
+from app.experiments.runner import (
+    Scenario,
+    TaskSpec,
+    parse_scenario,
+    run_fleet_scenario,
+)
+from app.experiments.suite import SEVEN_FILE
+from app.robot import load_world
+
+
+def random_workload(n: int, seed: int) -> Scenario:
+    rng = random.Random(seed)
+    rooms = ["room1", "room2", "room3", "room4"]
+    tasks = []
+    for i in range(n):
+        a, b = rng.sample(rooms, 2)
+        tasks.append(TaskSpec(i + 1, a, b, 20_000))
+    return Scenario("corridor", tuple(tasks))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--random", type=int, default=12, help="random deliveries")
+    args = parser.parse_args()
+    logging.disable(logging.INFO)
+    world = load_world()
+    seven = parse_scenario(json.loads(SEVEN_FILE.read_text()), world)
+    workloads = {"seven": seven, f"random{args.random}": random_workload(args.random, args.seed)}
+    figures: dict[str, dict[str, object]] = {}
+    print(
+        f"{'workload':<10} {'robots':>6} {'delivered':>9} {'steps':>6} {'per hour':>9} "
+        f"{'scaling':>8} {'wall s':>7}"
+    )
+    for name, scenario in workloads.items():
+        base = None
+        for robots in (1, 2, 4):
+            t0 = time.perf_counter()
+            result = asyncio.run(run_fleet_scenario(scenario, robots, seed=args.seed))
+            wall = time.perf_counter() - t0
+            rate = result.deliveries_per_hour
+            base = base or rate
+            figures[f"{name}_{robots}"] = {
+                "robots": robots,
+                "delivered": result.delivered,
+                "total": len(result.tasks),
+                "steps": result.total_steps,
+                "deliveries_per_sim_hour": round(rate, 1),
+                "scaling_vs_1": round(rate / base, 3) if base else None,
+            }
+            print(
+                f"{name:<10} {robots:>6} {result.delivered:>4}/{len(result.tasks):<4} "
+                f"{result.total_steps:>6} {rate:>9.1f} {rate / base:>7.2f}x {wall:>7.1f}"
+            )
+    print(json.dumps({"bench": "fleet", "seed": args.seed, **figures}))
+
+
+if __name__ == "__main__":
+    main()
