@@ -58,6 +58,9 @@ def _make_engine(url: str, *, immediate: bool, echo: bool = False) -> AsyncEngin
         database = parsed.database or ""
         if database and database != ":memory:":
             Path(database).parent.mkdir(parents=True, exist_ok=True)
+        if database and database != ":memory:":
+            # Many concurrent requests read at once (WAL lets them); the writer is one.
+            kwargs.update(pool_size=32 if not immediate else 4, max_overflow=32)
         engine = create_async_engine(url, **kwargs)
         _install_sqlite_pragmas(engine, immediate=immediate)
         return engine

@@ -161,19 +161,27 @@ class SqlQueueUnit:
         return list(result)
 
     async def add_delivery(self, delivery: Delivery) -> Delivery:
-        row = DeliveryRow(
-            user_id=delivery.user_id,
-            command=delivery.command,
-            from_room=delivery.from_room,
-            to_room=delivery.to_room,
-            deadline=delivery.deadline,
-            note=delivery.note,
-            created_at=delivery.created_at,
-            **_management_fields(delivery),
-        )
-        self.session.add(row)
+        return (await self.add_deliveries([delivery]))[0]
+
+    async def add_deliveries(self, deliveries: Sequence[Delivery]) -> list[Delivery]:
+        rows = [
+            DeliveryRow(
+                user_id=d.user_id,
+                command=d.command,
+                from_room=d.from_room,
+                to_room=d.to_room,
+                deadline=d.deadline,
+                note=d.note,
+                created_at=d.created_at,
+                **_management_fields(d),
+            )
+            for d in deliveries
+        ]
+        # One flush: the ORM inserts rows of one class in the order they were added, as
+        # one multi-row INSERT … RETURNING, so ids increase in list order.
+        self.session.add_all(rows)
         await self.session.flush()
-        return _to_delivery(row)
+        return [_to_delivery(row) for row in rows]
 
     async def get_delivery(self, delivery_id: int, *, for_update: bool = False) -> Delivery | None:
         rows = await self._rows(
@@ -187,7 +195,7 @@ class SqlQueueUnit:
             raise KeyError(f"delivery {delivery.id} was never added")
         for name, value in _management_fields(delivery).items():
             setattr(row, name, value)
-        await self.session.flush()
+        # no flush: the unit of work writes changed rows at the next query or the commit
 
     async def list_deliveries(
         self,
@@ -292,19 +300,19 @@ class SqlQueueUnit:
     async def append_events(self, events: Sequence[NewEvent]) -> None:
         if not events:
             return
-        # One row at a time keeps ids in list order on every backend.
-        for e in events:
-            self.session.add(
-                DeliveryEventRow(
-                    delivery_id=e.delivery_id,
-                    at=e.at,
-                    kind=e.kind.value,
-                    robot_id=e.robot_id,
-                    actor_id=e.actor_id,
-                    data=dict(e.data),
-                )
+        # One flush, as in add_deliveries: ids follow list order (the live feed's order).
+        self.session.add_all(
+            DeliveryEventRow(
+                delivery_id=e.delivery_id,
+                at=e.at,
+                kind=e.kind.value,
+                robot_id=e.robot_id,
+                actor_id=e.actor_id,
+                data=dict(e.data),
             )
-            await self.session.flush()
+            for e in events
+        )
+        await self.session.flush()
 
     async def events_for(self, delivery_id: int, *, limit: int = 1000) -> list[EventRecord]:
         rows = await self.session.scalars(

@@ -100,6 +100,9 @@ class InMemoryQueueUnit:
         self._s.deliveries[stored.id] = stored
         return replace(stored)
 
+    async def add_deliveries(self, deliveries: Sequence[Delivery]) -> list[Delivery]:
+        return [await self.add_delivery(d) for d in deliveries]
+
     async def get_delivery(self, delivery_id: int, *, for_update: bool = False) -> Delivery | None:
         found = self._s.deliveries.get(delivery_id)
         return None if found is None else replace(found)

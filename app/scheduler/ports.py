@@ -41,6 +41,10 @@ class QueueUnit(Protocol):
         """Store a new delivery (its ``id`` is ignored) and return it with its id."""
         ...
 
+    async def add_deliveries(self, deliveries: Sequence[Delivery]) -> list[Delivery]:
+        """Store new deliveries in one go; ids increase in list order."""
+        ...
+
     async def get_delivery(self, delivery_id: int, *, for_update: bool = False) -> Delivery | None:
         """The delivery, or None; ``for_update`` locks it (waiting for other holders)."""
         ...

@@ -23,7 +23,7 @@ Callers:
 from __future__ import annotations
 
 from collections.abc import Collection, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import datetime, timedelta
 from typing import Any
 
@@ -225,6 +225,7 @@ class QueueService:
         now = self.clock.now()
         results: list[DeliveryView | DomainError | None] = [None] * len(requests)
         stored: list[tuple[int, Delivery]] = []
+        pending: list[tuple[int, Actor, SubmitRequest, Delivery, list[NewEvent]]] = []
         async with self.store.transaction() as unit:
             open_count = await unit.count_open()
             plans: dict[str, tuple[LibraryEntry | None, tuple[Any, ...] | None]] = {}
@@ -271,8 +272,15 @@ class QueueService:
                     updated_at=now,
                     status=DeliveryStatus.NEEDS_INPUT if plan is None else DeliveryStatus.QUEUED,
                 )
-                events: list[NewEvent] = []
-                delivery = await unit.add_delivery(delivery)
+                planned: list[NewEvent] = []
+                if plan is not None:  # planned before the insert, so one INSERT carries it
+                    self._apply_plan(delivery, plan, now, planned)
+                pending.append((index, actor, request, delivery, planned))
+                open_count += 1
+            # One insert for the batch; events follow with the ids it assigned, in order.
+            added = await unit.add_deliveries([d for _, _, _, d, _ in pending])
+            events: list[NewEvent] = []
+            for (index, actor, request, _, planned), delivery in zip(pending, added, strict=True):
                 events.append(
                     NewEvent(
                         delivery.id,
@@ -287,14 +295,11 @@ class QueueService:
                         actor_id=actor.user_id,
                     )
                 )
-                if plan is None:
+                if delivery.status is DeliveryStatus.NEEDS_INPUT:
                     events.append(self._needs_input_event(delivery, now))
-                else:
-                    self._apply_plan(delivery, plan, now, events)
-                    await unit.save_delivery(delivery)
-                await unit.append_events(events)
-                open_count += 1
+                events.extend(replace(e, delivery_id=delivery.id) for e in planned)
                 stored.append((index, delivery))
+            await unit.append_events(events)
         if stored:
             async with self.store.snapshot() as reader:
                 ranking = await self._ranking(reader, now)
