@@ -1,4 +1,4 @@
-"""Property-based fuzzing of the whole OpenAPI document (schemathesis), as a member.
+"""Property-based fuzzing of the whole OpenAPI document (schemathesis), as two members.
 
 Every operation gets generated requests, valid and invalid; every answer must be no 5xx,
 conform to the documented schema and status codes, and invalid input must be refused
@@ -8,6 +8,7 @@ what a client gets.
 
 from __future__ import annotations
 
+import itertools
 import socket
 import threading
 from collections.abc import Iterator
@@ -25,6 +26,8 @@ from app.db import migrate
 from app.main import create_app
 from tests.api.conftest import ADMIN_PASSWORD
 
+TURNS = itertools.count()
+
 # Streams never end and sign-out would revoke the fuzzer's own token.
 NOT_FUZZED = ("/api/events", "/api/auth/logout")
 
@@ -34,7 +37,6 @@ class LiveServer:
     base_url: str
     member: dict[str, str]
     other_member: dict[str, str]
-    foreign_delivery: int
 
 
 def _free_port() -> int:
@@ -71,13 +73,7 @@ def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer
                 ).raise_for_status()
             a = _sign_in(client, "member_a", "member_a-password")
             b = _sign_in(client, "member_b", "member_b-password")
-            foreign = client.post(
-                "/api/deliveries",
-                json={"from_room": "room2", "to_room": "room1", "due_in_s": 900, "note": "B's"},
-                headers=b,
-            )
-            foreign.raise_for_status()
-        yield LiveServer(base, a, b, int(foreign.json()["id"]))
+        yield LiveServer(base, a, b)
     finally:
         server.should_exit = True
         thread.join(timeout=20)
@@ -106,16 +102,24 @@ def test_no_5xx_and_every_answer_matches_the_schema(
 ) -> None:
     # A schema-valid request may still break a domain rule (a deadline in the past, a room
     # the world has not), so "valid must be accepted" is not a property of this API.
+    # Two members take turns, so both tokens meet every operation's generated input.
+    member = live_server.member if next(TURNS) % 2 == 0 else live_server.other_member
     case.call_and_validate(
         base_url=live_server.base_url,
-        headers=live_server.member,
+        headers=member,
         excluded_checks=[positive_data_acceptance],
     )
 
 
 def test_member_a_never_touches_member_bs_delivery(live_server: LiveServer) -> None:
     """Whatever A sends to B's delivery, A gets no 2xx and B's note never shows."""
-    d = live_server.foreign_delivery
+    with httpx.Client(base_url=live_server.base_url, headers=live_server.other_member) as b:
+        created = b.post(
+            "/api/deliveries",
+            json={"from_room": "room3", "to_room": "room4", "due_in_s": 900, "note": "B's"},
+        )
+        created.raise_for_status()
+        d = int(created.json()["id"])
     with httpx.Client(base_url=live_server.base_url, headers=live_server.member) as client:
         answers = [
             client.get(f"/api/deliveries/{d}"),
