@@ -21,7 +21,10 @@ Behaviours (preconditions → add list):
 
 With the room unknown (a robot put down without being told where), the robot first
 scans, as in the corridor; if a full turn has not shown it the corridor (two door
-colours), it acts as in a room and leaves through the door it sees.
+colours), it acts as in a room and leaves through the door it sees.  Once that door has
+filled the view and vanished at once (the camera crossed its line) and the robot has
+driven on ``clear_steps``, it looks around afresh in the same way, instead of taking the
+door behind it for the exit again.
 """
 
 from __future__ import annotations
@@ -218,6 +221,9 @@ class NavigateModule(BehaviourModule):
         self._seen_any_room = False
         self._colours_seen: set[str] = set()
         self._lost_steps = 0
+        self._phase_origin = 0
+        self._exit_filled_view = False
+        self._crossed_step: int | None = None
         self._clear_until: int | None = None
         self._clearing = False
         self._was_in_room = False
@@ -227,6 +233,21 @@ class NavigateModule(BehaviourModule):
         self._t += 1
         room = percept.believed_room
         self._lost_steps = self._lost_steps + 1 if room is None else 0
+        open_door = largest_open_door(percept)
+        if room is None and self._exit_filled_view and open_door is None:
+            # The exit filled the view, centred, and is gone at once: the camera has
+            # crossed the doorway's line.
+            self._crossed_step = self._t
+        elif room is not None or (open_door is not None and open_door.width >= c.near_width):
+            self._crossed_step = None
+        if self._crossed_step is not None and self._t - self._crossed_step >= c.clear_steps:
+            # Out through the exit with the room still unknown: most likely in the
+            # corridor now, so look around afresh as outside rooms instead of taking
+            # the door just passed for the exit again.
+            self._crossed_step = None
+            self._lost_steps = 0
+            self._last_near_step = None
+            self._phase_origin = self._t - 1
         lost_in_room = room is None and self._lost_steps > c.lost_look_steps
         in_room = (room is not None and room != CORRIDOR) or lost_in_room
         if in_room:
@@ -242,6 +263,11 @@ class NavigateModule(BehaviourModule):
         exit_door = largest_open_door(percept) if in_room and not clearing else None
         if exit_door is not None and exit_door.width >= c.near_width:
             self._last_near_step = self._t
+        self._exit_filled_view = (
+            exit_door is not None
+            and exit_door.width >= c.near_width
+            and abs(exit_door.bearing) <= c.centred_bearing
+        )
         if not in_room:
             self._last_near_step = None
         passing = (
@@ -253,7 +279,7 @@ class NavigateModule(BehaviourModule):
         closed_near = closed and black is not None and black.width >= c.wait_width
         # Look around first: a fresh start (a module just begun, a robot just put
         # down) scans before it drives, so a door already in sight is found at once.
-        phase = (self._t - 1) % (c.cruise_steps + c.scan_steps)
+        phase = (self._t - 1 - self._phase_origin) % (c.cruise_steps + c.scan_steps)
         scanning = phase < c.scan_steps
         if not in_room:
             ahead = largest_open_door(percept)
