@@ -6,7 +6,6 @@ import math
 import re
 import time
 from collections.abc import Callable, Iterator
-from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 from playwright.sync_api import Page, expect
@@ -26,16 +25,11 @@ def empty_queue(api: Api) -> Iterator[None]:
     yield
     queue = api.call("GET", "/api/queue", ADMIN).json()["data"]
     headers = {"Authorization": f"Bearer {api.token(*ADMIN)}"}
-    with ThreadPoolExecutor(max_workers=8) as pool:
-        # Some may finish meanwhile, and cancelling a finished one is refused: fine.
-        list(
-            pool.map(
-                lambda item: api.client.post(
-                    f"/api/deliveries/{item['id']}/cancel", headers=headers
-                ),
-                [item for item in queue if item["status"] in OPEN],
-            )
-        )
+    # One at a time: the client is not shared across threads.  Some may finish
+    # meanwhile, and cancelling a finished one is refused: fine.
+    for item in queue:
+        if item["status"] in OPEN:
+            api.client.post(f"/api/deliveries/{item['id']}/cancel", headers=headers)
     for room in ("room1", "room2", "room3", "room4"):
         api.call("POST", f"/api/world/doors/{room}", ADMIN, json={"open": True})
     api.call("PUT", "/api/world/speed", ADMIN, json={"speed": 1})
