@@ -321,8 +321,8 @@ class _Office:
         self._bot_by_shape: dict[pymunk.Shape, _Bot] = {}
         for index, (robot_id, pose, _) in enumerate(spawns):
             body = pymunk.Body(spec.mass, pymunk.moment_for_circle(spec.mass, 0.0, spec.radius))
-            body.position = (pose.x, pose.y)
-            body.angle = pose.heading
+            body.position = (pose.x, pose.y)  # spawn: the only time a pose is set
+            body.angle = pose.heading  # spawn
             shape = pymunk.Circle(body, spec.radius)
             shape.filter = _ROBOT_FILTER
             shape.collision_type = _CT_ROBOT
@@ -333,8 +333,8 @@ class _Office:
             # along with bounded force, so contacts (which are unbounded) win against
             # walls and other robots.
             control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-            control.position = (pose.x, pose.y)
-            control.angle = pose.heading
+            control.position = (pose.x, pose.y)  # spawn: the control body starts on the robot
+            control.angle = pose.heading  # spawn
             space.add(control)
             bot = _Bot(robot_id, index, self.seed, body)
             bot.shape = shape

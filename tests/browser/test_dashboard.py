@@ -184,7 +184,15 @@ def test_the_robot_marker_moves_on_the_map(
     expect(page.locator("#robot-bars .bar").first).to_be_visible()
     expect(page.locator("#robot-route li").first).to_be_visible()
     page.locator("#queue-list li .q-main").first.click()
-    time.sleep(0.5)  # some trail behind the robot for the picture
+    # some trail behind the robot for the picture: wait until it has moved on again
+    page.wait_for_function(
+        """([x, y]) => {
+            const d = document.getElementById('map').dataset;
+            return Math.hypot(+d.robotX - x, +d.robotY - y) > 20;
+        }""",
+        arg=list(end),
+        timeout=ROBOT_TIMEOUT_MS,
+    )
     screenshot(page, "member-view")
 
 
