@@ -290,26 +290,36 @@ async def test_sigkill_three_times_and_expired_leases_are_taken_over(
     r1 = procs.worker("r1", **fast)
     procs.worker("r2", **fast)
     ids = await submit_direct(api, members["alice"], 8)
-    for _ in range(3):
+    victim: int | None = None
+    for kill in range(3):
         await asyncio.sleep(rng.uniform(1.0, 4.0))  # a seeded random point in the work
         for _wait in range(300):  # kill only while r1 holds a delivery (bounded: 30 s)
-            if await active_on(db, "r1") is not None:
+            victim = await active_on(db, "r1")
+            if victim is not None:
                 break
             await asyncio.sleep(0.1)
+        assert victim is not None, "r1 never held a delivery to be killed over"
         r1.send_signal(signal.SIGKILL)
         r1.wait(timeout=10)
-        await asyncio.sleep(4.0)  # let r1's lease (3 s) expire so r2 may take its task
-        r1 = procs.worker("r1", **fast)
-    statuses = await wait_all_terminal(db, ids, seconds=240)
+        if kill < 2:
+            await asyncio.sleep(4.0)  # r1's lease (3 s) runs out; whoever claims first wins
+            r1 = procs.worker("r1", **fast)
+    # r1 stays dead after the third kill: its task can only finish if r2 takes it over
+    # once the lease has run out.
+    statuses = await wait_all_terminal(db, ids, seconds=300)
     assert statuses["done"] >= 7, statuses  # a parcel lost in a crash may fail, with reason
     assert set((await terminal_events(db, ids)).values()) == {1}
     async with db.read_session() as session:
-        kinds = Counter(
+        taken = list(
             await session.scalars(
-                select(DeliveryEventRow.kind).where(DeliveryEventRow.delivery_id.in_(ids))
+                select(DeliveryEventRow).where(
+                    DeliveryEventRow.delivery_id == victim,
+                    DeliveryEventRow.kind == "taken_over",
+                )
             )
         )
-    assert kinds["taken_over"] >= 1, kinds  # r2 took over a task whose lease had run out
+    assert [e.robot_id for e in taken][-1:] == ["r2"], taken
+    assert taken[-1].data["previous_robot"] == "r1", taken[-1].data
 
 
 @pytest.mark.slow
