@@ -13,9 +13,12 @@
 
 *release_object* — goal ``object_released`` (true once nothing is held):
 
-* ``move_clear_of_door``: holding, not settled → settled.  Drives ``settle_steps``
-  steps on into the room, bending toward the room's lamp, so the object is not dropped
-  in the door frame;
+* ``move_clear_of_door``: holding, not settled → settled.  Drives on into the room,
+  bending toward the room's lamp, until it is at the room's drop point: at least
+  ``settle_steps`` steps (clear of the door frame), then until the brightest light
+  reading reaches ``drop_light`` (under the lamp, where the room's parcels are kept and
+  where the next pick-up in this room starts), something is in reach, or
+  ``max_settle_steps`` have passed;
 * ``release_object``: holding and settled → released.  Stops and opens the gripper.
 """
 
@@ -72,10 +75,15 @@ class FindObjectConfig:
 class ReleaseObjectConfig:
     """Parameters of *release object*."""
 
-    settle_steps: int = 30
-    """Steps to drive on into the room before releasing (0 releases at once): at
-    ``settle_speed`` about 115 mm, so the parcel lies well clear of the doorway."""
-    settle_speed: float = 0.6
+    settle_steps: int = 15
+    """Steps to drive on into the room at least (0: may release at once): at
+    ``settle_speed`` about 75 mm, so the parcel lies clear of the doorway."""
+    drop_light: float = 700.0
+    """After ``settle_steps``, release once the brightest light reading reaches this
+    (0..1023): near the room's lamp, the drop point."""
+    max_settle_steps: int = 120
+    """Release after this many steps even if the lamp was not reached."""
+    settle_speed: float = 0.8
     """Forward speed while settling."""
     settle_light_gain: float = 0.4
     """Turn per unit of left/right light imbalance while settling: toward the room's
@@ -286,10 +294,20 @@ class ReleaseObjectModule(BehaviourModule):
 
     def _forget(self) -> None:
         self._t = 0
+        self._settled = False
 
     def _observe(self, percept: Percept) -> Mapping[str, bool]:
+        c = self.config
         self._t += 1
-        settled = self._t > self.config.settle_steps
+        self._settled = self._settled or (
+            self._t > c.settle_steps
+            and (
+                max(percept.light) >= c.drop_light
+                or percept.object_in_reach
+                or self._t > c.max_settle_steps
+            )
+        )
+        settled = self._settled
         return {
             "object_released": not percept.holding,
             "holding_object": percept.holding,

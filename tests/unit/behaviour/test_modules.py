@@ -193,22 +193,48 @@ def test_find_object_reports_goal_reached_and_stuck() -> None:
     assert module.step(brighter).status is ModuleStatus.RUNNING
 
 
-def test_release_drives_clear_of_the_door_then_lets_go() -> None:
-    module = ReleaseObjectModule(config=ReleaseObjectConfig(settle_steps=2))
-    held = percept(holding=True, room="room1")
-    steps = [module.step(held) for _ in range(3)]
-    assert [s.behaviour for s in steps] == [
+def test_release_drives_on_to_the_lamp_then_lets_go() -> None:
+    module = ReleaseObjectModule(config=ReleaseObjectConfig(settle_steps=2, drop_light=800))
+    dim = percept(holding=True, light=(300, 0, 0, 300, 0, 0, 0, 0), room="room1")
+    lamp = percept(holding=True, light=(850, 0, 0, 850, 0, 0, 0, 0), room="room1")
+    # Clear of the door first (2 steps, even under the lamp), then on while the light is
+    # dim, and down once the light says the robot is at the lamp.
+    steps = [module.step(p) for p in (lamp, lamp, dim, dim, lamp)]
+    assert [s.behaviour for s in steps] == ["move_clear_of_door"] * 4 + ["release_object"]
+    assert _wheels(steps[0].command) == pytest.approx((0.8, 0.8))  # balanced light: straight on
+    assert steps[4].command == MotorCommand(0.0, 0.0, GripperAction.RELEASE)
+    assert module.step(percept(room="room1")).status is ModuleStatus.SUCCEEDED
+
+
+def test_release_bends_toward_the_lamp() -> None:
+    module = ReleaseObjectModule()
+    step = module.step(percept(holding=True, light=(400, 0, 0, 0, 0, 0, 0, 0), room="room1"))
+    left, right = _wheels(step.command)
+    assert step.behaviour == "move_clear_of_door"
+    assert right > left  # the lamp is on the left: turn left
+
+
+def test_release_gives_up_looking_for_the_lamp_after_max_settle_steps() -> None:
+    module = ReleaseObjectModule(config=ReleaseObjectConfig(settle_steps=1, max_settle_steps=4))
+    dark = percept(holding=True, room="room1")
+    behaviours = [module.step(dark).behaviour for _ in range(5)]
+    assert behaviours == ["move_clear_of_door"] * 4 + ["release_object"]
+
+
+def test_release_stops_where_something_is_in_reach() -> None:
+    module = ReleaseObjectModule(config=ReleaseObjectConfig(settle_steps=1))
+    dark = percept(holding=True, room="room1")
+    blocked = percept(holding=True, object_in_reach=True, room="room1")
+    assert [module.step(p).behaviour for p in (dark, dark, blocked)] == [
         "move_clear_of_door",
         "move_clear_of_door",
         "release_object",
     ]
-    assert _wheels(steps[0].command) == pytest.approx((0.6, 0.6))  # no light: straight on
-    assert steps[2].command == MotorCommand(0.0, 0.0, GripperAction.RELEASE)
-    assert module.step(percept(room="room1")).status is ModuleStatus.SUCCEEDED
 
 
 def test_release_is_stuck_when_the_object_will_not_let_go() -> None:
-    module = ReleaseObjectModule(config=ReleaseObjectConfig(settle_steps=0, stuck_after=3))
+    config = ReleaseObjectConfig(settle_steps=0, max_settle_steps=0, stuck_after=3)
+    module = ReleaseObjectModule(config=config)
     statuses = [module.step(percept(holding=True)).status for _ in range(3)]
     assert statuses == [ModuleStatus.RUNNING, ModuleStatus.RUNNING, ModuleStatus.STUCK]
 
