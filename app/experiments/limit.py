@@ -5,16 +5,18 @@ Travel costs are measured in the same simulator, with the same modules the plann
 snapshots so every measurement starts from a realistic state:
 
 * ``empty[(p, f)]`` — *navigate, go_to_room(f)*: the empty trip from ``p`` to room ``f``;
-  ``p`` is the corridor start or "just released a parcel in room p";
+  ``p`` is the corridor start or "just released a parcel in room p" (every release
+  spot measured in ``p``, the fewest steps counting);
 * ``loaded[(f, t)]`` — *find_object, navigate, go_to_room(t), release_object* started
   on entering ``f`` from the corridor (the robot came from elsewhere);
 * ``chained[(f, t)]`` — the same, started where the robot has just released a parcel
-  in ``f`` (the natural-next case: no empty trip).
+  in ``f`` (the natural-next case: no empty trip; again the fewest steps over the
+  release spots measured in ``f``).
 
 An order's cost from the corridor is Σ ``empty[(place, f)] + loaded[(f, t)]``, or
 ``chained[(f, t)]`` when the robot already is in ``f``; :func:`best_order` tries every
-order (7! = 5040 for seven tasks).  Each cost is one noisy run, so a real run can beat
-the "limit" by a few steps.
+order (7! = 5040 for seven tasks).  Each cost is a noisy simulation, so a real run can
+still beat the "limit" by a few steps.
 """
 
 from __future__ import annotations
@@ -89,17 +91,23 @@ def measure_travel(world: World, seed: int = 1) -> TravelTable:
     entered: dict[str, dict[str, Any]] = {}
     for f in rooms:
         empty[(CORRIDOR, f)], entered[f] = leg(start, go_calls(f), None, f"corridor->{f}")
-    released: dict[str, dict[str, Any]] = {}
+    released: dict[str, list[dict[str, Any]]] = {}
     for f in rooms:
         for t in rooms:
             if t != f:
                 loaded[(f, t)], after = leg(entered[f], _carry_calls(t), f, f"{f}=>{t}")
-                released.setdefault(t, after)
+                released.setdefault(t, []).append(after)
+    # A leg from a room starts wherever the last parcel was left there: every release
+    # spot measured in that room is tried and the fewest steps count (a limit is a bound).
     for p in rooms:
         for f in rooms:
             if f != p:
-                empty[(p, f)], _ = leg(released[p], go_calls(f), None, f"{p}->{f}")
-                chained[(p, f)], _ = leg(released[p], _carry_calls(f), p, f"{p}=>{f} (chained)")
+                empty[(p, f)] = min(
+                    leg(spot, go_calls(f), None, f"{p}->{f}")[0] for spot in released[p]
+                )
+                chained[(p, f)] = min(
+                    leg(spot, _carry_calls(f), p, f"{p}=>{f} (chained)")[0] for spot in released[p]
+                )
     return TravelTable(empty, loaded, chained, tuple(failed))
 
 
