@@ -269,6 +269,46 @@ def _fmt(slack: float | None) -> str:
     return "-" if slack is None else f"{slack:.1f} s"
 
 
+def _first_here(
+    decision: Callable[..., SwitchDecision],
+    here: Sequence[Candidate],
+    delayed: Sequence[HeldTask],
+    load: int,
+    ctx: _Context,
+    *,
+    switch: SwitchReason,
+    from_task: int,
+    where: str,
+    then: str,
+    otherwise: str,
+) -> SwitchDecision:
+    """Take the first candidate ``here`` the slack rule allows (``switch``), or say why not.
+
+    ``delayed`` are the tasks the detour delays; the messages say ``where`` the robot
+    is, what happens ``then`` on a switch and ``otherwise`` when none is taken.
+    """
+    chosen, slack, declined = _try_candidates(here, delayed, load, ctx)
+    if chosen is not None:
+        return decision(
+            switch,
+            f"task {chosen.id} starts in {ctx.robot_room} {where}; slack after the detour "
+            f"{_fmt(slack)} > threshold {ctx.threshold_s:.1f} s, so {then}",
+            from_task=from_task,
+            to_task=chosen.id,
+            slack_s=slack,
+            declined=tuple(declined),
+        )
+    reason = _refusal(declined)
+    return decision(
+        reason,
+        f"no task in {ctx.robot_room} goes first ({reason.value}, slack after the detour "
+        f"{_fmt(slack)}, threshold {ctx.threshold_s:.1f} s): {otherwise}",
+        from_task=from_task,
+        slack_s=slack,
+        declined=tuple(declined),
+    )
+
+
 def decide_switch(
     *,
     robot_room: str | None,
@@ -316,26 +356,17 @@ def decide_switch(
     if not here:
         return decision(SwitchReason.NO_CANDIDATE, f"no queued task starts in {robot_room}")
     ctx = _Context(robot_room, now, costs, step_s, threshold_s, capacity)
-    chosen, slack, declined = _try_candidates(here, held, robot_load(held), ctx)
-    if chosen is not None:
-        return decision(
-            SwitchReason.SWITCH,
-            f"task {chosen.id} starts in {robot_room} where the robot is; slack after the "
-            f"detour {_fmt(slack)} > threshold {threshold_s:.1f} s, so it goes first and "
-            f"task {current.id} resumes from its checkpoint after",
-            from_task=current.id,
-            to_task=chosen.id,
-            slack_s=slack,
-            declined=tuple(declined),
-        )
-    reason = _refusal(declined)
-    return decision(
-        reason,
-        f"no task in {robot_room} goes first ({reason.value}, slack after the detour "
-        f"{_fmt(slack)}, threshold {threshold_s:.1f} s): task {current.id} goes on",
+    return _first_here(
+        decision,
+        here,
+        held,
+        robot_load(held),
+        ctx,
+        switch=SwitchReason.SWITCH,
         from_task=current.id,
-        slack_s=slack,
-        declined=tuple(declined),
+        where="where the robot is",
+        then=f"it goes first and task {current.id} resumes from its checkpoint after",
+        otherwise=f"task {current.id} goes on",
     )
 
 
@@ -380,26 +411,17 @@ def decide_next(
         return decision(SwitchReason.NO_CANDIDATE, f"no queued task starts in {robot_room}")
     delayed = [*held] if next_up.id in held_ids else [*held, next_up]
     ctx = _Context(robot_room, now, costs, step_s, threshold_s, capacity)
-    chosen, slack, declined = _try_candidates(here, delayed, robot_load(held), ctx)
-    if chosen is not None:
-        return decision(
-            SwitchReason.NATURAL_NEXT,
-            f"task {chosen.id} starts in {robot_room} where the robot finished; slack after "
-            f"the detour {_fmt(slack)} > threshold {threshold_s:.1f} s, so it goes before "
-            f"task {next_up.id}",
-            from_task=next_up.id,
-            to_task=chosen.id,
-            slack_s=slack,
-            declined=tuple(declined),
-        )
-    reason = _refusal(declined)
-    return decision(
-        reason,
-        f"no task in {robot_room} goes first ({reason.value}, slack after the detour "
-        f"{_fmt(slack)}, threshold {threshold_s:.1f} s): task {next_up.id} is next",
+    return _first_here(
+        decision,
+        here,
+        delayed,
+        robot_load(held),
+        ctx,
+        switch=SwitchReason.NATURAL_NEXT,
         from_task=next_up.id,
-        slack_s=slack,
-        declined=tuple(declined),
+        where="where the robot finished",
+        then=f"it goes before task {next_up.id}",
+        otherwise=f"task {next_up.id} is next",
     )
 
 
