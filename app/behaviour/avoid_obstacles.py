@@ -41,6 +41,9 @@ class AvoidObstaclesConfig:
     """Extra turn at contact (scaled by how far past the threshold the reading is)."""
     rotate_speed: float = 0.5
     """Turn on the spot when the way ahead is blocked."""
+    yield_to_gripper: bool = False
+    """Report clear while an object is in the gripper's reach (the gripper's own sensor):
+    what the IR sees then is the object to pick up, not an obstacle."""
     progress_margin: float = 20.0
     """A drop of the highest IR reading that counts as progress."""
     stuck_after: int = 150
@@ -103,6 +106,13 @@ class AvoidObstaclesModule(BehaviourModule):
     def _observe(self, percept: Percept) -> Mapping[str, bool]:
         c = self.config
         ir = percept.ir
+        if c.yield_to_gripper and percept.object_in_reach and not percept.holding:
+            return {
+                "clear_of_obstacles": True,
+                "obstacle_ahead": False,
+                "obstacle_left": False,
+                "obstacle_right": False,
+            }
         ahead = max(ir[i] for i in FRONT) > c.front_threshold
         left = max(ir[i] for i in LEFT_SIDE)
         right = max(ir[i] for i in RIGHT_SIDE)

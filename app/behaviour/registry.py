@@ -81,14 +81,16 @@ def avoid_obstacles(
     return AvoidObstaclesModule(config=config, engine_config=engine_config)
 
 
-GRIPPING_AVOID = AvoidObstaclesConfig(front_threshold=800.0)
+GRIPPING_AVOID = AvoidObstaclesConfig(front_threshold=800.0, yield_to_gripper=True)
 """The safety helper's thresholds while *find_object* runs.
 
 The object sits in the front IR beams from about 27 mm away, just before it comes
 into the gripper's reach (25 mm): with the default front threshold (300) avoid
 obstacles would turn the robot away from the very object it approaches.  800 trips
 at about 6 mm, which still stops the robot before a wall (the lamps, and so the
-objects, stand well clear of the walls).
+objects, stand well clear of the walls).  Once the object is in reach the helper
+yields altogether: a robot that met its parcel at an angle (the object in a side
+beam) would otherwise turn away from it and back toward the light for ever.
 """
 
 

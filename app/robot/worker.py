@@ -9,7 +9,8 @@ steps the simulator.  It talks to the planner only at *check events*:
   tasks by Eq 5);
 * the robot recognised the room it is in (its believed room changed) → ``RoomRecognised``;
 * the module is stuck (no progress, or no goal within the module budget) → ``ModuleStuck``
-  (the planner retries, and fails the task with a reason after bounded tries);
+  (the planner retries — a fresh module, with the parcel put down again for a pick-up —
+  and fails the task with a reason after bounded tries);
 * an operator's door change reached the world → ``DoorChanged``.
 
 Crash safety: before every report the simulator snapshot is written to the robot's
@@ -483,15 +484,25 @@ class RobotWorker:
         if assignment is None:
             self.session = None
             return
-        if previous is not None and assignment.same_module(previous) and self.session is not None:
-            return  # same module: keep running it, with the new lease token
         assert self.sim is not None
         if assignment.module == "find_object" and not assignment.carrying:
             # The sender has put the parcel under the light of the room it is picked up
-            # from (placing is a no-op when a parcel already waits there).
+            # from (placing is a no-op when a parcel already waits there).  Also on a
+            # retry: in a shared office another robot may have taken the parcel that
+            # was waiting, and the sender puts this delivery's down once the spot is free.
             room = assignment.from_room or self._believed
             if room in self.world.rooms:
                 self.sim.place_parcel(room)
+        retry = assignment.reason == "retry"
+        if (
+            previous is not None
+            and assignment.same_module(previous)
+            and self.session is not None
+            and not retry
+        ):
+            return  # same module: keep running it, with the new lease token
+        # A new module, or a retry after STUCK: a fresh controller (its stuck count and
+        # memory start again, so the retry gets the module's whole stuck limit).
         self.session = ModuleSession(self.sim, assignment.module, assignment.params, record=False)
         self._module_steps = 0
         self._module_started_in = self._believed

@@ -11,6 +11,7 @@ from datetime import timedelta
 import pytest
 
 from app.accounts.service import AccountService
+from app.behaviour.find_object import FindObjectConfig
 from app.core.clock import ManualClock
 from app.core.roles import Role
 from app.db.engine import Database
@@ -159,3 +160,37 @@ async def _wait_status(live: Live, delivery_id: int, status: DeliveryStatus) -> 
             return True
         await asyncio.sleep(0.002)
     return False
+
+
+async def test_a_retry_after_stuck_starts_the_module_afresh_and_puts_the_parcel_down_again() -> (
+    None
+):
+    # As the robot closes in on the parcel waiting in room2, someone else takes it (in a
+    # shared office: another robot).  find_object finds nothing and reports STUCK.  Each
+    # retry must be a real one: a fresh module with its whole stuck limit (not the old
+    # one, STUCK again at the next step), and the sender puts the parcel down again.
+    taken: list[tuple[int, str]] = []
+    placed_after: set[str] = set()
+
+    def thief(sim: Simulator, step: int) -> None:
+        truth = sim.ground_truth()
+        if taken:
+            placed_after.update(o.name for o in truth.objects if o.region == "room2")
+            return
+        if truth.region != "room2" or truth.holding is not None:
+            return
+        for obj in truth.objects:
+            near = math.dist((obj.x, obj.y), (truth.pose.x, truth.pose.y)) < 250.0
+            if obj.region == "room2" and not obj.held and near:
+                sim.collect(obj.name)
+                taken.append((step, obj.name))
+
+    result = await run_scenario(tasks_from_pairs([("room2", "room1")]), seed=1, observe=thief)
+    assert taken, "the robot never reached room2"
+    assert placed_after - {taken[0][1]}, "no parcel was put down again in room2"
+    task = result.tasks[0]
+    if task.status != "done":
+        # Three attempts, each with find_object's whole stuck limit (400 steps).
+        stuck_after = FindObjectConfig().stuck_after
+        assert task.steps - taken[0][0] >= 2 * stuck_after, task
+        assert "stuck in find_object 3 times" in (task.failure_reason or "")

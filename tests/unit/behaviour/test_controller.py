@@ -16,7 +16,7 @@ from app.behaviour.registry import (
     create_controller,
     create_module,
 )
-from app.core.percept import MotorCommand
+from app.core.percept import GripperAction, MotorCommand
 from tests.unit.behaviour.percepts import door, percept
 
 
@@ -47,6 +47,23 @@ def test_avoid_obstacles_takes_over_when_an_ir_reading_passes_its_threshold() ->
     assert (step.module, step.behaviour) == ("avoid_obstacles", "veer_right")
     assert step.command.right < step.command.left
     assert "obstacle_left" in step.reason
+
+
+def test_find_object_grips_a_parcel_met_at_an_angle_instead_of_turning_away() -> None:
+    # The parcel touches the front-right beam (IR 950, past even the gripping threshold)
+    # and the gripper senses it in reach: grip it, do not turn away from it.
+    controller = create_controller("find_object")
+    touching = percept(
+        ir=(0, 0, 0, 950, 0, 0, 0, 0), light=(30, 110, 350, 800, 450, 100, 20, 20), room="room3"
+    )
+    in_reach = controller.step(
+        percept(ir=touching.ir, light=touching.light, object_in_reach=True, room="room3")
+    )
+    assert (in_reach.module, in_reach.behaviour) == ("find_object", "grip_object")
+    assert in_reach.command.gripper is GripperAction.GRIP
+    # Not yet in reach, the same reading is an obstacle: avoid_obstacles still acts.
+    controller.reset()
+    assert controller.step(touching).module == "avoid_obstacles"
 
 
 def test_waiting_at_a_closed_exit_is_blocked_not_stuck() -> None:

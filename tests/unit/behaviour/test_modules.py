@@ -53,6 +53,18 @@ def test_obstacle_dead_ahead_turns_on_the_spot_away_from_the_nearer_side() -> No
     assert _wheels(step.command) == (0.5, -0.5)  # left side nearer: spin right
 
 
+def test_avoid_obstacles_can_yield_while_an_object_is_in_the_grippers_reach() -> None:
+    ahead = (0.0, 0.0, 900.0, 900.0, 0.0, 0.0, 0.0, 0.0)
+    yielding = AvoidObstaclesModule(config=AvoidObstaclesConfig(yield_to_gripper=True))
+    assert yielding.step(percept(ir=ahead, object_in_reach=True)).status is ModuleStatus.SUCCEEDED
+    # Holding something, or without the option, the reading is an obstacle again.
+    assert yielding.step(percept(ir=ahead, object_in_reach=True, holding=True)).behaviour == (
+        "turn_away"
+    )
+    plain = AvoidObstaclesModule()
+    assert plain.step(percept(ir=ahead, object_in_reach=True)).behaviour == "turn_away"
+
+
 def test_avoid_obstacles_succeeds_when_clear_and_is_stuck_against_a_wall() -> None:
     assert AvoidObstaclesModule().step(percept()).status is ModuleStatus.SUCCEEDED
     module = AvoidObstaclesModule(config=AvoidObstaclesConfig(stuck_after=3))
