@@ -37,6 +37,10 @@ LIGHT_LEFT = (0, 1, 2, 7)
 """Light sensors on the robot's left half (left, 45° left, front-left, back-left)."""
 LIGHT_RIGHT = (3, 4, 5, 6)
 """Light sensors on the robot's right half (front-right, 45° right, right, back-right)."""
+LIGHT_BACK_RIGHT = 6
+LIGHT_BACK_LEFT = 7
+LIGHT_BACK = (LIGHT_BACK_RIGHT, LIGHT_BACK_LEFT)
+"""The two light sensors facing backwards."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -127,9 +131,20 @@ class FindObjectModule(BehaviourModule):
             return wheels(c.search_forward, 0.0)
 
         def face(percept: Percept) -> MotorCommand:
-            left, right = light_sides(percept)
-            # Ties (light straight behind) turn left; any turn does.
-            return wheels(0.0, c.face_turn if left >= right else -c.face_turn)
+            light = percept.light
+            brightest = max(range(len(light)), key=light.__getitem__)
+            if brightest in LIGHT_BACK:
+                # The light is behind: pick a way round once and keep it until the light
+                # is in front of a side sensor (turning back and forth on two noisy back
+                # readings would never bring it round).
+                if not self._light_behind:
+                    self._face_left = light[LIGHT_BACK_LEFT] >= light[LIGHT_BACK_RIGHT]
+                self._light_behind = True
+            else:
+                self._light_behind = False
+                left, right = light_sides(percept)
+                self._face_left = left >= right
+            return wheels(0.0, c.face_turn if self._face_left else -c.face_turn)
 
         def approach(percept: Percept) -> MotorCommand:
             front_left, front_right = (percept.light[i] for i in FRONT)
@@ -201,6 +216,8 @@ class FindObjectModule(BehaviourModule):
 
     def _forget(self) -> None:
         self._t = 0
+        self._face_left = True
+        self._light_behind = False
         self._best_light = -1.0
         self._last_in_reach: bool | None = None
 

@@ -168,7 +168,8 @@ async def test_a_retry_after_stuck_starts_the_module_afresh_and_puts_the_parcel_
     # As the robot closes in on the parcel waiting in room2, someone else takes it (in a
     # shared office: another robot).  find_object finds nothing and reports STUCK.  Each
     # retry must be a real one: a fresh module with its whole stuck limit (not the old
-    # one, STUCK again at the next step), and the sender puts the parcel down again.
+    # one, STUCK again at the next step), and the sender puts the parcel down again, where
+    # the robot, standing at the lamp by then, has to come round to find it.
     taken: list[tuple[int, str]] = []
     placed_after: set[str] = set()
 
@@ -189,8 +190,6 @@ async def test_a_retry_after_stuck_starts_the_module_afresh_and_puts_the_parcel_
     assert taken, "the robot never reached room2"
     assert placed_after - {taken[0][1]}, "no parcel was put down again in room2"
     task = result.tasks[0]
-    if task.status != "done":
-        # Three attempts, each with find_object's whole stuck limit (400 steps).
-        stuck_after = FindObjectConfig().stuck_after
-        assert task.steps - taken[0][0] >= 2 * stuck_after, task
-        assert "stuck in find_object 3 times" in (task.failure_reason or "")
+    assert task.status == "done" and task.delivered, task.failure_reason
+    # The first attempt found nothing: STUCK after find_object's whole stuck limit.
+    assert task.steps - taken[0][0] >= FindObjectConfig().stuck_after, task

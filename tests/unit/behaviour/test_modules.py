@@ -205,6 +205,20 @@ def test_find_object_reports_goal_reached_and_stuck() -> None:
     assert module.step(brighter).status is ModuleStatus.RUNNING
 
 
+def test_facing_a_light_behind_keeps_one_way_round() -> None:
+    # The light is behind and the two back readings swap places from step to step
+    # (noise, or the parcel shading one of them): the robot must keep turning one way.
+    module = FindObjectModule()
+    behind_right = percept(light=(40, 20, 20, 20, 20, 40, 180, 160), room="room2")
+    behind_left = percept(light=(40, 20, 20, 20, 20, 40, 160, 180), room="room2")
+    steps = [module.step(p) for p in (behind_right, behind_left) * 4]
+    assert {s.behaviour for s in steps} == {"face_light"}
+    assert {_wheels(s.command) for s in steps} == {(0.4, -0.4)}  # right, as first seen
+    # Once the light is on a side sensor the robot turns toward it.
+    side_left = percept(light=(300, 100, 20, 20, 20, 40, 60, 100), room="room2")
+    assert _wheels(module.step(side_left).command) == (-0.4, 0.4)
+
+
 def test_release_drives_on_to_the_lamp_then_lets_go() -> None:
     module = ReleaseObjectModule(config=ReleaseObjectConfig(settle_steps=2, drop_light=800))
     dim = percept(holding=True, light=(300, 0, 0, 300, 0, 0, 0, 0), room="room1")
