@@ -6,7 +6,7 @@
   search alternates ``search_turn_steps`` steps of turning on the spot with
   ``search_wander_steps`` steps of driving forward, so it both looks around and moves;
 * ``face_light``: light sensed but not straight ahead → ahead.  Turns toward the
-  brighter side of the eight light sensors;
+  brighter side of the eight light sensors (with the light behind, one way round);
 * ``approach_light``: light ahead → object in reach.  Drives at it, steering on the
   front-left/front-right difference and slowing down as the light grows;
 * ``grip_object``: object in reach → holding.  Stops and grips.
