@@ -108,6 +108,8 @@ class FindObjectModule(BehaviourModule):
     """*Find objects*: search the room, follow the light, grip the object."""
 
     name = "find_object"
+    _face_left: bool
+    _light_behind: bool
 
     def __init__(
         self,
@@ -132,7 +134,7 @@ class FindObjectModule(BehaviourModule):
 
         def face(percept: Percept) -> MotorCommand:
             light = percept.light
-            brightest = max(range(len(light)), key=light.__getitem__)
+            brightest = max(range(len(light)), key=lambda i: light[i])
             if brightest in LIGHT_BACK:
                 # The light is behind: pick a way round once and keep it until the light
                 # is in front of a side sensor (turning back and forth on two noisy back
