@@ -2,10 +2,17 @@
 
 Every method is one transaction on the write session.  Tokens are random; only
 their SHA-256 is stored, so a leaked database does not leak live tokens.
+
+A token that resolved is remembered for ``TOKEN_CACHE_S`` seconds, so that a burst of
+requests with the same token asks the database once.  Signing out in this process
+forgets the token at once; a change made elsewhere (another API process signing the
+token out, an account deactivated, deleted or given another role in the database)
+takes effect within ``TOKEN_CACHE_S``.
 """
 
 from __future__ import annotations
 
+import asyncio
 import re
 from dataclasses import dataclass
 from datetime import datetime, timedelta
@@ -21,6 +28,10 @@ from app.db.tables import TokenRow, UserRow
 
 USERNAME_PATTERN = re.compile(r"^[A-Za-z0-9_.-]{2,64}$")
 MIN_PASSWORD_LENGTH = 8
+TOKEN_CACHE_S = 2.0
+"""How long a resolved token is trusted without asking the database again (seconds)."""
+MAX_REMEMBERED_TOKENS = 10_000
+"""Beyond this many remembered tokens, the stale ones are dropped (bounds the memory)."""
 
 
 class AccountError(Exception):
@@ -59,6 +70,16 @@ class IssuedToken:
     expires_at: datetime
 
 
+@dataclass(frozen=True, slots=True)
+class _Resolved:
+    """A token's user as the database reported it at ``checked_at``."""
+
+    user: User
+    checked_at: datetime
+    trusted_until: datetime
+    """``checked_at`` plus the cache time, or the token's expiry if that is sooner."""
+
+
 def _user(row: UserRow) -> User:
     return User(row.id, row.username, row.role, row.home_room, row.created_at)
 
@@ -72,12 +93,28 @@ def validate_new_user(username: str, password: str) -> None:
 
 
 class AccountService:
-    """Users and tokens in the database."""
+    """Users and tokens in the database.
 
-    def __init__(self, db: Database, clock: Clock, token_ttl_s: int = 12 * 3600) -> None:
+    ``token_cache_s`` is how long :meth:`resolve_token` trusts an answer it got from
+    the database (0 asks every time); see the module docstring.
+    """
+
+    def __init__(
+        self,
+        db: Database,
+        clock: Clock,
+        token_ttl_s: int = 12 * 3600,
+        token_cache_s: float = TOKEN_CACHE_S,
+    ) -> None:
         self._db = db
         self._clock = clock
         self._ttl = timedelta(seconds=token_ttl_s)
+        self._cache_for = timedelta(seconds=token_cache_s)
+        self._resolved: dict[str, _Resolved] = {}
+        # One database lookup per token at a time; the others wait for its answer.
+        self._lookups: dict[str, asyncio.Task[tuple[User, datetime] | None]] = {}
+        # Bumped by every sign-out: a lookup that overlapped one is answered, not kept.
+        self._revocations = 0
 
     async def create_user(
         self, username: str, password: str, role: Role, home_room: str | None = None
@@ -167,27 +204,78 @@ class AccountService:
         return IssuedToken(token, expires)
 
     async def resolve_token(self, token: str) -> User | None:
-        """The user a live (unexpired, unrevoked) token belongs to, else ``None``."""
+        """The user a live (unexpired, unrevoked) token belongs to, else ``None``.
+
+        Answers from memory for up to ``token_cache_s`` after the database last
+        confirmed the token (never past the token's expiry).
+        """
+        digest = token_digest(token)
         now = self._clock.now()
-        async with self._db.read_session() as session:
-            row = await session.scalar(
-                select(UserRow)
-                .join(TokenRow, TokenRow.user_id == UserRow.id)
-                .where(
-                    TokenRow.token_hash == token_digest(token),
-                    TokenRow.revoked_at.is_(None),
-                    TokenRow.expires_at > now,
-                    UserRow.is_active.is_(True),
-                )
-            )
-            return None if row is None else _user(row)
+        cached = self._resolved.get(digest)
+        if cached is not None:
+            if cached.checked_at <= now < cached.trusted_until:
+                return cached.user
+            del self._resolved[digest]
+        lookup = self._lookups.get(digest)
+        if lookup is None:
+            lookup = asyncio.create_task(self._lookup(digest, now))
+            self._lookups[digest] = lookup
+        # shield: a caller that goes away does not cancel the others' answer
+        found = await asyncio.shield(lookup)
+        return None if found is None else found[0]
+
+    async def _lookup(self, digest: str, now: datetime) -> tuple[User, datetime] | None:
+        revocations = self._revocations
+        try:
+            async with self._db.read_session() as session:
+                row = (
+                    await session.execute(
+                        select(UserRow, TokenRow.expires_at)
+                        .join(TokenRow, TokenRow.user_id == UserRow.id)
+                        .where(
+                            TokenRow.token_hash == digest,
+                            TokenRow.revoked_at.is_(None),
+                            TokenRow.expires_at > now,
+                            UserRow.is_active.is_(True),
+                        )
+                    )
+                ).first()
+        finally:
+            if self._lookups.get(digest) is asyncio.current_task():
+                del self._lookups[digest]
+        if row is None:
+            return None
+        user, expires_at = _user(row[0]), row[1]
+        if self._cache_for > timedelta(0) and revocations == self._revocations:
+            if len(self._resolved) >= MAX_REMEMBERED_TOKENS:
+                self._resolved = {
+                    d: r for d, r in self._resolved.items() if r.checked_at <= now < r.trusted_until
+                }
+            until = min(now + self._cache_for, expires_at)
+            self._resolved[digest] = _Resolved(user, now, until)
+        return user, expires_at
 
     async def revoke_token(self, token: str) -> bool:
-        """Revoke a token (sign out); True when a live token was revoked."""
-        async with self._db.session.begin() as session:
-            result = await session.execute(
-                update(TokenRow)
-                .where(TokenRow.token_hash == token_digest(token), TokenRow.revoked_at.is_(None))
-                .values(revoked_at=self._clock.now())
-            )
-            return bool(getattr(result, "rowcount", 0))
+        """Revoke a token (sign out); True when a live token was revoked.
+
+        From the moment this returns, :meth:`resolve_token` in this process answers
+        ``None`` for the token.
+        """
+        digest = token_digest(token)
+        self._forget(digest)
+        try:
+            async with self._db.session.begin() as session:
+                result = await session.execute(
+                    update(TokenRow)
+                    .where(TokenRow.token_hash == digest, TokenRow.revoked_at.is_(None))
+                    .values(revoked_at=self._clock.now())
+                )
+                return bool(getattr(result, "rowcount", 0))
+        finally:
+            # again: a lookup may have read the token while the update was under way
+            self._forget(digest)
+
+    def _forget(self, digest: str) -> None:
+        self._revocations += 1
+        self._resolved.pop(digest, None)
+        self._lookups.pop(digest, None)
