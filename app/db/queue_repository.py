@@ -12,10 +12,12 @@ from __future__ import annotations
 
 from collections.abc import AsyncIterator, Mapping, Sequence
 from contextlib import asynccontextmanager
+from dataclasses import replace
 from datetime import datetime
-from typing import Any
+from itertools import starmap
+from typing import Any, cast
 
-from sqlalchemy import Select, and_, func, or_, select
+from sqlalchemy import Select, Table, and_, func, insert, or_, select
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncSession
@@ -43,6 +45,14 @@ from app.scheduler.model import (
 from app.scheduler.ports import QueueStore
 
 _OPEN = sorted(OPEN_STATUSES)
+_DELIVERIES = cast(Table, DeliveryRow.__table__)
+_EVENTS = cast(Table, DeliveryEventRow.__table__)
+_OPEN_ENTRIES = (
+    # QueueEntry's fields, in its order
+    select(*(_DELIVERIES.c[name] for name in QueueEntry.__dataclass_fields__))
+    .where(_DELIVERIES.c.status.in_(_OPEN))
+    .order_by(_DELIVERIES.c.id)
+)
 
 
 class SqlQueueStore:
@@ -164,24 +174,28 @@ class SqlQueueUnit:
         return (await self.add_deliveries([delivery]))[0]
 
     async def add_deliveries(self, deliveries: Sequence[Delivery]) -> list[Delivery]:
-        rows = [
-            DeliveryRow(
-                user_id=d.user_id,
-                command=d.command,
-                from_room=d.from_room,
-                to_room=d.to_room,
-                deadline=d.deadline,
-                note=d.note,
-                created_at=d.created_at,
-                **_management_fields(d),
-            )
-            for d in deliveries
-        ]
-        # One flush: the ORM inserts rows of one class in the order they were added, as
-        # one multi-row INSERT … RETURNING, so ids increase in list order.
-        self.session.add_all(rows)
-        await self.session.flush()
-        return [_to_delivery(row) for row in rows]
+        if not deliveries:
+            return []
+        # One multi-row INSERT … RETURNING on the table, past the ORM (new rows need no
+        # tracking); sort_by_parameter_order pairs the ids with the list, in order.
+        result = await self.session.execute(
+            insert(_DELIVERIES).returning(_DELIVERIES.c.id, sort_by_parameter_order=True),
+            [
+                {
+                    "user_id": d.user_id,
+                    "command": d.command,
+                    "from_room": d.from_room,
+                    "to_room": d.to_room,
+                    "deadline": d.deadline,
+                    "note": d.note,
+                    "created_at": d.created_at,
+                    **_management_fields(d),
+                }
+                for d in deliveries
+            ],
+        )
+        ids = [int(row[0]) for row in result]
+        return [replace(d, id=i) for d, i in zip(deliveries, ids, strict=True)]
 
     async def get_delivery(self, delivery_id: int, *, for_update: bool = False) -> Delivery | None:
         rows = await self._rows(
@@ -217,27 +231,10 @@ class SqlQueueUnit:
         return [_to_delivery(r) for r in await self._rows(statement)]
 
     async def open_entries(self) -> list[QueueEntry]:
-        # Only the ordering columns: this runs for every ranking of the whole queue.
-        result = await self.session.execute(
-            select(
-                DeliveryRow.id,
-                DeliveryRow.user_id,
-                DeliveryRow.command,
-                DeliveryRow.from_room,
-                DeliveryRow.to_room,
-                DeliveryRow.deadline,
-                DeliveryRow.status,
-                DeliveryRow.feedback,
-                DeliveryRow.hold_until,
-                DeliveryRow.robot_id,
-                DeliveryRow.lease_expires_at,
-                DeliveryRow.checkpoint,
-                DeliveryRow.late,
-            )
-            .where(DeliveryRow.status.in_(_OPEN))
-            .order_by(DeliveryRow.id)
-        )
-        return [QueueEntry(**row._asdict()) for row in result]
+        # Only the ordering columns, selected from the table rather than the entity (no
+        # ORM loading): this runs for every ranking of the whole queue.
+        result = await self.session.execute(_OPEN_ENTRIES)
+        return list(starmap(QueueEntry, result))
 
     async def count_open(self) -> int:
         count = await self.session.scalar(
@@ -300,19 +297,22 @@ class SqlQueueUnit:
     async def append_events(self, events: Sequence[NewEvent]) -> None:
         if not events:
             return
-        # One flush, as in add_deliveries: ids follow list order (the live feed's order).
-        self.session.add_all(
-            DeliveryEventRow(
-                delivery_id=e.delivery_id,
-                at=e.at,
-                kind=e.kind.value,
-                robot_id=e.robot_id,
-                actor_id=e.actor_id,
-                data=dict(e.data),
-            )
-            for e in events
+        # One executemany on the table, as in add_deliveries: ids follow list order (the
+        # live feed's order); the rows are not needed back.
+        await self.session.execute(
+            insert(_EVENTS),
+            [
+                {
+                    "delivery_id": e.delivery_id,
+                    "at": e.at,
+                    "kind": e.kind.value,
+                    "robot_id": e.robot_id,
+                    "actor_id": e.actor_id,
+                    "data": dict(e.data),
+                }
+                for e in events
+            ],
         )
-        await self.session.flush()
 
     async def events_for(self, delivery_id: int, *, limit: int = 1000) -> list[EventRecord]:
         rows = await self.session.scalars(

@@ -27,6 +27,8 @@ from dataclasses import dataclass, replace
 from datetime import datetime, timedelta
 from typing import Any
 
+import numpy as np
+
 from app.core.clock import Clock
 from app.core.config import PlannerSettings
 from app.scheduler import library as lib
@@ -64,7 +66,9 @@ from app.scheduler.model import (
 )
 from app.scheduler.ports import QueueStore, QueueUnit
 from app.scheduler.priority import (
+    ComponentArrays,
     DispatchClass,
+    IntArray,
     PriorityComponents,
     PriorityWeights,
     QueueArrays,
@@ -125,6 +129,18 @@ def entry_of(d: Delivery) -> QueueEntry:
     )
 
 
+def _rank(
+    entries: list[QueueEntry],
+    now: datetime,
+    robot_rooms: Collection[str],
+    weights: PriorityWeights,
+) -> tuple[ComponentArrays, IntArray]:
+    """Eq (3)-(4) for ``entries`` and their indices in dispatch order."""
+    arrays = QueueArrays.from_entries(entries)
+    comps = priority_arrays(arrays, now, robot_rooms, weights)
+    return comps, dispatch_order_arrays(arrays, comps)
+
+
 @dataclass(frozen=True, slots=True)
 class Ranking:
     """The open queue ordered at one instant, for one set of robot rooms."""
@@ -143,15 +159,35 @@ class Ranking:
         weights: PriorityWeights,
     ) -> Ranking:
         """Rank ``entries`` (all open tasks) with the vectorised Eq (3)-(4)."""
-        arrays = QueueArrays.from_entries(entries)
-        comps = priority_arrays(arrays, now, robot_rooms, weights)
-        order = [int(i) for i in dispatch_order_arrays(arrays, comps)]
+        comps, order = _rank(entries, now, robot_rooms, weights)
         return Ranking(
             entries=entries,
-            order=order,
+            order=[int(i) for i in order],
             components=[comps.at(i) for i in range(len(entries))],
             classes=[DispatchClass(int(c)) for c in comps.dispatch_class],
         )
+
+    @staticmethod
+    def positions_of(
+        entries: list[QueueEntry],
+        wanted: Collection[int],
+        now: datetime,
+        robot_rooms: Collection[str],
+        weights: PriorityWeights,
+    ) -> dict[int, tuple[int, PriorityComponents, DispatchClass]]:
+        """``compute(...).positions()`` restricted to the ids in ``wanted``.
+
+        The whole queue is ranked (vectorised); only the wanted tasks are turned into
+        values, so answering a batch of submissions costs little per open task.
+        """
+        comps, order = _rank(entries, now, robot_rooms, weights)
+        position = np.empty(len(entries), dtype=np.int64)
+        position[order] = np.arange(1, len(entries) + 1)
+        return {
+            e.id: (int(position[i]), comps.at(i), DispatchClass(int(comps.dispatch_class[i])))
+            for i, e in enumerate(entries)
+            if e.id in wanted
+        }
 
     def positions(self) -> dict[int, tuple[int, PriorityComponents, DispatchClass]]:
         """Delivery id → (1-based position, components, class)."""
@@ -220,14 +256,17 @@ class QueueService:
 
         Returns, per request and in order, the stored delivery's view or the error that
         refused it; refused requests write nothing, the others are stored together.
-        Views are ranked after the commit, outside the write transaction.
+        The open queue is read once, in the transaction; the new deliveries are added to
+        it and the whole is ranked once for the batch, after the commit.
         """
         now = self.clock.now()
         results: list[DeliveryView | DomainError | None] = [None] * len(requests)
         stored: list[tuple[int, Delivery]] = []
         pending: list[tuple[int, Actor, SubmitRequest, Delivery, list[NewEvent]]] = []
         async with self.store.transaction() as unit:
-            open_count = await unit.count_open()
+            entries = await unit.open_entries()
+            robot_rooms = await self._robot_room_set(unit)
+            open_count = len(entries)
             plans: dict[str, tuple[LibraryEntry | None, tuple[Any, ...] | None]] = {}
             for index, (actor, request) in enumerate(requests):
                 try:
@@ -301,9 +340,10 @@ class QueueService:
                 stored.append((index, delivery))
             await unit.append_events(events)
         if stored:
-            async with self.store.snapshot() as reader:
-                ranking = await self._ranking(reader, now)
-            positions = ranking.positions()
+            entries.extend(entry_of(d) for _, d in stored if not d.status.is_terminal)
+            positions = Ranking.positions_of(
+                entries, {d.id for _, d in stored}, now, robot_rooms, self.weights
+            )
             for index, delivery in stored:
                 results[index] = self._view(delivery, positions, now)
         return [r for r in results if r is not None]

@@ -94,8 +94,12 @@ def delivery_public(view: DeliveryView, owner: str) -> DeliveryPublic:
     )
 
 
-async def publish(container: Container, views: list[DeliveryView]) -> list[DeliveryPublic]:
-    names = await container.accounts.usernames({v.user_id for v in views})
+async def publish(
+    container: Container, viewer: User, views: list[DeliveryView]
+) -> list[DeliveryPublic]:
+    """The public form of ``views``; owners other than ``viewer`` are looked up by id."""
+    names = await container.accounts.usernames({v.user_id for v in views} - {viewer.id})
+    names[viewer.id] = viewer.username
     return [delivery_public(v, names.get(v.user_id, "?")) for v in views]
 
 
@@ -119,7 +123,7 @@ async def submit(
         deadline=deadline,
         note=body.note,
     )
-    return (await publish(container, [view]))[0]
+    return (await publish(container, user, [view]))[0]
 
 
 @router.get("", response_model=DeliveriesPublic, responses=responses(401, 422))
@@ -135,7 +139,7 @@ async def list_deliveries(
     views = await container.queue.list_deliveries(
         actor_of(user), mine=mine, status=status_, limit=limit, offset=offset
     )
-    data = await publish(container, views)
+    data = await publish(container, user, views)
     return DeliveriesPublic(data=data, count=len(data))
 
 
@@ -145,7 +149,7 @@ async def get_delivery(
 ) -> DeliveryPublic:
     """One delivery with its priority terms, queue position, modules and history."""
     view = await container.queue.get(actor_of(user), delivery_id)
-    return (await publish(container, [view]))[0]
+    return (await publish(container, user, [view]))[0]
 
 
 @router.post(
@@ -159,7 +163,7 @@ async def give_feedback(
     """Wait (hold), Critical (above all normal work) or Minor (lower)."""
     view = await container.queue.feedback(actor_of(user), delivery_id, body.kind, body.note)
     container.wake_workers()
-    return (await publish(container, [view]))[0]
+    return (await publish(container, user, [view]))[0]
 
 
 @router.post(
@@ -173,7 +177,7 @@ async def cancel(
     """Cancel a delivery that is not finished."""
     view = await container.queue.cancel(actor_of(user), delivery_id)
     container.wake_workers()
-    return (await publish(container, [view]))[0]
+    return (await publish(container, user, [view]))[0]
 
 
 @router.post(
@@ -190,4 +194,4 @@ async def supply_sequence(
     """
     view = await container.queue.supply_sequence(actor_of(user), delivery_id, body.definition)
     container.wake_workers()
-    return (await publish(container, [view]))[0]
+    return (await publish(container, user, [view]))[0]
