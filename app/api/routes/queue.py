@@ -6,7 +6,6 @@ from typing import Annotated
 
 from fastapi import APIRouter, Path, Response
 
-from app.accounts.service import User
 from app.api.deps import ContainerDep, CurrentUser, OperatorUser
 from app.api.errors import responses
 from app.api.routes.deliveries import actor_of, priority_public
@@ -18,7 +17,7 @@ from app.api.schemas import (
     QueueItemPublic,
     QueuePublic,
 )
-from app.container import Container
+from app.container import Container, QueueAnswers
 from app.db.feed import latest_event_id
 from app.scheduler.model import LibraryEntry
 
@@ -32,18 +31,40 @@ async def get_queue(user: CurrentUser, container: ContainerDep) -> Response:
     """Every open delivery in dispatch order, with its priority and the terms behind it.
 
     The answer is at most one second old: it is computed once per change of the queue
-    (or per second, as priorities move with time) and per viewer, then reused.
+    (or per second, as priorities move with time), then reused for every viewer.
     """
-    version = (await latest_event_id(container.db), int(container.clock.now().timestamp()))
+    cache = container.queue_cache
+    event_id = await cache.latest(lambda: latest_event_id(container.db))
+    version = (event_id, int(container.clock.now().timestamp()))
 
-    async def build() -> bytes:
-        return (await build_queue(user, container)).model_dump_json().encode()
+    async def build() -> QueueAnswers:
+        return await build_queue(container)
 
-    answer = await container.queue_cache.get_or_build(version, user.id, build)
+    answer = await cache.get_or_build(version, user.id, build)
     return Response(answer, media_type="application/json")
 
 
-async def build_queue(user: User, container: Container) -> QueuePublic:
+class ViewerQueue:
+    """The queue as everyone sees it, and each viewer's answer (``mine`` set on theirs)."""
+
+    def __init__(self, items: list[QueueItemPublic], owners: list[int]) -> None:
+        self._items = items
+        self._owners = owners
+        self._answers: dict[int, bytes] = {}
+
+    def for_viewer(self, user_id: int) -> bytes:
+        answer = self._answers.get(user_id)
+        if answer is None:
+            data = [
+                item.model_copy(update={"mine": True}) if owner == user_id else item
+                for item, owner in zip(self._items, self._owners, strict=True)
+            ]
+            public = QueuePublic.model_construct(data=data, count=len(data))
+            answer = self._answers[user_id] = public.model_dump_json().encode()
+        return answer
+
+
+async def build_queue(container: Container) -> ViewerQueue:
     items = await container.queue.queue()
     names = await container.accounts.usernames({i.user_id for i in items})
     data = []
@@ -55,7 +76,7 @@ async def build_queue(user: User, container: Container) -> QueuePublic:
                 position=item.position,
                 id=item.delivery_id,
                 owner=names.get(item.user_id, "?"),
-                mine=item.user_id == user.id,
+                mine=False,
                 command=item.command,
                 from_room=item.from_room,
                 to_room=item.to_room,
@@ -68,7 +89,7 @@ async def build_queue(user: User, container: Container) -> QueuePublic:
                 priority=priority,
             )
         )
-    return QueuePublic(data=data, count=len(data))
+    return ViewerQueue(data, [item.user_id for item in items])
 
 
 def library_public(entry: LibraryEntry) -> LibraryEntryPublic:
