@@ -84,23 +84,28 @@ async def drive(
 ) -> Phase:
     status: dict[int, int] = {}
     latencies: list[float] = []
-    stop_at = time.monotonic() + seconds
+    # One connection per client, as 64 separate users would have (a single shared httpx
+    # pool serialises badly at this concurrency and would measure itself).  The clients
+    # are made before the clock starts: making one takes the load generator ~20 ms of
+    # CPU, which would otherwise stall the first requests and count against the server.
+    pool = [httpx.AsyncClient(base_url=base, timeout=30) for _ in range(clients)]
 
-    async def one_client(i: int) -> None:
-        # One connection per client, as 64 separate users would have (a single shared
-        # httpx pool serialises badly at this concurrency and would measure itself).
-        async with httpx.AsyncClient(base_url=base, timeout=30) as client:
-            n = 0
-            while time.monotonic() < stop_at:
-                t0 = time.perf_counter()
-                response = await request(client, i * 1_000_000 + n)  # type: ignore[misc]
-                latencies.append(time.perf_counter() - t0)
-                status[response.status_code] = status.get(response.status_code, 0) + 1
-                n += 1
+    async def one_client(i: int, client: httpx.AsyncClient) -> None:
+        n = 0
+        while time.monotonic() < stop_at:
+            t0 = time.perf_counter()
+            response = await request(client, i * 1_000_000 + n)  # type: ignore[misc]
+            latencies.append(time.perf_counter() - t0)
+            status[response.status_code] = status.get(response.status_code, 0) + 1
+            n += 1
 
-    started = time.monotonic()
-    await asyncio.gather(*(one_client(i) for i in range(clients)))
-    elapsed = time.monotonic() - started
+    try:
+        started = time.monotonic()
+        stop_at = started + seconds
+        await asyncio.gather(*(one_client(i, c) for i, c in enumerate(pool)))
+        elapsed = time.monotonic() - started
+    finally:
+        await asyncio.gather(*(c.aclose() for c in pool))
     return Phase(name, len(latencies), status, latencies, elapsed)
 
 
@@ -216,6 +221,7 @@ async def run(clients: int, seconds: float, workdir: Path) -> dict[str, object]:
     queue_ratio = queue.rps / bare_queue.rps
     print(f"submit rate / bare: {submit_ratio:.2f}    queue rate / bare: {queue_ratio:.2f}")
     print(f"201 answers: {created}, rows stored after the submit phase: {rows}")
+    print(f"open items during the queue phase: {open_items} ({len(queue_json):,} bytes an answer)")
     server_errors = sum(v for k, v in (submit.status | queue.status).items() if k >= 500)
     return {
         "bench": "api_load",
@@ -231,6 +237,8 @@ async def run(clients: int, seconds: float, workdir: Path) -> dict[str, object]:
         "queue_p99_ms": round(queue.pct(0.99), 2),
         "bare_queue_rps": round(bare_queue.rps, 1),
         "queue_ratio": round(queue_ratio, 3),
+        "queue_open_items": open_items,
+        "queue_answer_bytes": len(queue_json),
         "created_201": created,
         "rows": rows,
         "rows_match_201": rows == created,
