@@ -91,6 +91,7 @@ def test_seven_tasks_adjustment_cuts_steps_near_the_limit(tmp_path: Path) -> Non
     r = json.loads((tmp_path / "results.json").read_text())
     assert r["without"]["delivered"] == r["with"]["delivered"] == 7
     assert r["with"]["deadlines_met"] >= r["without"]["deadlines_met"]
-    assert r["reduction_pct"] > 15.0
-    assert r["limit"]["ours_over_limit"] < 1.05
+    assert r["reduction_pct"] >= 17.4  # the paper's figure
+    # The limit is a bound (legs measured from every release spot), within noise of ours.
+    assert 0.99 <= r["limit"]["ours_over_limit"] < 1.05
     assert all(s["reduction_pct"] > -3.0 for s in r["other_sets"])
