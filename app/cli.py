@@ -9,8 +9,11 @@ from __future__ import annotations
 import argparse
 import asyncio
 import getpass
+import os
+import socket
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 from pydantic import ValidationError
 
@@ -74,15 +77,22 @@ def cmd_serve(args: argparse.Namespace) -> None:
     settings = load_settings(host=args.host, port=args.port)
     configure_logging(settings.log_level)
     asyncio.run(_require_database(settings))
+    host, port = settings.host, settings.port
+    where: dict[str, Any] = {"host": host, "port": port}
+    if args.fd is not None:
+        # An inherited, already listening socket (socket activation): connections made
+        # before the service is up wait in its backlog instead of being refused.
+        with socket.socket(fileno=os.dup(args.fd)) as inherited:
+            host, port = inherited.getsockname()[:2]
+        where = {"fd": args.fd}
     print(
-        f"Errand is starting on http://{settings.host}:{settings.port}/  "
+        f"Errand is starting on http://{host}:{port}/  "
         f"(dashboard at /, API docs at /docs; Ctrl-C stops it)",
         flush=True,
     )
     uvicorn.run(
         create_app(settings),
-        host=settings.host,
-        port=settings.port,
+        **where,
         log_level=settings.log_level.lower(),
         lifespan="on",
     )
@@ -228,6 +238,11 @@ def build_parser() -> argparse.ArgumentParser:
     serve = sub.add_parser("serve", help="run the API, the dashboard and one robot worker")
     serve.add_argument("--host", help="listen address (ERRAND_HOST)")
     serve.add_argument("--port", type=int, help="listen port (ERRAND_PORT)")
+    serve.add_argument(
+        "--fd",
+        type=int,
+        help="serve on this inherited, already listening socket instead of --host/--port",
+    )
     serve.set_defaults(func=cmd_serve)
 
     worker = sub.add_parser("worker", help="run one robot worker as its own process")

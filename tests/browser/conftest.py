@@ -1,6 +1,7 @@
 """Browser-test fixtures: a real ``errand serve`` process and the system Chromium.
 
-The server runs on 127.0.0.1 on a free port against a fresh, migrated SQLite file.
+The server runs on 127.0.0.1, on a socket the fixture binds, against a fresh, migrated
+SQLite file.
 It starts at real-time speed (1) so that a delivery stays in the queue long enough to
 be reprioritised while the robot is seen moving; the test that waits for a delivery to
 finish switches the speed to "as fast as possible" through the operator's controls.
@@ -14,7 +15,6 @@ import shutil
 import socket
 import subprocess
 import sys
-import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,12 +42,6 @@ START_TIMEOUT_S = 30.0
 STOP_TIMEOUT_S = 10.0
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
-
-
 def _errand() -> list[str]:
     # Prefer the project's own entry point; fall back to the running interpreter.
     if ERRAND.exists():
@@ -71,29 +65,36 @@ class Server:
 
 @pytest.fixture(scope="session")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
-    """``errand serve`` on a free port with its robot worker; always stopped afterwards."""
+    """``errand serve`` on a free port with its robot worker; always stopped afterwards.
+
+    The test binds the listening socket and hands it to the server (``--fd``), so the
+    first request simply waits in the socket's backlog until the service is up.
+    """
     folder = tmp_path_factory.mktemp("errand-browser")
-    port = _free_port()
+    listener = socket.socket()
+    listener.bind(("127.0.0.1", 0))
+    listener.listen(64)
+    port = int(listener.getsockname()[1])
     env = {
         **os.environ,
         "ERRAND_DATABASE_URL": f"sqlite+aiosqlite:///{folder / 'errand.db'}",
         "ERRAND_ADMIN_PASSWORD": ADMIN_PASSWORD,
         "ERRAND_SIM_SPEED": "1",
-        "ERRAND_HOST": "127.0.0.1",
-        "ERRAND_PORT": str(port),
     }
     subprocess.run(
         [*_errand(), "db", "upgrade"], env=env, cwd=ROOT, check=True, capture_output=True
     )
     log = folder / "serve.log"
-    with log.open("wb") as out:
+    with listener, log.open("wb") as out:
         process = subprocess.Popen(
-            [*_errand(), "serve", "--host", "127.0.0.1", "--port", str(port)],
+            [*_errand(), "serve", "--fd", str(listener.fileno())],
             env=env,
             cwd=ROOT,
             stdout=out,
             stderr=subprocess.STDOUT,
+            pass_fds=(listener.fileno(),),
         )
+    # Our copy of the socket is closed: if the server dies, the waiting request fails.
     running = Server(f"http://127.0.0.1:{port}", log, process)
     try:
         _wait_healthy(running)
@@ -108,19 +109,16 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
 
 
 def _wait_healthy(server: Server) -> None:
-    deadline = time.monotonic() + START_TIMEOUT_S
-    while time.monotonic() < deadline:
-        if server.process.poll() is not None:
-            pytest.fail(
-                f"errand serve exited with {server.process.returncode}:\n{server.log_tail()}"
-            )
-        try:
-            if httpx.get(f"{server.base_url}/healthz", timeout=1.0).status_code == 200:
-                return
-        except httpx.HTTPError:
-            pass
-        time.sleep(0.2)
-    pytest.fail(f"errand serve was not healthy within {START_TIMEOUT_S} s:\n{server.log_tail()}")
+    """One health request, answered once the service is up (it waited in the backlog)."""
+    try:
+        response = httpx.get(f"{server.base_url}/healthz", timeout=START_TIMEOUT_S)
+    except httpx.HTTPError as exc:
+        status = server.process.poll()
+        why = f"exited with {status}" if status is not None else f"did not answer ({exc!r})"
+        pytest.fail(f"errand serve {why}:\n{server.log_tail()}")
+    if response.status_code == 200:
+        return
+    pytest.fail(f"errand serve is not healthy: {response.text}\n{server.log_tail()}")
 
 
 class Api:

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import os
+import socket
 import subprocess
 import sys
 from pathlib import Path
 
+import httpx
 import pytest
 
 ERRAND = [sys.executable, "-m", "app.cli"]
@@ -58,3 +60,33 @@ def test_db_upgrade_then_users_add(tmp_path: Path) -> None:
     assert again.stderr.strip() == "errand: username: 'ada' is already taken"
     short = run(["users", "add", "cy", "--password", "short"], env)
     assert short.returncode == 1 and "password: at least 8 characters" in short.stderr
+
+
+def test_serve_on_an_inherited_socket_answers_a_request_made_before_it_was_up(
+    tmp_path: Path,
+) -> None:
+    env = {
+        "ERRAND_DATABASE_URL": f"sqlite+aiosqlite:///{tmp_path / 'e.db'}",
+        "ERRAND_ADMIN_PASSWORD": "fd-admin-password",
+        "ERRAND_RUN_WORKER": "false",
+    }
+    assert run(["db", "upgrade"], env).returncode == 0
+    with socket.socket() as listener:
+        listener.bind(("127.0.0.1", 0))
+        listener.listen(8)
+        port = listener.getsockname()[1]
+        server = subprocess.Popen(
+            [*ERRAND, "serve", "--fd", str(listener.fileno())],
+            env={**os.environ, **env},
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            pass_fds=(listener.fileno(),),
+        )
+    try:
+        # Sent at once: it waits in the socket's backlog until the service is up.
+        response = httpx.get(f"http://127.0.0.1:{port}/healthz", timeout=30)
+        assert response.status_code == 200 and response.json()["status"] == "ok"
+    finally:
+        server.terminate()
+        out, _ = server.communicate(timeout=20)
+    assert f"http://127.0.0.1:{port}/" in out.decode()  # the start line names the real address
