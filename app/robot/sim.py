@@ -329,9 +329,10 @@ class _Office:
             shape.friction = 0.3
             space.add(body, shape)
             # The wheels act through a kinematic "control" body: each sub-step it moves
-            # at the velocity the wheels ask for, and velocity-only joints drag the robot
-            # along with bounded force, so contacts (which are unbounded) win against
-            # walls and other robots.
+            # at the velocity the wheels ask for, and velocity-only joints (max_bias 0)
+            # drag the robot along with bounded force, so contacts (which are unbounded)
+            # win against walls and other robots.  The joints never read the control
+            # body's pose, so nothing moves it but that velocity.
             control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
             control.position = (pose.x, pose.y)  # spawn: the control body starts on the robot
             control.angle = pose.heading  # spawn
@@ -440,9 +441,6 @@ class _Office:
         space = self.space
         dt = self._dt
         self._fresh_joints()
-        for bot, control, _, _ in drives:
-            control.position = bot.body.position
-            control.angle = bot.body.angle
         last = cfg.substeps - 1
         for i in range(cfg.substeps):
             if i == last:
