@@ -484,25 +484,18 @@ class RobotWorker:
         if assignment is None:
             self.session = None
             return
-        assert self.sim is not None
-        if assignment.module == "find_object" and not assignment.carrying:
-            # The sender has put the parcel under the light of the room it is picked up
-            # from (placing is a no-op when a parcel already waits there).  Also on a
-            # retry: in a shared office another robot may have taken the parcel that
-            # was waiting, and the sender puts this delivery's down once the spot is free.
-            room = assignment.from_room or self._believed
-            if room in self.world.rooms:
-                self.sim.place_parcel(room)
-        retry = assignment.reason == "retry"
-        if (
-            previous is not None
-            and assignment.same_module(previous)
-            and self.session is not None
-            and not retry
-        ):
+        if assignment.continues(previous) and self.session is not None:
             return  # same module: keep running it, with the new lease token
         # A new module, or a retry after STUCK: a fresh controller (its stuck count and
         # memory start again, so the retry gets the module's whole stuck limit).
+        assert self.sim is not None
+        if assignment.module == "find_object" and not assignment.carrying:
+            # The sender has put the parcel under the light of the room it is picked up
+            # from (placing is a no-op when a parcel already waits there).  On a retry
+            # too: in a shared office another robot may have taken the one waiting.
+            room = assignment.from_room or self._believed
+            if room in self.world.rooms:
+                self.sim.place_parcel(room)
         self.session = ModuleSession(self.sim, assignment.module, assignment.params, record=False)
         self._module_steps = 0
         self._module_started_in = self._believed

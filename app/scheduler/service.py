@@ -76,6 +76,7 @@ from app.scheduler.priority import (
     priority_arrays,
 )
 from app.scheduler.views import (
+    RETRY,
     Assignment,
     CheckEvent,
     DeliveryView,
@@ -719,7 +720,7 @@ class QueueService:
                 events,
                 at_boundary=at_boundary or active is None,
                 evaluate=True,
-                continue_reason="retry" if isinstance(event, ModuleStuck) else "continued",
+                continue_reason=RETRY if isinstance(event, ModuleStuck) else "continued",
             )
             await unit.append_events(events)
         return Directive(assignment=assignment, decision=decision, finished=tuple(finished))

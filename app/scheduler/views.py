@@ -123,6 +123,10 @@ class QueueItem:
 # The robot's side
 
 
+RETRY = "retry"
+"""The :attr:`Assignment.reason` of a module given again after it reported STUCK."""
+
+
 @dataclass(frozen=True, slots=True)
 class Assignment:
     """The module a robot must run now, under a lease.
@@ -152,12 +156,20 @@ class Assignment:
     deadline: datetime
 
     def same_module(self, other: Assignment | None) -> bool:
-        """True when ``other`` asks for the very module this one does (keep running it)."""
+        """True when ``other`` asks for the very module this one does."""
         return other is not None and (
             other.delivery_id,
             other.subtask_index,
             other.module_index,
         ) == (self.delivery_id, self.subtask_index, self.module_index)
+
+    def continues(self, running: Assignment | None) -> bool:
+        """Whether the robot keeps running the module of ``running`` (with this lease).
+
+        True for the same module, except a :data:`RETRY`: a module that reported STUCK
+        starts afresh, with its whole stuck limit.
+        """
+        return self.reason != RETRY and self.same_module(running)
 
 
 @dataclass(frozen=True, slots=True)
@@ -165,7 +177,7 @@ class Directive:
     """The planner's answer to a check event.
 
     ``assignment`` is what to run now (it may be the module already running: compare
-    with :meth:`Assignment.same_module`, and always adopt the new ``lease_token``);
+    with :meth:`Assignment.continues`, and always adopt the new ``lease_token``);
     None means the robot holds nothing and the queue has nothing for it: park.
     ``decision`` is the Eq (5) evaluation (None when it was not evaluated);
     ``finished`` lists deliveries that reached done or failed during this call.

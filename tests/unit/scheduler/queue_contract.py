@@ -341,9 +341,11 @@ class QueueContract:
             assert a is not None and a.delivery_id == view.id
             stuck = ModuleStuck(a.subtask_index, a.module_index, "no progress", "corridor")
             directive = await service.report("r1", a.delivery_id, a.lease_token, stuck)
-            a = directive.assignment
+            previous, a = a, directive.assignment
             if attempt < 3:
                 assert a is not None and a.reason == "retry" and a.module == "navigate"
+                # the same module, but the robot must start it afresh
+                assert a.same_module(previous) and not a.continues(previous)
         assert directive.finished == (view.id,)
         failed = await service.get(MEMBER_A, view.id)
         assert failed.status is DeliveryStatus.FAILED
@@ -495,7 +497,7 @@ class QueueContract:
         d = directive.decision
         assert d is not None and not d.switch and d.reason is SwitchReason.LOW_SLACK
         assert d.slack_s == pytest.approx(20.48)
-        assert directive.assignment is not None and directive.assignment.same_module(a)
+        assert directive.assignment is not None and directive.assignment.continues(a)
         assert "switch_declined" in await kinds(service, first)
         assert (await service.get(OPERATOR, second)).status is DeliveryStatus.QUEUED
 
