@@ -53,7 +53,7 @@ class TravelTable:
     loaded: Mapping[tuple[str, str], int]
     chained: Mapping[tuple[str, str], int]
     failed: tuple[str, ...] = ()
-    """Legs that did not reach their goal within the budget (their cost is the budget)."""
+    """Legs no run of which reached its goal within the budget (their cost is the budget)."""
 
     def to_json(self) -> dict[str, Any]:
         def table(m: Mapping[tuple[str, str], int]) -> dict[str, int]:
@@ -68,7 +68,7 @@ class TravelTable:
 
 
 def measure_travel(world: World, seed: int = 1) -> TravelTable:
-    """Measure every leg once, branching from snapshots of one seeded simulation."""
+    """Measure every leg, branching from snapshots of one seeded simulation."""
     rooms = list(world.rooms)
     empty: dict[tuple[str, str], int] = {}
     loaded: dict[tuple[str, str], int] = {}
@@ -76,37 +76,47 @@ def measure_travel(world: World, seed: int = 1) -> TravelTable:
     failed: list[str] = []
     start = Simulator(world, seed, start=CORRIDOR).snapshot()
 
-    def leg(
-        snapshot: dict[str, Any], calls: list[ModuleCall], parcel_in: str | None, name: str
-    ) -> tuple[int, dict[str, Any]]:
+    def run(
+        snapshot: dict[str, Any], calls: list[ModuleCall], parcel_in: str | None
+    ) -> tuple[int | None, dict[str, Any]]:
+        """Steps of one run of ``calls`` (None: it failed) and the state it ended in."""
         sim = Simulator.restore(world, snapshot)
         parcel = sim.place_parcel(parcel_in) if parcel_in else None
-        run = run_sequence(sim, calls, budget=BUDGET, record=False)
-        if not run.succeeded:
-            failed.append(name)
+        sequence = run_sequence(sim, calls, budget=BUDGET, record=False)
         if parcel is not None and sim.held_object() is None and parcel in sim.object_ids():
             sim.collect(parcel)  # the recipient takes it away, as in the service
-        return run.steps if run.succeeded else BUDGET, sim.snapshot()
+        return (sequence.steps if sequence.succeeded else None), sim.snapshot()
+
+    def cost(name: str, steps: list[int | None]) -> int:
+        """The fewest steps of the runs that succeeded; the budget if none did."""
+        done = [s for s in steps if s is not None]
+        if not done:
+            failed.append(name)
+        return min(done, default=BUDGET)
 
     entered: dict[str, dict[str, Any]] = {}
     for f in rooms:
-        empty[(CORRIDOR, f)], entered[f] = leg(start, go_calls(f), None, f"corridor->{f}")
-    released: dict[str, list[dict[str, Any]]] = {}
+        steps, entered[f] = run(start, go_calls(f), None)
+        empty[(CORRIDOR, f)] = cost(f"corridor->{f}", [steps])
+    released: dict[str, list[dict[str, Any]]] = {t: [] for t in rooms}
     for f in rooms:
         for t in rooms:
             if t != f:
-                loaded[(f, t)], after = leg(entered[f], _carry_calls(t), f, f"{f}=>{t}")
-                released.setdefault(t, []).append(after)
+                steps, after = run(entered[f], _carry_calls(t), f)
+                loaded[(f, t)] = cost(f"{f}=>{t}", [steps])
+                if steps is not None:
+                    released[t].append(after)
     # A leg from a room starts wherever the last parcel was left there: every release
     # spot measured in that room is tried and the fewest steps count (a limit is a bound).
     for p in rooms:
         for f in rooms:
             if f != p:
-                empty[(p, f)] = min(
-                    leg(spot, go_calls(f), None, f"{p}->{f}")[0] for spot in released[p]
+                spots = released[p]
+                empty[(p, f)] = cost(
+                    f"{p}->{f}", [run(spot, go_calls(f), None)[0] for spot in spots]
                 )
-                chained[(p, f)] = min(
-                    leg(spot, _carry_calls(f), p, f"{p}=>{f} (chained)")[0] for spot in released[p]
+                chained[(p, f)] = cost(
+                    f"{p}=>{f} (chained)", [run(spot, _carry_calls(f), p)[0] for spot in spots]
                 )
     return TravelTable(empty, loaded, chained, tuple(failed))
 
