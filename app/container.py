@@ -57,8 +57,7 @@ class QueueCache:
         self.version: tuple[int, int] = (-1, -1)
         self._answers: asyncio.Future[QueueAnswers] | None = None
         self._read: asyncio.Task[int] | None = None
-        self._reads_started = 0
-        self._read_number = 0
+        self._reads_started = 0  # the number of ``_read``, the latest read
 
     async def latest(self, read: Callable[[], Awaitable[int]]) -> int:
         """``read()``'s answer from a call that began after this one was made."""
@@ -67,10 +66,9 @@ class QueueCache:
             task = self._read
             if task is None or task.done():
                 self._reads_started += 1
-                self._read_number = self._reads_started
                 task = self._read = asyncio.create_task(_call(read))
                 return await asyncio.shield(task)
-            if self._read_number > ticket:  # began after this call: its answer will do
+            if self._reads_started > ticket:  # began after this call: its answer will do
                 return await asyncio.shield(task)
             await asyncio.wait([task])  # an older read: let it finish, then read anew
 
