@@ -334,9 +334,10 @@ def test_the_dashboard_fits_a_phone(
     screenshot(page, "phone-view")
 
 
-def test_a_queue_of_200_renders_quickly(
+def test_a_queue_of_200_arrives_live_and_a_refresh_keeps_its_rows(
     pages: Pages, make_user: Callable[..., tuple[str, str]]
 ) -> None:
+    """Timing is bench/dashboard.py's; here: what a keyed refresh keeps and touches."""
     page = pages.signed_in(make_user())
     # 200 submissions at once, straight to the API with the page's own token.
     page.evaluate(
@@ -352,13 +353,31 @@ def test_a_queue_of_200_renders_quickly(
     )
     # They arrive through the live feed: no reload, no polling.
     expect(page.locator("#queue-list li")).to_have_count(200, timeout=10_000)
-    # Re-render the full queue with every row changed, and time it in the page.
-    took = page.evaluate(
+    outcome = page.evaluate(
         """() => {
-            const items = window.errand.state.queue.map(q => ({...q, position: q.position + 1}));
-            const t0 = performance.now();
-            window.errand.queue.setItems(items);
-            return performance.now() - t0;
+            const list = document.querySelector('#queue-list');
+            const before = [...list.children];
+            const base = window.errand.state.queue;
+            const observer = new MutationObserver(() => {});
+            observer.observe(list, {subtree: true, childList: true, attributes: true,
+                                    characterData: true});
+            window.errand.queue.setItems(base);  // nothing changed
+            const untouched = observer.takeRecords().length;
+            window.errand.queue.setItems(base.map(q => ({...q, position: q.position + 1})));
+            const touched = observer.takeRecords().length;
+            observer.disconnect();
+            const after = [...list.children];
+            const shown = after.map(el => Number(el.dataset.position));
+            window.errand.queue.setItems(base);
+            return {
+                untouched, touched, shown,
+                same_nodes: after.length === before.length
+                    && after.every((el, i) => el === before[i]),
+                wanted: base.map(q => q.position + 1),
+            };
         }"""
     )
-    assert took < 100, f"re-rendering 200 rows took {took:.0f} ms"
+    assert outcome["untouched"] == 0  # an unchanged queue changes nothing in the page
+    assert outcome["touched"] > 0
+    assert outcome["same_nodes"]  # every row updated in place: open panels and focus survive
+    assert outcome["shown"] == outcome["wanted"]
