@@ -79,10 +79,6 @@ class EventHub:
         self._subscriptions: set[Subscription] = set()
         self.last_robot: dict[str, dict[str, Any]] = {}
 
-    @property
-    def subscriber_count(self) -> int:
-        return len(self._subscriptions)
-
     def publish(self, event: LiveEvent) -> None:
         """Deliver ``event`` to every subscriber that accepts it (never blocks)."""
         if event.kind == ROBOT:

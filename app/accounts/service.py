@@ -137,11 +137,6 @@ class AccountService:
         except IntegrityError as exc:
             raise UsernameTaken("username", f"{username!r} is already taken") from exc
 
-    async def get_user(self, user_id: int) -> User | None:
-        async with self._db.read_session() as session:
-            row = await session.get(UserRow, user_id)
-            return None if row is None else _user(row)
-
     async def usernames(self, user_ids: set[int]) -> dict[int, str]:
         """The user name of each id (ids that do not exist are left out)."""
         if not user_ids:

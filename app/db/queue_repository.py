@@ -236,12 +236,6 @@ class SqlQueueUnit:
         result = await self.session.execute(_OPEN_ENTRIES)
         return list(starmap(QueueEntry, result))
 
-    async def count_open(self) -> int:
-        count = await self.session.scalar(
-            select(func.count()).select_from(DeliveryRow).where(DeliveryRow.status.in_(_OPEN))
-        )
-        return int(count or 0)
-
     async def held_by(self, robot_id: str) -> list[Delivery]:
         rows = await self._rows(
             select(DeliveryRow)

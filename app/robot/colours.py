@@ -38,11 +38,6 @@ FLOOR_TOP_DOWN: Final[BGR] = (250, 250, 250)
 """The floor in the top-down picture."""
 
 
-def is_door_colour(name: str) -> bool:
-    """Whether ``name`` is a colour a door may have (``"black"`` is not: it means closed)."""
-    return name in DOOR_COLOURS
-
-
 ROBOT_BODY: Final[BGR] = (140, 140, 140)
 """Another robot, as a camera sees it: mid grey, unsaturated and far brighter than a
 closed door, so vision never takes a robot for a door of any colour."""

@@ -275,10 +275,6 @@ class FleetRobot(Simulator):
         self.fleet._pending.clear()
         super().advance(command)
 
-    def engage(self) -> None:
-        """Make the fleet's ticks wait for this robot's :meth:`step_async` again."""
-        self.fleet._engaged.add(self.robot_id)
-
     async def step_async(self, command: MotorCommand) -> StepResult:
         """Engage this robot, submit ``command`` and wait until the tick has run.
 
@@ -299,11 +295,6 @@ class FleetRobot(Simulator):
             fleet._pending.pop(self.robot_id, None)
             self.disengage()
             raise
-
-    @property
-    def engaged(self) -> bool:
-        """Whether the fleet's ticks wait for this robot's :meth:`step_async`."""
-        return self.robot_id in self.fleet._engaged
 
     def disengage(self) -> None:
         """Stop waiting for this robot (it parks: it holds still in the ticks that follow).

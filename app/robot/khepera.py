@@ -42,11 +42,6 @@ class RobotSpec:
     grip_half_width: float = 15.0
     """How far (mm) to either side of the heading an object's centre may be to be gripped."""
 
-    @property
-    def max_turn_rate(self) -> float:
-        """Angular speed (rad/s) with the wheels at full speed in opposite directions."""
-        return 2.0 * self.top_speed / self.wheel_base
-
     def body_velocity(self, left: float, right: float) -> tuple[float, float]:
         """Forward speed (mm/s) and turn rate (rad/s, + = left) for wheel fractions.
 

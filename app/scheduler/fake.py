@@ -152,9 +152,6 @@ class InMemoryQueueUnit:
             if d.status in OPEN_STATUSES
         ]
 
-    async def count_open(self) -> int:
-        return sum(1 for d in self._s.deliveries.values() if d.status in OPEN_STATUSES)
-
     async def held_by(self, robot_id: str) -> list[Delivery]:
         return [
             replace(d)
@@ -259,10 +256,6 @@ class InMemoryQueueUnit:
 
     async def robot_rooms(self) -> dict[str, str | None]:
         return dict(self._s.robots)
-
-    def set_robot_room(self, robot_id: str, room: str | None) -> None:
-        """Test hook: what a worker would write to the robot's ``believed_room``."""
-        self._s.robots[robot_id] = room
 
 
 def _conforms(store: InMemoryQueueStore) -> QueueStore:

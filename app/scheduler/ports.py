@@ -69,10 +69,6 @@ class QueueUnit(Protocol):
         """The ordering fields of every open (non-terminal) delivery, in id order."""
         ...
 
-    async def count_open(self) -> int:
-        """How many deliveries are open."""
-        ...
-
     async def held_by(self, robot_id: str) -> list[Delivery]:
         """Open deliveries whose ``robot_id`` is this robot, locked, in id order."""
         ...
