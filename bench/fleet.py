@@ -1,6 +1,6 @@
 """Benchmark: deliveries per simulated hour with 1, 2 and 4 robots sharing one office.
 
-Run: ``.venv/bin/python bench/fleet.py [--seed S] [--random N]``
+Run: ``.venv/bin/python bench/fleet.py [--seed S] [--random N] [--repeat K]``
 
 Each run goes through the real planner (a temporary SQLite queue, Eq 3–5 on), one
 RobotWorker per robot and one shared simulated office (robots see and avoid each
@@ -43,6 +43,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--random", type=int, default=12, help="random deliveries")
+    parser.add_argument(
+        "--repeat",
+        type=int,
+        default=0,
+        help="then run four robots on the seven tasks this many more times (runs with "
+        "several robots are not repeatable step for step) and report each run's deliveries",
+    )
     args = parser.parse_args()
     logging.disable(logging.INFO)
     world = load_world()
@@ -73,7 +80,17 @@ def main() -> None:
                 f"{name:<10} {robots:>6} {result.delivered:>4}/{len(result.tasks):<4} "
                 f"{result.total_steps:>6} {rate:>9.1f} {rate / base:>7.2f}x {wall:>7.1f}"
             )
-    print(json.dumps({"bench": "fleet", "seed": args.seed, **figures}))
+    repeats = [
+        asyncio.run(run_fleet_scenario(seven, 4, seed=args.seed)).delivered
+        for _ in range(args.repeat)
+    ]
+    if repeats:
+        print(f"seven tasks, 4 robots, {len(repeats)} more runs: delivered {repeats}")
+    print(
+        json.dumps(
+            {"bench": "fleet", "seed": args.seed, **figures, "seven_4_repeats_delivered": repeats}
+        )
+    )
 
 
 if __name__ == "__main__":
