@@ -7,6 +7,8 @@ from typing import Any
 
 from pydantic import AwareDatetime, BaseModel, ConfigDict, Field, model_validator
 
+from app.core.limits import MAX_NOTE_LENGTH
+from app.core.robot_state import RobotStatus
 from app.core.roles import Role
 from app.scheduler.model import DeliveryStatus, FeedbackKind
 
@@ -136,7 +138,7 @@ class WorldPublic(BaseModel):
 # ---------------------------------------------------------------------------------------
 # Deliveries and the queue
 
-NOTE_MAX = 500
+NOTE_MAX = MAX_NOTE_LENGTH
 
 
 class DeliveryCreate(BaseModel):
@@ -302,7 +304,7 @@ class RobotPublic(BaseModel):
     """A robot's last known state (ground truth is for display only)."""
 
     id: str
-    status: str = Field(description="parked, working, paused or offline")
+    status: RobotStatus = Field(description="what the robot is doing (RobotStatus)")
     pose: PosePublic | None
     believed_room: str | None = Field(description="what the robot believes, from door colours")
     true_room: str | None = Field(description="ground truth, for display and metrics")

@@ -4,6 +4,24 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from datetime import datetime
+from enum import StrEnum
+
+
+class RobotStatus(StrEnum):
+    """What a robot is doing, as its worker reports it and the API shows it."""
+
+    STARTING = "starting"
+    """The worker is loading the robot's world and has not asked for work yet."""
+    PARKED = "parked"
+    """No work: the robot stands still until the planner has something for it."""
+    WORKING = "working"
+    """Running a module of a delivery."""
+    PAUSED = "paused"
+    """Holding still because its delivery's user sent Wait."""
+    WAITING_AT_DOOR = "waiting_at_door"
+    """In front of its target room's closed door, waiting for it to open."""
+    OFFLINE = "offline"
+    """Its worker has not reported for a while (decided by readers, never written)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -16,7 +34,7 @@ class RobotState:
     """
 
     id: str
-    status: str
+    status: RobotStatus | str
     step: int
     believed_room: str | None = None
     true_room: str | None = None

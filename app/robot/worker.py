@@ -39,7 +39,7 @@ from typing import Any, Protocol
 from app.behaviour import ModuleStatus
 from app.core.clock import Clock
 from app.core.percept import GripperAction, MotorCommand
-from app.core.robot_state import RobotState
+from app.core.robot_state import RobotState, RobotStatus
 from app.robot.driver import DriveStep, ModuleSession
 from app.robot.fleet import FleetRobot
 from app.robot.sim import ParcelError, Pose, Simulator, StepResult
@@ -209,7 +209,7 @@ class RobotWorker:
         self.assignment: Assignment | None = None
         self.session: ModuleSession | None = None
         self.stats = WorkerStats()
-        self.status = "starting"
+        self.status: RobotStatus = RobotStatus.STARTING
         self._module_steps = 0
         self._module_started_in: str | None = None
         self._believed: str | None = None
@@ -300,7 +300,7 @@ class RobotWorker:
         if self.assignment.paused:
             await self._sim_step(sim, MotorCommand.stop())
             self._after_step(sim, None)
-            self.status = "paused"
+            self.status = RobotStatus.PAUSED
             await self._heartbeat()
             self._telemetry(sim, None)
             return
@@ -308,7 +308,11 @@ class RobotWorker:
         drive = self.session.apply(control, await self._sim_step(sim, control.command))
         self._module_steps += 0 if drive.status is ModuleStatus.BLOCKED else 1
         self._after_step(sim, drive)
-        self.status = "waiting_at_door" if drive.status is ModuleStatus.BLOCKED else "working"
+        self.status = (
+            RobotStatus.WAITING_AT_DOOR
+            if drive.status is ModuleStatus.BLOCKED
+            else RobotStatus.WORKING
+        )
         self._telemetry(sim, drive)
         believed = drive.result.percept.believed_room
         if drive.result.grip and self.assignment is not None:
@@ -519,8 +523,8 @@ class RobotWorker:
     async def _park(self, sim: Simulator) -> None:
         if isinstance(sim, FleetRobot):
             sim.disengage()
-        if self.status != "parked":
-            self.status = "parked"
+        if self.status is not RobotStatus.PARKED:
+            self.status = RobotStatus.PARKED
             await self._save(sim, with_snapshot=True)
             self._telemetry(sim, None, force=True)
 

@@ -31,6 +31,7 @@ import numpy as np
 
 from app.core.clock import Clock
 from app.core.config import PlannerSettings
+from app.core.limits import MAX_NOTE_LENGTH
 from app.scheduler import library as lib
 from app.scheduler.adjustment import (
     Candidate,
@@ -95,9 +96,6 @@ from app.scheduler.views import (
 
 DEFAULT_ROOMS: tuple[str, ...] = ("room1", "room2", "room3", "room4", "corridor")
 """The default office's places (the world file is the authority; pass its rooms)."""
-
-MAX_NOTE_LENGTH = 2000
-"""Longest note a user may attach to a delivery or to feedback."""
 
 
 def weights_from(settings: PlannerSettings) -> PriorityWeights:
@@ -238,9 +236,10 @@ class QueueService:
 
         Raises :class:`ValidationFailed` (unknown room — the message lists the valid
         ones —, ``from_room == to_room``, a deadline not in the future or beyond the
-        horizon, a malformed command, a note over 2000 characters, a departure room the
-        command needs) or :class:`QueueFull`.  A command without a library entry is
-        stored as ``needs_input`` with an event asking its user for the sequence.
+        horizon, a malformed command, a note over ``MAX_NOTE_LENGTH`` characters, a
+        departure room the command needs) or :class:`QueueFull`.  A command without a
+        library entry is stored as ``needs_input`` with an event asking its user for the
+        sequence.
         """
         request = SubmitRequest(
             from_room=from_room, to_room=to_room, deadline=deadline, command=command, note=note

@@ -9,6 +9,7 @@ from fastapi import APIRouter
 from app.api.deps import ContainerDep, CurrentUser
 from app.api.errors import responses
 from app.api.schemas import PosePublic, RobotPublic, RobotsPublic
+from app.core.robot_state import RobotStatus
 
 router = APIRouter(prefix="/api", tags=["robots"])
 
@@ -31,7 +32,9 @@ async def list_robots(user: CurrentUser, container: ContainerDep) -> RobotsPubli
         data.append(
             RobotPublic(
                 id=state.id,
-                status="offline" if stale and not live else live.get("status", state.status),
+                status=(
+                    RobotStatus.OFFLINE if stale and not live else live.get("status", state.status)
+                ),
                 pose=PosePublic(**pose) if pose else None,
                 believed_room=live.get("believed_room", state.believed_room),
                 true_room=live.get("true_room", state.true_room),

@@ -127,7 +127,7 @@ class QueueContract:
             ({"from_room": "room1", "to_room": "room1"}, "to_room", "differ"),
             ({"from_room": "room1", "to_room": "room2", "command": "Deliver!"}, "command", "lower"),
             ({"from_room": None, "to_room": "room2"}, "from_room", "departure room"),
-            ({"from_room": "room1", "to_room": "room2", "note": "x" * 2001}, "note", "2000"),
+            ({"from_room": "room1", "to_room": "room2", "note": "x" * 501}, "note", "500"),
         ],
     )
     async def test_invalid_submission_names_the_field_and_writes_nothing(
