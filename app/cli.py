@@ -151,11 +151,11 @@ def cmd_users_add(args: argparse.Namespace) -> None:
 async def _run_worker(settings: Settings, robot_id: str | None) -> None:
     import signal
 
-    from app.container import Container, build_worker
+    from app import bootstrap
     from app.db.notify import listen
 
-    container = Container.build(settings)
-    worker = build_worker(container, robot_id)
+    container = bootstrap.build(settings)
+    worker = bootstrap.build_worker(container, robot_id)
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -183,11 +183,15 @@ def cmd_worker(args: argparse.Namespace) -> None:
 def cmd_simulate(args: argparse.Namespace) -> None:
     from pathlib import Path
 
+    from app import bootstrap
     from app.experiments import figures
     from app.experiments.runner import TaskFileError, format_table, load_scenario, run_scenario
-    from app.robot.world import load_world
+    from app.robot.world import WorldError
 
-    world = load_world()
+    try:
+        world = bootstrap.load_world_setting(load_settings().world)
+    except (OSError, WorldError) as exc:
+        raise CliError(f"errand: ERRAND_WORLD: {exc}", EXIT_USAGE) from None
     try:
         scenario = load_scenario(Path(args.tasks), world)
     except TaskFileError as exc:
@@ -197,6 +201,7 @@ def cmd_simulate(args: argparse.Namespace) -> None:
             scenario,
             seed=args.seed,
             adjustment=not args.no_adjustment,
+            world=world,
             step_limit=args.max_steps,
             speed=args.speed,
         )

@@ -1,7 +1,8 @@
-"""The composition root: ``create_app(settings)`` wires everything together.
+"""The service: ``create_app(settings)`` is the FastAPI application of ``errand serve``.
 
-The lifespan is the one place that builds the engine, the services and (later) the
-robot worker, and tears them down again.
+Its lifespan builds the process through :mod:`app.bootstrap` (the services, and the
+robot workers when ``run_worker`` is on), starts the live feed and the change listener,
+and tears everything down again.
 """
 
 from __future__ import annotations
@@ -14,12 +15,12 @@ from typing import Any
 
 from fastapi import FastAPI
 
-from app import __version__
+from app import __version__, bootstrap
 from app.api.errors import install_error_handlers
 from app.api.limits import BodySizeLimit
+from app.api.queue_cache import QueueCache
 from app.api.routes import auth, deliveries, events, health, queue, robots, users, world
 from app.api.routes.web import mount_dashboard
-from app.container import Container, build_workers
 from app.core.clock import Clock
 from app.core.config import Settings
 from app.db.feed import latest_event_id
@@ -34,7 +35,7 @@ def create_app(settings: Settings | None = None, clock: Clock | None = None) -> 
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        container = Container.build(settings, clock)
+        container = bootstrap.build(settings, clock=clock)
         app.state.container = container
         admin_password = settings.admin_password
         created = await container.accounts.ensure_operator(
@@ -60,7 +61,7 @@ def create_app(settings: Settings | None = None, clock: Clock | None = None) -> 
             )
         )
         if settings.run_worker:
-            for worker in await build_workers(container):
+            for worker in await bootstrap.build_workers(container):
                 tasks.append(asyncio.create_task(worker.run(stop), name=f"robot-{worker.robot_id}"))
         try:
             yield
@@ -79,6 +80,7 @@ def create_app(settings: Settings | None = None, clock: Clock | None = None) -> 
         summary="Office deliveries by a robot with a hybrid behaviour-network architecture",
         lifespan=lifespan,
     )
+    app.state.queue_cache = QueueCache()
     install_error_handlers(app)
     app.add_middleware(BodySizeLimit)
     for router in (

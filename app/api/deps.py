@@ -9,6 +9,7 @@ from fastapi.security import OAuth2PasswordBearer
 
 from app.accounts.service import User
 from app.api.errors import problem
+from app.api.queue_cache import QueueCache
 from app.container import Container
 
 oauth2_scheme = OAuth2PasswordBearer(tokenUrl="/api/auth/token", auto_error=False)
@@ -21,6 +22,14 @@ async def get_container(request: Request) -> Container:
 
 
 ContainerDep = Annotated[Container, Depends(get_container)]
+
+
+async def get_queue_cache(request: Request) -> QueueCache:
+    cache: QueueCache = request.app.state.queue_cache
+    return cache
+
+
+QueueCacheDep = Annotated[QueueCache, Depends(get_queue_cache)]
 TokenDep = Annotated[str | None, Depends(oauth2_scheme)]
 
 

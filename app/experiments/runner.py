@@ -1,10 +1,11 @@
 """Run a task file to the end through the real planner, queue, worker and simulator.
 
 This is what ``errand simulate`` and the experiments use: a temporary SQLite database
-migrated like production, the :class:`~app.scheduler.service.QueueService` with its
-Eq (3)–(5), the :class:`~app.robot.worker.RobotWorker` driving the behaviour modules on
-the simulator, and a :class:`~app.core.clock.ManualClock` advanced by one control step
-(64 ms) per step, so deadlines given in steps mean the same thing they do in the paper.
+migrated like production and the process :mod:`app.bootstrap` builds on it — the
+:class:`~app.scheduler.service.QueueService` with its Eq (3)–(5), the
+:class:`~app.robot.worker.RobotWorker` driving the behaviour modules on the simulator —
+with a :class:`~app.core.clock.ManualClock` advanced by one control step (64 ms) per
+step, so deadlines given in steps mean the same thing they do in the paper.
 
 Task files are JSON::
 
@@ -25,17 +26,15 @@ from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
-from app.accounts.service import AccountService
+from app import bootstrap
+from app.container import Container
 from app.core.clock import ManualClock
-from app.core.config import PlannerSettings
+from app.core.config import PlannerSettings, Settings
 from app.core.roles import Role
 from app.db import migrate
-from app.db.engine import Database
-from app.db.queue_repository import SqlQueueStore
-from app.db.robot_repository import SqlRobotStore
 from app.robot.fleet import Fleet
 from app.robot.sim import Pose, Simulator
-from app.robot.worker import RobotWorker, TaskStats, WorkerConfig, WorkerStats
+from app.robot.worker import TaskStats, WorkerConfig, WorkerStats
 from app.robot.world import World, load_world
 from app.scheduler.model import Actor, DeliveryStatus
 from app.scheduler.service import QueueService
@@ -234,28 +233,52 @@ async def run_scenario(
     with tempfile.TemporaryDirectory(prefix="errand-sim-") as tmp:
         url = database_url or f"sqlite+aiosqlite:///{Path(tmp) / 'sim.db'}"
         await asyncio.to_thread(migrate.upgrade, url)
-        db = Database.connect(url)
+        office = _office(url, world, seed, adjustment, planner)
         try:
-            return await _run(
-                scenario, db, world, seed, adjustment, step_limit, planner, speed, observe
-            )
+            return await _run(scenario, office, step_limit, speed, observe)
         finally:
-            await db.dispose()
+            await office.close()
+
+
+def _office(
+    url: str, world: World, seed: int, adjustment: bool, planner: PlannerSettings | None
+) -> Container:
+    """The process of a run: the office on ``url``, time on a clock that starts at T0.
+
+    The clock is a :class:`ManualClock`, advanced one control step (64 ms) per step.
+    """
+    settings = Settings(
+        database_url=url,
+        seed=seed,
+        run_worker=False,
+        planner=(planner or PlannerSettings()).model_copy(
+            update={"adjustment": adjustment, "step_s": STEP_S}
+        ),
+    )
+    return bootstrap.build(settings, clock=ManualClock(T0), world=world)
+
+
+def _manual_clock(office: Container) -> ManualClock:
+    clock = office.clock
+    assert isinstance(clock, ManualClock)  # as _office made it
+    return clock
+
+
+def _worker_config(robot_id: str) -> WorkerConfig:
+    # doors at every step (the scenario's schedule is in steps); snapshots rarely
+    return WorkerConfig(robot_id=robot_id, step_s=STEP_S, doors_poll_s=None, save_every=1000)
 
 
 async def _run(
     scenario: Scenario,
-    db: Database,
-    world: World,
-    seed: int,
-    adjustment: bool,
+    office: Container,
     step_limit: int,
-    planner: PlannerSettings | None,
     speed: float = 0.0,
     observe: Callable[[Simulator, int], None] | None = None,
 ) -> RunResult:
-    clock, queue, actor, ids = await _queue_with_tasks(scenario, db, world, adjustment, planner)
-    doors = {d.room: d.open for d in world.doors}
+    actor, ids = await _submit_tasks(scenario, office)
+    clock = _manual_clock(office)
+    doors = {d.room: d.open for d in office.world.doors}
     schedule = list(scenario.doors)
     stop = asyncio.Event()
 
@@ -272,16 +295,13 @@ async def _run(
             doors[event.room] = event.open
         return dict(doors)
 
-    worker = RobotWorker(
-        world,
-        queue,
-        SqlRobotStore(db),
-        clock,
-        config=WorkerConfig(robot_id="r1", step_s=STEP_S, doors_poll_s=None, save_every=1000),
-        seed=seed,
+    worker = bootstrap.build_worker(
+        office,
+        config=_worker_config("r1"),
         start=scenario.start,
         speed=speed,
         door_wishes=door_wishes,
+        telemetry=False,
         advance_time=clock.advance,
         on_step=on_step,
     )
@@ -294,7 +314,7 @@ async def _run(
     stats = await worker.run(stop, until_idle=True)
     wall_s = time.perf_counter() - started
 
-    results = await _task_results(queue, actor, ids, stats.tasks)
+    results = await _task_results(office.queue, actor, ids, stats.tasks)
     truth = sim.ground_truth()
     return RunResult(
         total_steps=sim.step_count,
@@ -309,32 +329,20 @@ async def _run(
     )
 
 
-async def _queue_with_tasks(
-    scenario: Scenario,
-    db: Database,
-    world: World,
-    adjustment: bool,
-    planner: PlannerSettings | None,
-) -> tuple[ManualClock, QueueService, Actor, dict[int, TaskSpec]]:
-    """A planner on ``db`` with every task of ``scenario`` submitted at step 0."""
-    clock = ManualClock(T0)
-    settings = (planner or PlannerSettings()).model_copy(
-        update={"adjustment": adjustment, "step_s": STEP_S}
-    )
-    queue = QueueService(SqlQueueStore(db), clock, settings, rooms=world.rooms)
-    accounts = AccountService(db, clock)
-    user = await accounts.create_user("simulator", "simulator-password", Role.OPERATOR)
+async def _submit_tasks(scenario: Scenario, office: Container) -> tuple[Actor, dict[int, TaskSpec]]:
+    """Every task of ``scenario`` submitted at step 0, by an operator named simulator."""
+    user = await office.accounts.create_user("simulator", "simulator-password", Role.OPERATOR)
     actor = Actor(user.id, user.role)
     ids: dict[int, TaskSpec] = {}
     for task in scenario.tasks:
-        view = await queue.submit(
+        view = await office.queue.submit(
             actor,
             from_room=task.from_room,
             to_room=task.to_room,
             deadline=T0 + timedelta(seconds=task.deadline_steps * STEP_S),
         )
         ids[view.id] = task
-    return clock, queue, actor, ids
+    return actor, ids
 
 
 async def _task_results(
@@ -403,11 +411,10 @@ async def run_fleet_scenario(
     with tempfile.TemporaryDirectory(prefix="errand-fleet-") as tmp:
         url = f"sqlite+aiosqlite:///{Path(tmp) / 'fleet.db'}"
         await asyncio.to_thread(migrate.upgrade, url)
-        db = Database.connect(url)
+        office = _office(url, world, seed, adjustment, None)
         try:
-            clock, queue, actor, ids = await _queue_with_tasks(
-                scenario, db, world, adjustment, None
-            )
+            actor, ids = await _submit_tasks(scenario, office)
+            clock = _manual_clock(office)
             fleet = Fleet(
                 world, seed=seed, robots={f"r{k + 1}": FLEET_STARTS[k] for k in range(robots)}
             )
@@ -424,18 +431,15 @@ async def run_fleet_scenario(
                     stop.set()
 
             workers = [
-                RobotWorker(
-                    world,
-                    queue,
-                    SqlRobotStore(db),
-                    clock,
-                    config=WorkerConfig(
-                        robot_id=rid, step_s=STEP_S, doors_poll_s=None, save_every=1000
-                    ),
+                bootstrap.build_worker(
+                    office,
+                    config=_worker_config(rid),
+                    sim=fleet.robot(rid),
                     speed=0.0,
+                    door_wishes=None,
+                    telemetry=False,
                     advance_time=advance,
                     on_step=on_step,
-                    sim=fleet.robot(rid),
                 )
                 for rid in fleet.robot_ids
             ]
@@ -448,14 +452,14 @@ async def run_fleet_scenario(
                     mine.object_name = t.object_name or mine.object_name
                     mine.delivered_region = t.delivered_region or mine.delivered_region
                     mine.done_step = t.done_step or mine.done_step
-            results = await _task_results(queue, actor, ids, merged)
+            results = await _task_results(office.queue, actor, ids, merged)
             return FleetResult(
                 total_steps=fleet.step_count,
                 tasks=sorted(results, key=lambda r: r.order),
                 stats={w.robot_id: st for w, st in zip(workers, all_stats, strict=True)},
             )
         finally:
-            await db.dispose()
+            await office.close()
 
 
 def format_table(result: RunResult) -> str:

@@ -7,6 +7,7 @@ and worker processes need not share memory.  Every change is published on the li
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import datetime
 
@@ -41,16 +42,27 @@ class RoomState:
 
 
 class OfficeService:
-    """Rooms, door wishes and the speed factor, in the database."""
+    """Rooms, door wishes and the speed factor, in the database.
+
+    ``on_change`` is called after a door or speed change is stored (the robot workers
+    of this process apply it at once instead of at their next poll).
+    """
 
     def __init__(
-        self, db: Database, clock: Clock, world: World, hub: EventHub, default_speed: float
+        self,
+        db: Database,
+        clock: Clock,
+        world: World,
+        hub: EventHub,
+        default_speed: float,
+        on_change: Callable[[], None] | None = None,
     ) -> None:
         self._db = db
         self._clock = clock
         self.world = world
         self._hub = hub
         self._default_speed = default_speed
+        self._on_change = on_change or (lambda: None)
 
     def check_room(self, room: str) -> None:
         """Raise :class:`UnknownRoom` unless ``room`` is one of the world's rooms."""
@@ -95,6 +107,7 @@ class OfficeService:
             else:
                 row.open, row.updated_at, row.updated_by = open_, now, actor_id
         self._hub.publish(LiveEvent(WORLD, {"type": "door", "room": room, "open": open_}))
+        self._on_change()
         colour = self.world.door_colour(room)
         return RoomState(room, colour, open_, now)
 
@@ -117,4 +130,5 @@ class OfficeService:
             else:
                 row.value, row.updated_at = {"speed": speed}, now
         self._hub.publish(LiveEvent(WORLD, {"type": "speed", "speed": speed}))
+        self._on_change()
         return speed

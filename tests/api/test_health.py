@@ -57,9 +57,9 @@ async def test_first_start_creates_one_operator(database_url: str) -> None:
 
 
 async def _authenticate(url: str, name: str, password: str) -> object:
-    from app.container import Container
+    from app import bootstrap
 
-    container = Container.build(Settings(database_url=url))
+    container = bootstrap.build(Settings(database_url=url))
     try:
         return await container.accounts.authenticate(name, password)
     finally:

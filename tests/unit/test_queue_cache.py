@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import asyncio
 
-from app.container import QueueCache
+from app.api.queue_cache import QueueCache
 
 
 async def test_requests_share_only_a_read_that_began_after_they_arrived() -> None:

@@ -162,7 +162,6 @@ async def give_feedback(
 ) -> DeliveryPublic:
     """Wait (hold), Critical (above all normal work) or Minor (lower)."""
     view = await container.queue.feedback(actor_of(user), delivery_id, body.kind, body.note)
-    container.wake_workers()
     return (await publish(container, user, [view]))[0]
 
 
@@ -176,7 +175,6 @@ async def cancel(
 ) -> DeliveryPublic:
     """Cancel a delivery that is not finished."""
     view = await container.queue.cancel(actor_of(user), delivery_id)
-    container.wake_workers()
     return (await publish(container, user, [view]))[0]
 
 
@@ -193,5 +191,4 @@ async def supply_sequence(
     The answer becomes a new version of the library entry for the command.
     """
     view = await container.queue.supply_sequence(actor_of(user), delivery_id, body.definition)
-    container.wake_workers()
     return (await publish(container, user, [view]))[0]

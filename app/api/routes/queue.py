@@ -6,8 +6,9 @@ from typing import Annotated
 
 from fastapi import APIRouter, Path, Response
 
-from app.api.deps import ContainerDep, CurrentUser, OperatorUser
+from app.api.deps import ContainerDep, CurrentUser, OperatorUser, QueueCacheDep
 from app.api.errors import responses
+from app.api.queue_cache import QueueAnswers
 from app.api.routes.deliveries import actor_of, priority_public
 from app.api.schemas import (
     LibraryEntryPublic,
@@ -17,7 +18,7 @@ from app.api.schemas import (
     QueueItemPublic,
     QueuePublic,
 )
-from app.container import Container, QueueAnswers
+from app.container import Container
 from app.db.feed import latest_event_id
 from app.scheduler.model import LibraryEntry
 
@@ -27,13 +28,12 @@ Command = Annotated[str, Path(min_length=1, max_length=32, pattern=r"^[a-z][a-z0
 
 
 @router.get("/queue", response_model=QueuePublic, responses=responses(401))
-async def get_queue(user: CurrentUser, container: ContainerDep) -> Response:
+async def get_queue(user: CurrentUser, container: ContainerDep, cache: QueueCacheDep) -> Response:
     """Every open delivery in dispatch order, with its priority and the terms behind it.
 
     The answer is at most one second old: it is computed once per change of the queue
     (or per second, as priorities move with time), then reused for every viewer.
     """
-    cache = container.queue_cache
     event_id = await cache.latest(lambda: latest_event_id(container.db))
     version = (event_id, int(container.clock.now().timestamp()))
 
@@ -122,5 +122,4 @@ async def put_library(
     entry = await container.queue.put_library(
         actor_of(operator), command, body.definition, body.reason
     )
-    container.wake_workers()
     return library_public(entry)

@@ -74,7 +74,6 @@ async def set_door(
         state = await container.office.set_door(room, body.open, operator.id)
     except UnknownRoom as exc:
         raise problem(404, str(exc), loc=("path", "room"), type_="not_found") from exc
-    await container.on_door_changed(room, body.open)
     return room_public(state)
 
 
@@ -92,5 +91,4 @@ async def set_speed(
 ) -> SpeedPublic:
     """Set the simulation speed (operators only): 1 = real time, 0 = as fast as possible."""
     speed = await container.office.set_speed(body.speed)
-    container.wake_workers()
     return SpeedPublic(speed=speed)
