@@ -110,19 +110,23 @@ def cmd_db(args: argparse.Namespace) -> None:
         else:
             migrate.downgrade(settings.database_url, args.revision or "base")
     except (OSError, ConnectionError) as exc:
-        raise CliError(f"errand: {describe_error(settings.database_url, exc)}", 3) from None
+        raise CliError(
+            f"errand: {describe_error(settings.database_url, exc)}", EXIT_UNAVAILABLE
+        ) from None
     except Exception as exc:
         if type(exc).__module__.startswith(("sqlalchemy", "asyncpg", "sqlite3")):
-            raise CliError(f"errand: {describe_error(settings.database_url, exc)}", 3) from None
+            raise CliError(
+                f"errand: {describe_error(settings.database_url, exc)}", EXIT_UNAVAILABLE
+            ) from None
         raise
     print(f"database {redact(settings.database_url)}: {args.action} done")
 
 
 async def _add_user(settings: Settings, args: argparse.Namespace, password: str) -> str:
+    from app import bootstrap
     from app.accounts.service import AccountError
-    from app.container import Container
 
-    container = Container.build(settings)
+    container = bootstrap.build(settings)
     try:
         user = await container.accounts.create_user(
             args.name, password, Role(args.role), args.home_room

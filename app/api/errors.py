@@ -65,7 +65,7 @@ def responses(*codes: int) -> dict[int | str, dict[str, Any]]:
         413: "request body too large",
         422: "a field is invalid; `loc` names it and `msg` says why",
         429: "too many attempts; retry after the number of seconds in Retry-After",
-        503: "the queue is full or the database is unavailable; try again later",
+        503: "the queue is full; try again later",
     }
     return {code: {"model": ErrorPublic, "description": descriptions[code]} for code in codes}
 

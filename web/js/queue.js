@@ -13,7 +13,7 @@ const TERMS = [
 export class QueueView {
   /**
    * @param {HTMLOListElement} list
-   * @param {{history: (id) => object[], loadDetail: (id) => Promise<object|null>, onChange?: () => void}} deps
+   * @param {{history: (id) => object[], loadDetail: (id) => Promise<object|null>}} deps
    *   `history` gives the events this page saw for a delivery; `loadDetail` the full
    *   record when the user may read it (own deliveries; operators: all), else null.
    */

@@ -40,7 +40,7 @@ def in_(clock: ManualClock, seconds: float) -> datetime:
 
 
 def make_service(store: QueueStore, clock: ManualClock, **planner: Any) -> QueueService:
-    """A service with default weights (α=1, β=0.5, λ=0.3, f=+10/−1) unless overridden."""
+    """A service with the default planner (α=1, β=0.5, λ=0.3, f=+10/−2) unless overridden."""
     return QueueService(store, clock, PlannerSettings(**planner))
 
 
