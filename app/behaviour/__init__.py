@@ -1,10 +1,11 @@
 """The reactive level: Maes-style behaviour networks and the paper's four modules.
 
 Pure code: no clock, no I/O, no physics; percepts and commands come from
-:mod:`app.core.percept`.  The robot worker needs only::
+:mod:`app.core.percept`, module names from :mod:`app.core.modules`.  The robot worker
+needs only::
 
     from app.behaviour import create_controller
-    controller = create_controller("go_to_room", room="room1", colour="red")
+    controller = create_controller(ModuleName.GO_TO_ROOM, room="room1", door_colours=doors)
     controller.reset()
     step = controller.step(percept)   # -> ControlStep(command, status, module, behaviour, ...)
 """

@@ -22,6 +22,7 @@ from app.behaviour.config import EngineConfig
 from app.behaviour.definition import Behaviour, NetworkDefinition
 from app.behaviour.module import BehaviourModule
 from app.behaviour.sensing import FRONT, LEFT_SIDE, RIGHT_SIDE, side_levels, wheels
+from app.core.modules import ModuleName
 from app.core.percept import IR_MAX, MotorCommand, Percept
 
 
@@ -53,7 +54,7 @@ class AvoidObstaclesConfig:
 class AvoidObstaclesModule(BehaviourModule):
     """*Avoid obstacles*: turn away from the side with the higher IR readings."""
 
-    name = "avoid_obstacles"
+    name = ModuleName.AVOID_OBSTACLES
 
     def __init__(
         self,
@@ -84,7 +85,7 @@ class AvoidObstaclesModule(BehaviourModule):
             return wheels(0.0, -c.rotate_speed if left >= right else c.rotate_speed)
 
         return NetworkDefinition(
-            name="avoid_obstacles",
+            name=ModuleName.AVOID_OBSTACLES,
             propositions=(
                 "clear_of_obstacles",
                 "obstacle_ahead",

@@ -19,7 +19,7 @@
   reading reaches ``drop_light`` (under the lamp, where the room's parcels are kept and
   where the next pick-up in this room starts), something is in reach, or
   ``max_settle_steps`` have passed;
-* ``release_object``: holding and settled → released.  Stops and opens the gripper.
+* ``put_down_object``: holding and settled → released.  Stops and opens the gripper.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ from app.behaviour.config import EngineConfig
 from app.behaviour.definition import Behaviour, NetworkDefinition
 from app.behaviour.module import BehaviourModule
 from app.behaviour.sensing import FRONT, clip_unit, wheels
+from app.core.modules import ModuleName
 from app.core.percept import IR_MAX, GripperAction, MotorCommand, Percept
 
 LIGHT_LEFT = (0, 1, 2, 7)
@@ -107,7 +108,7 @@ def light_sides(percept: Percept) -> tuple[float, float]:
 class FindObjectModule(BehaviourModule):
     """*Find objects*: search the room, follow the light, grip the object."""
 
-    name = "find_object"
+    name = ModuleName.FIND_OBJECT
     _face_left: bool
     _light_behind: bool
 
@@ -162,7 +163,7 @@ class FindObjectModule(BehaviourModule):
             return MotorCommand(0.0, 0.0, GripperAction.GRIP)
 
         return NetworkDefinition(
-            name="find_object",
+            name=ModuleName.FIND_OBJECT,
             propositions=(
                 "holding_object",
                 "hands_free",
@@ -262,7 +263,7 @@ class FindObjectModule(BehaviourModule):
 class ReleaseObjectModule(BehaviourModule):
     """*Release object*: drive clear of the door, then put the held object down."""
 
-    name = "release_object"
+    name = ModuleName.RELEASE_OBJECT
 
     def __init__(
         self,
@@ -289,7 +290,7 @@ class ReleaseObjectModule(BehaviourModule):
             return MotorCommand(0.0, 0.0, GripperAction.RELEASE)
 
         return NetworkDefinition(
-            name="release_object",
+            name=ModuleName.RELEASE_OBJECT,
             propositions=("object_released", "holding_object", "settled", "unsettled"),
             goals=("object_released",),
             behaviours=(
@@ -301,7 +302,7 @@ class ReleaseObjectModule(BehaviourModule):
                     settle,
                 ),
                 Behaviour(
-                    "release_object",
+                    "put_down_object",
                     ("holding_object", "settled"),
                     ("object_released",),
                     ("holding_object",),

@@ -40,6 +40,7 @@ from app.behaviour.config import EngineConfig
 from app.behaviour.definition import Behaviour, BehaviourRole, NetworkDefinition
 from app.behaviour.module import BehaviourModule
 from app.behaviour.sensing import clip_unit, ir_centring_turn, largest_door, wheels
+from app.core.modules import CORRIDOR, ModuleName
 from app.core.percept import BLACK, DoorSighting, MotorCommand, Percept
 
 DEFAULT_DOOR_COLOURS: Mapping[str, str] = {
@@ -49,9 +50,6 @@ DEFAULT_DOOR_COLOURS: Mapping[str, str] = {
     "room4": "yellow",
 }
 """The office's default door colours (SPEC §1); the world file may change them."""
-
-CORRIDOR = "corridor"
-"""The ``believed_room`` value the room tracker reports in the corridor."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -141,7 +139,7 @@ def _side_wall(percept: Percept, side: int) -> float:
 class GoToRoomModule(BehaviourModule):
     """*Go to a room* for one target room and its door colour."""
 
-    name = "go_to_room"
+    name = ModuleName.GO_TO_ROOM
 
     def __init__(
         self,
@@ -209,7 +207,7 @@ class GoToRoomModule(BehaviourModule):
             return MotorCommand.stop()
 
         return NetworkDefinition(
-            name="go_to_room",
+            name=ModuleName.GO_TO_ROOM,
             propositions=(
                 "in_target_room",
                 "target_door_seen",

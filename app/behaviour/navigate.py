@@ -34,7 +34,6 @@ from dataclasses import dataclass
 
 from app.behaviour.config import EngineConfig
 from app.behaviour.definition import Behaviour, BehaviourRole, NetworkDefinition
-from app.behaviour.go_to_room import CORRIDOR
 from app.behaviour.module import BehaviourModule
 from app.behaviour.sensing import (
     clip_unit,
@@ -43,6 +42,7 @@ from app.behaviour.sensing import (
     largest_open_door,
     wheels,
 )
+from app.core.modules import CORRIDOR, ModuleName
 from app.core.percept import BLACK, DoorSighting, MotorCommand, Percept
 
 
@@ -111,7 +111,7 @@ def _drive_at(door: DoorSighting, config: NavigateConfig) -> MotorCommand:
 class NavigateModule(BehaviourModule):
     """*Navigate*: leave the room, move along the corridor, scan for doors."""
 
-    name = "navigate"
+    name = ModuleName.NAVIGATE
 
     def __init__(
         self,
@@ -151,7 +151,7 @@ class NavigateModule(BehaviourModule):
             return wheels(c.cruise_speed, 0.0)
 
         return NetworkDefinition(
-            name="navigate",
+            name=ModuleName.NAVIGATE,
             propositions=(
                 "in_corridor",
                 "in_room",

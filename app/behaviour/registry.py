@@ -1,9 +1,11 @@
 """The module names the planner uses, mapped to factories taking keyword parameters.
 
-Names (exactly): ``navigate``, ``go_to_room``, ``find_object``, ``release_object``,
-``avoid_obstacles``.  Example::
+Names: :class:`~app.core.modules.ModuleName` (the catalogue).  What the robot knows of
+its office before it moves — each room's door colour — comes as ``door_colours``
+(room → colour, from the world file); without it the office's default colours hold
+(:data:`~app.behaviour.go_to_room.DEFAULT_DOOR_COLOURS`).  Example::
 
-    controller = create_controller("go_to_room", room="room1", colour="red")
+    controller = create_controller(ModuleName.GO_TO_ROOM, room="room1", door_colours=doors)
     controller.reset()
     step = controller.step(percept)          # ControlStep: command, status, trace...
 """
@@ -26,6 +28,7 @@ from app.behaviour.find_object import (
 from app.behaviour.go_to_room import DEFAULT_DOOR_COLOURS, GoToRoomConfig, GoToRoomModule
 from app.behaviour.module import BehaviourModule
 from app.behaviour.navigate import NavigateConfig, NavigateModule
+from app.core.modules import ModuleName
 
 
 def navigate(
@@ -40,21 +43,28 @@ def go_to_room(
     room: str,
     colour: str | None = None,
     other_colours: Collection[str] | None = None,
+    door_colours: Mapping[str, str] | None = None,
     config: GoToRoomConfig | None = None,
     engine_config: EngineConfig | None = None,
 ) -> GoToRoomModule:
     """*Go to a room*: reach ``room`` through its door of ``colour`` (goal ``in_target_room``).
 
-    ``colour`` defaults to the room's default door colour (room1 red, room2 green, room3
-    blue, room4 yellow); ``other_colours`` — the other doors' colours, used to recognise
-    the target's door when it is closed — default to the other default colours.
+    ``door_colours`` is every room's door colour (room → colour; default: the office's
+    default colours, room1 red, room2 green, room3 blue, room4 yellow).  ``colour``
+    defaults to ``room``'s entry there, and ``ValueError`` names the known rooms when it
+    has none; ``other_colours`` — the other doors' colours, used to recognise the
+    target's door when it is closed — default to the other entries.
     """
+    doors = DEFAULT_DOOR_COLOURS if door_colours is None else door_colours
     if colour is None:
-        if room not in DEFAULT_DOOR_COLOURS:
-            raise ValueError(f"go_to_room: no colour given and {room!r} has no default door colour")
-        colour = DEFAULT_DOOR_COLOURS[room]
+        if room not in doors:
+            raise ValueError(
+                f"go_to_room: no door colour known for {room!r}; known rooms: "
+                f"{', '.join(doors) or 'none'}"
+            )
+        colour = doors[room]
     if other_colours is None:
-        other_colours = [c for c in DEFAULT_DOOR_COLOURS.values() if c != colour]
+        other_colours = [c for c in doors.values() if c != colour]
     return GoToRoomModule(
         room, colour, other_colours=other_colours, config=config, engine_config=engine_config
     )
@@ -96,14 +106,14 @@ beam) would otherwise turn away from it and back toward the light for ever.
 
 MODULE_FACTORIES: Mapping[str, Callable[..., BehaviourModule]] = MappingProxyType(
     {
-        "navigate": navigate,
-        "go_to_room": go_to_room,
-        "find_object": find_object,
-        "release_object": release_object,
-        "avoid_obstacles": avoid_obstacles,
+        ModuleName.NAVIGATE: navigate,
+        ModuleName.GO_TO_ROOM: go_to_room,
+        ModuleName.FIND_OBJECT: find_object,
+        ModuleName.RELEASE_OBJECT: release_object,
+        ModuleName.AVOID_OBSTACLES: avoid_obstacles,
     }
 )
-"""Module name → factory (keyword parameters only)."""
+"""Module name → factory (keyword parameters only); one entry per catalogue module."""
 
 MODULE_NAMES: tuple[str, ...] = tuple(MODULE_FACTORIES)
 """The names the planner may put in a module sequence."""
@@ -132,9 +142,17 @@ def create_module(name: str, /, **params: Any) -> BehaviourModule:
 
 
 def create_controller(
-    name: str, /, *, engine_config: EngineConfig | None = None, **params: Any
+    name: str,
+    /,
+    *,
+    engine_config: EngineConfig | None = None,
+    door_colours: Mapping[str, str] | None = None,
+    **params: Any,
 ) -> ModuleController:
     """A controller running module ``name`` (built with ``params``) with its common helpers.
+
+    ``door_colours`` (room → colour) is what the robot knows of its office; the modules
+    that find doors by colour (go_to_room) get it, the others do not need it.
 
     Every module gets ``avoid_obstacles`` as its safety helper (except avoid_obstacles
     itself); ``go_to_room`` also gets ``navigate`` as its fallback, which searches the
@@ -146,12 +164,14 @@ def create_controller(
     """
     if engine_config is not None:
         params["engine_config"] = engine_config
+    if door_colours is not None and name == ModuleName.GO_TO_ROOM:
+        params["door_colours"] = door_colours
     specific = create_module(name, **params)
-    avoid_config = GRIPPING_AVOID if name == "find_object" else None
+    avoid_config = GRIPPING_AVOID if name == ModuleName.FIND_OBJECT else None
     safety = (
         ()
-        if name == "avoid_obstacles"
+        if name == ModuleName.AVOID_OBSTACLES
         else (avoid_obstacles(config=avoid_config, engine_config=engine_config),)
     )
-    fallback = (navigate(engine_config=engine_config),) if name == "go_to_room" else ()
+    fallback = (navigate(engine_config=engine_config),) if name == ModuleName.GO_TO_ROOM else ()
     return ModuleController(specific, safety=safety, fallback=fallback)

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from app.experiments.runner import TaskSpec
-from app.robot.driver import ModuleCall, go_calls, run_sequence
+from app.robot.driver import SequenceItem, go_calls, run_sequence
 from app.robot.sim import Simulator
 from app.robot.world import World
 
@@ -36,7 +36,7 @@ BUDGET = 1500
 """Steps allowed per measured leg (the delivery budget of docs/BEHAVIOUR.md)."""
 
 
-def _carry_calls(to_room: str) -> list[ModuleCall]:
+def _carry_calls(to_room: str) -> list[SequenceItem]:
     return [
         ("find_object", {}),
         ("navigate", {}),
@@ -77,7 +77,7 @@ def measure_travel(world: World, seed: int = 1) -> TravelTable:
     start = Simulator(world, seed, start=CORRIDOR).snapshot()
 
     def run(
-        snapshot: dict[str, Any], calls: list[ModuleCall], parcel_in: str | None
+        snapshot: dict[str, Any], calls: list[SequenceItem], parcel_in: str | None
     ) -> tuple[int | None, dict[str, Any]]:
         """Steps of one run of ``calls`` (None: it failed) and the state it ended in."""
         sim = Simulator.restore(world, snapshot)

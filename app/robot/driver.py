@@ -5,7 +5,7 @@ step produced goes into the controller, the controller's command goes into
 :meth:`Simulator.step`.  Nothing here blocks, sleeps or reads a clock; pacing belongs
 to the caller (the robot worker, the experiments).
 
-Three levels, each built on the one before:
+Four levels, each built on the one before:
 
 * :class:`ModuleSession` — one module (with its common helpers) on one simulator, one
   step at a time; the worker uses it so it can interleave check events, telemetry and
@@ -13,8 +13,9 @@ Three levels, each built on the one before:
 * :func:`run_module` — a session run until its module SUCCEEDS, reports STUCK, or the
   step budget is spent;
 * :func:`run_sequence` — a module sequence such as the default library's *deliver*
-  (:func:`delivery_calls`) or *go* (:func:`go_calls`), one module after the other
-  within one shared budget;
+  (:func:`delivery_calls`) or *go* (:func:`go_calls`), read from
+  :data:`~app.core.default_library.DEFAULT_LIBRARY`, one module after the other within
+  one shared budget;
 * :func:`run_fleet` / :func:`deliver_fleet` — a sequence for each of several robots
   of one :class:`~app.robot.fleet.Fleet`, all advancing together, tick by tick
   (:class:`ModuleRunner` and :class:`SequenceRunner` are the runs one cycle at a
@@ -40,10 +41,13 @@ from typing import Any
 import numpy as np
 
 from app.behaviour import ControlStep, ModuleController, ModuleStatus, create_controller
+from app.core.default_library import DEFAULT_LIBRARY
+from app.core.modules import ModuleName
 from app.robot.fleet import Fleet
 from app.robot.khepera import KHEPERA_II
 from app.robot.sim import Pose, Simulator, StepResult
-from app.robot.world import World
+from app.robot.world import World, point_segment_distance
+from app.scheduler.library import expand, parse_definition
 
 TimelineRow = tuple[int, str, str | None, str | None, str | None]
 """One step of a timeline: ``(step, module, behaviour, believed room, true region)``.
@@ -53,8 +57,8 @@ who acted (``behaviour`` is ``None`` on the stop that reports success); the beli
 room is the room tracker's, the true region is ground truth (``None`` in a doorway).
 """
 
-ModuleCall = tuple[str, Mapping[str, str]]
-"""A module name and its parameters, as the behaviour library lists them."""
+SequenceItem = tuple[str, Mapping[str, str]]
+"""One entry of a module sequence: a module name and its parameters, rooms filled in."""
 
 
 class RunOutcome(StrEnum):
@@ -91,11 +95,12 @@ class ModuleSession:
     """One module (with its common helpers) driving one simulator, step by step.
 
     ``module`` and ``params`` are what the planner's sequence lists (for example
-    ``"go_to_room", {"room": "room1"}``); ``options`` go to
-    :func:`~app.behaviour.create_controller` as well (``config=``, ``engine_config=``).
-    Unknown modules or wrong parameters raise as the registry does.  The controller
-    is reset on construction.  With ``record`` each step appends a
-    :data:`TimelineRow` to :attr:`timeline`.
+    ``ModuleName.GO_TO_ROOM, {"room": "room1"}``); ``door_colours`` (room → colour) is
+    what the robot knows of its office, by default the simulator's world's doors;
+    ``options`` go to :func:`~app.behaviour.create_controller` as well (``config=``,
+    ``engine_config=``).  Unknown modules or wrong parameters raise as the registry
+    does.  The controller is reset on construction.  With ``record`` each step appends
+    a :data:`TimelineRow` to :attr:`timeline`.
 
     The session owns no simulator state: several sessions may drive the same
     simulator one after another (a sequence), and the simulator may be changed
@@ -109,13 +114,18 @@ class ModuleSession:
         params: Mapping[str, str] | None = None,
         *,
         record: bool = True,
+        door_colours: Mapping[str, str] | None = None,
         **options: Any,
     ) -> None:
         self.sim = sim
         self.module = module
         self.params: dict[str, str] = dict(params or {})
         kwargs: dict[str, Any] = {**self.params, **options}
-        self.controller: ModuleController = create_controller(module, **kwargs)
+        self.controller: ModuleController = create_controller(
+            module,
+            door_colours=sim.world.room_colours() if door_colours is None else door_colours,
+            **kwargs,
+        )
         self.controller.reset()
         self.record = record
         self.timeline: list[TimelineRow] = []
@@ -325,7 +335,7 @@ class SequenceRunner:
     def __init__(
         self,
         sim: Simulator,
-        calls: Sequence[ModuleCall],
+        calls: Sequence[SequenceItem],
         *,
         budget: int,
         stop_on_stuck: bool = True,
@@ -399,7 +409,7 @@ class SequenceRunner:
 
 def run_sequence(
     sim: Simulator,
-    calls: Sequence[ModuleCall],
+    calls: Sequence[SequenceItem],
     *,
     budget: int,
     stop_on_stuck: bool = True,
@@ -420,25 +430,29 @@ def run_sequence(
     return runner.result
 
 
-def delivery_calls(from_room: str, to_room: str) -> list[ModuleCall]:
+def library_calls(command: str, *, from_room: str | None, to_room: str) -> list[SequenceItem]:
+    """The default library's ``command`` for one task, as the modules run it in order.
+
+    Expanded exactly as the planner expands a fresh service's library (the placeholders
+    filled from ``from_room`` and ``to_room``), its subtasks joined into one sequence.
+    """
+    subtasks = parse_definition(DEFAULT_LIBRARY[command], rooms=())
+    plan = expand(command, 1, subtasks, from_room=from_room, to_room=to_room)
+    return [(call.module, dict(call.params)) for s in plan.subtasks for call in s.modules]
+
+
+def delivery_calls(from_room: str, to_room: str) -> list[SequenceItem]:
     """The default library's *deliver* sequence: fetch from ``from_room``, bring to ``to_room``."""
-    return [
-        ("navigate", {}),
-        ("go_to_room", {"room": from_room}),
-        ("find_object", {}),
-        ("navigate", {}),
-        ("go_to_room", {"room": to_room}),
-        ("release_object", {}),
-    ]
+    return library_calls("deliver", from_room=from_room, to_room=to_room)
 
 
-def go_calls(to_room: str) -> list[ModuleCall]:
+def go_calls(to_room: str) -> list[SequenceItem]:
     """The default library's *go* sequence: to the corridor, then into ``to_room``."""
-    return [("navigate", {}), ("go_to_room", {"room": to_room})]
+    return library_calls("go", from_room=None, to_room=to_room)
 
 
 @dataclass(frozen=True, slots=True)
-class Delivery:
+class DeliveryOutcome:
     """The result of :func:`deliver`, judged by ground truth.
 
     ``parcel`` is the id of the parcel the user put down in ``from_room``; ``gripped``
@@ -467,7 +481,7 @@ def deliver(
     budget: int,
     record: bool = True,
     **options: Any,
-) -> Delivery:
+) -> DeliveryOutcome:
     """One delivery as a user would see it: put a parcel in ``from_room``, run *deliver*.
 
     The parcel is placed with :meth:`Simulator.place_parcel` (a no-op when one already
@@ -482,15 +496,17 @@ def deliver(
     return _judge(sim, from_room, to_room, parcel, run)
 
 
-def _judge(sim: Simulator, from_room: str, to_room: str, parcel: str, run: SequenceRun) -> Delivery:
+def _judge(
+    sim: Simulator, from_room: str, to_room: str, parcel: str, run: SequenceRun
+) -> DeliveryOutcome:
     """A finished *deliver* run as the user sees it (ground truth: where the parcel lies)."""
-    fetched = [r for r in run.runs if r.module == "find_object" and r.succeeded]
+    fetched = [r for r in run.runs if r.module == ModuleName.FIND_OBJECT and r.succeeded]
     gripped = fetched[0].held if fetched else None
     delivered = False
     if run.succeeded and gripped is not None and sim.held_object() is None:
         where = {o.name: o.region for o in sim.ground_truth().objects}
         delivered = where.get(gripped) == to_room
-    return Delivery(from_room, to_room, parcel, gripped, delivered, run)
+    return DeliveryOutcome(from_room, to_room, parcel, gripped, delivered, run)
 
 
 @dataclass(frozen=True, slots=True)
@@ -512,7 +528,7 @@ class FleetRun:
 
 def run_fleet(
     fleet: Fleet,
-    plans: Mapping[str, Sequence[ModuleCall]],
+    plans: Mapping[str, Sequence[SequenceItem]],
     *,
     budget: int,
     stop_on_stuck: bool = True,
@@ -563,7 +579,7 @@ def deliver_fleet(
     budget: int,
     record: bool = True,
     **options: Any,
-) -> dict[str, Delivery]:
+) -> dict[str, DeliveryOutcome]:
     """Several deliveries at once, one per robot: ``tasks`` maps a robot id to
     ``(from_room, to_room)``.
 
@@ -596,22 +612,14 @@ def random_start(world: World, rng: np.random.Generator, *, clearance: float = 1
         x = float(rng.uniform(x0, x1))
         y = float(rng.uniform(y0, y1))
         heading = float(rng.uniform(-math.pi, math.pi))
-        near_wall = any(_segment_distance((x, y), a, b) < radius + clearance for a, b in segments)
+        near_wall = any(
+            point_segment_distance((x, y), a, b) < radius + clearance for a, b in segments
+        )
         near_object = any(
             math.dist((x, y), spot.at) < radius + spot.radius + clearance for spot in world.objects
         )
         if not near_wall and not near_object:
             return Pose(x, y, heading)
-
-
-def _segment_distance(
-    p: tuple[float, float], a: tuple[float, float], b: tuple[float, float]
-) -> float:
-    ax, ay = a
-    dx, dy = b[0] - ax, b[1] - ay
-    length2 = dx * dx + dy * dy
-    t = 0.0 if length2 == 0 else max(0.0, min(1.0, ((p[0] - ax) * dx + (p[1] - ay) * dy) / length2))
-    return math.hypot(p[0] - (ax + t * dx), p[1] - (ay + t * dy))
 
 
 def random_task(world: World, seed: int) -> tuple[Pose, str, str]:

@@ -219,6 +219,7 @@ class RobotWorker:
         self._last_doors = 0.0
         self._last_state = 0.0
         self._pacer = Pacer(self.config.step_s, 1.0)
+        self._door_colours = world.room_colours()
 
     # ----------------------------------------------------------------------------------
     # set-up
@@ -500,7 +501,13 @@ class RobotWorker:
             room = assignment.from_room or self._believed
             if room in self.world.rooms:
                 self.sim.place_parcel(room)
-        self.session = ModuleSession(self.sim, assignment.module, assignment.params, record=False)
+        self.session = ModuleSession(
+            self.sim,
+            assignment.module,
+            assignment.params,
+            record=False,
+            door_colours=self._door_colours,  # the world's doors, not the default office's
+        )
         self._module_steps = 0
         self._module_started_in = self._believed
         self._last_heartbeat = self._now_s()

@@ -176,6 +176,10 @@ class World:
         """Which room each door colour leads to: the robot's only prior knowledge."""
         return {d.colour: d.room for d in self.doors}
 
+    def room_colours(self) -> dict[str, str]:
+        """Each room's door colour (the same knowledge, by room): what the modules are told."""
+        return {d.room: d.colour for d in self.doors}
+
     def region(self, name: str) -> Region:
         """The region called ``name``; ``KeyError`` when there is none."""
         for r in self.regions:
@@ -435,7 +439,7 @@ def _parse_starts(
         if not any(r.contains(x, y) for r in by_name.values()):
             raise w.fail(where, "not inside any region")
         for j, wall in enumerate(walls):
-            if _point_segment_distance((x, y), wall.a, wall.b) < KHEPERA_II.radius + 1.0:
+            if point_segment_distance((x, y), wall.a, wall.b) < KHEPERA_II.radius + 1.0:
                 raise w.fail(where, f"the robot would overlap walls[{j}]")
         starts.append(StartPose(name, x, y, heading))
     names = {s.name for s in starts}
@@ -507,11 +511,12 @@ def _overlap(p: tuple[float, float, float, float], q: tuple[float, float, float,
     return min(p[2], q[2]) - max(p[0], q[0]) > _TOUCH and min(p[3], q[3]) - max(p[1], q[1]) > _TOUCH
 
 
-def _point_segment_distance(p: Point, a: Point, b: Point) -> float:
+def point_segment_distance(p: Point, a: Point, b: Point) -> float:
+    """The distance (mm) from point ``p`` to the segment ``a``–``b`` (a point if a = b)."""
     ax, ay = a
     dx, dy = b[0] - ax, b[1] - ay
-    t = ((p[0] - ax) * dx + (p[1] - ay) * dy) / (dx * dx + dy * dy)
-    t = min(1.0, max(0.0, t))
+    length2 = dx * dx + dy * dy
+    t = 0.0 if length2 == 0 else min(1.0, max(0.0, ((p[0] - ax) * dx + (p[1] - ay) * dy) / length2))
     return math.dist(p, (ax + t * dx, ay + t * dy))
 
 

@@ -16,6 +16,7 @@ from app.behaviour.registry import (
     create_controller,
     create_module,
 )
+from app.core.modules import CATALOGUE
 from app.core.percept import GripperAction, MotorCommand
 from tests.unit.behaviour.percepts import door, percept
 
@@ -116,6 +117,7 @@ def test_the_registry_has_exactly_the_planners_names() -> None:
         "release_object",
         "avoid_obstacles",
     }
+    assert set(MODULE_NAMES) == set(CATALOGUE)  # one factory per catalogue module
     for name in MODULE_NAMES:
         params: dict[str, Any] = {"room": "room2"} if name == "go_to_room" else {}
         assert create_module(name, **params).name == name
@@ -129,12 +131,27 @@ def test_go_to_room_takes_the_default_colour_of_its_room() -> None:
     assert module.other_colours == {"red", "green", "yellow"}
 
 
+def test_go_to_room_takes_its_colour_and_the_others_from_the_office() -> None:
+    doors = {"room1": "magenta", "room2": "cyan", "room3": "red", "lab": "green"}
+    controller = create_controller("go_to_room", room="lab", door_colours=doors)
+    module = controller.specific
+    assert isinstance(module, GoToRoomModule)
+    assert (module.room, module.colour) == ("lab", "green")
+    assert module.other_colours == {"magenta", "cyan", "red"}
+    step = controller.step(percept(doors=(door("green", -0.4, 0.2),)))
+    assert (step.module, step.behaviour) == ("go_to_room", "steer_to_target_door")
+    with pytest.raises(ValueError, match="known rooms: room1, room2, room3, lab"):
+        create_controller("go_to_room", room="room4", door_colours=doors)
+    # modules that do not look for doors ignore what the office's doors look like
+    assert create_controller("find_object", door_colours=doors).specific.name == "find_object"
+
+
 def test_the_registry_rejects_unknown_names_and_parameters() -> None:
     with pytest.raises(UnknownModuleError, match="unknown module 'fly'; known modules: navigate"):
         create_module("fly")
     with pytest.raises(TypeError, match="module 'find_object'"):
         create_module("find_object", room="room1")
-    with pytest.raises(ValueError, match="no default door colour"):
+    with pytest.raises(ValueError, match="no door colour known for 'lab'; known rooms: room1"):
         create_module("go_to_room", room="lab")
 
 

@@ -226,7 +226,7 @@ def test_release_drives_on_to_the_lamp_then_lets_go() -> None:
     # Clear of the door first (2 steps, even under the lamp), then on while the light is
     # dim, and down once the light says the robot is at the lamp.
     steps = [module.step(p) for p in (lamp, lamp, dim, dim, lamp)]
-    assert [s.behaviour for s in steps] == ["move_clear_of_door"] * 4 + ["release_object"]
+    assert [s.behaviour for s in steps] == ["move_clear_of_door"] * 4 + ["put_down_object"]
     assert _wheels(steps[0].command) == pytest.approx((0.8, 0.8))  # balanced light: straight on
     assert steps[4].command == MotorCommand(0.0, 0.0, GripperAction.RELEASE)
     assert module.step(percept(room="room1")).status is ModuleStatus.SUCCEEDED
@@ -244,7 +244,7 @@ def test_release_gives_up_looking_for_the_lamp_after_max_settle_steps() -> None:
     module = ReleaseObjectModule(config=ReleaseObjectConfig(settle_steps=1, max_settle_steps=4))
     dark = percept(holding=True, room="room1")
     behaviours = [module.step(dark).behaviour for _ in range(5)]
-    assert behaviours == ["move_clear_of_door"] * 4 + ["release_object"]
+    assert behaviours == ["move_clear_of_door"] * 4 + ["put_down_object"]
 
 
 def test_release_stops_where_something_is_in_reach() -> None:
@@ -254,7 +254,7 @@ def test_release_stops_where_something_is_in_reach() -> None:
     assert [module.step(p).behaviour for p in (dark, dark, blocked)] == [
         "move_clear_of_door",
         "move_clear_of_door",
-        "release_object",
+        "put_down_object",
     ]
 
 
