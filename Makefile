@@ -50,8 +50,11 @@ format: $(VENV)/.dev-installed
 	$(BIN)/ruff format .
 	$(BIN)/ruff check --fix .
 
+# One JSON document with every bench's figures on stdout (progress on stderr); quick
+# arguments by default, `make bench BENCH_ARGS=--full` for the figures of the docs.
 bench: $(VENV)/.dev-installed
-	@for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+	@scripts/ensure-chromium.sh >&2
+	@$(BIN)/python bench/collect.py $(BENCH_ARGS)
 
 clean:
 	rm -rf $(VENV) var .pytest_cache .mypy_cache .ruff_cache

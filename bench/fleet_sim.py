@@ -6,12 +6,14 @@ Every robot runs the same open-loop wheel script (shifted per robot) from its ow
 start; one fleet tick steps every robot (physics once, then each robot's IR, light,
 camera, vision and tracker).  Rounds of the sizes alternate in one run, so the
 ratios are not skewed by machine load.  Prints ticks per second, robot-steps per
-second and the cost of a tick against a one-robot fleet and the plain ``Simulator``.
+second and the cost of a tick against a one-robot fleet and the plain ``Simulator``;
+the last line of stdout is JSON with the figures.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import time
 
 from app.core.percept import MotorCommand
@@ -50,12 +52,30 @@ def main() -> None:
             best[n] = min(best.get(n, float("inf")), time.perf_counter() - t0)
     print(f"ticks per round: {args.steps}, rounds: {args.rounds} (best round reported)")
     print(f"Simulator (1 robot):      {args.steps / best['sim']:7.0f} steps/s")
+    fleets: dict[str, dict[str, float]] = {}
     for n in sizes:
         ticks = args.steps / best[n]
         print(
             f"Fleet of {n}:               {ticks:7.0f} ticks/s  {ticks * n:7.0f} robot-steps/s"
             f"  tick cost x{best[n] / best[1]:.2f} of one robot"
         )
+        fleets[str(n)] = {
+            "ticks_per_s": round(ticks, 1),
+            "robot_steps_per_s": round(ticks * n, 1),
+            "tick_cost_vs_one_robot": round(best[n] / best[1], 3),
+            "tick_cost_vs_simulator": round(best[n] / best["sim"], 3),
+        }
+    print(
+        json.dumps(
+            {
+                "bench": "fleet_sim",
+                "steps": args.steps,
+                "rounds": args.rounds,
+                "simulator_steps_per_s": round(args.steps / best["sim"], 1),
+                "fleets": fleets,
+            }
+        )
+    )
 
 
 if __name__ == "__main__":
