@@ -285,6 +285,17 @@ class LibraryPublic(BaseModel):
     count: int
 
 
+class LibrarySequencePublic(BaseModel):
+    """A command's newest library entry expanded for one pair of rooms (what a task of it
+    from ``from_room`` to ``to_room`` would run); every module is ``pending``."""
+
+    command: str
+    version: int
+    from_room: str | None
+    to_room: str
+    sequence: list[SubtaskPublic]
+
+
 class LibraryUpdate(BaseModel):
     """``PUT /api/library/{command}``: a new version of a command's definition."""
 

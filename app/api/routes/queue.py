@@ -4,27 +4,33 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Path, Response
+from fastapi import APIRouter, Path, Query, Response
 
 from app.api.deps import ContainerDep, CurrentUser, OperatorUser, QueueCacheDep
-from app.api.errors import responses
+from app.api.errors import problem, responses
 from app.api.queue_cache import QueueAnswers
 from app.api.routes.deliveries import actor_of, priority_public
 from app.api.schemas import (
     LibraryEntryPublic,
     LibraryPublic,
+    LibrarySequencePublic,
     LibraryUpdate,
+    ModulePublic,
     PriorityPublic,
     QueueItemPublic,
     QueuePublic,
+    SubtaskPublic,
 )
 from app.container import Container
 from app.db.feed import latest_event_id
+from app.scheduler import library as lib
+from app.scheduler.errors import ValidationFailed
 from app.scheduler.model import LibraryEntry
 
 router = APIRouter(prefix="/api", tags=["queue"])
 
 Command = Annotated[str, Path(min_length=1, max_length=32, pattern=r"^[a-z][a-z0-9_]*$")]
+Room = Annotated[str, Query(min_length=1, max_length=64)]
 
 
 @router.get("/queue", response_model=QueuePublic, responses=responses(401))
@@ -108,6 +114,60 @@ async def get_library(user: CurrentUser, container: ContainerDep) -> LibraryPubl
     """The newest version of every command's module sequence."""
     entries = await container.queue.library()
     return LibraryPublic(data=[library_public(e) for e in entries], count=len(entries))
+
+
+@router.get(
+    "/library/{command}/sequence",
+    response_model=LibrarySequencePublic,
+    responses=responses(401, 404, 422),
+)
+async def get_library_sequence(
+    command: Command,
+    user: CurrentUser,
+    container: ContainerDep,
+    to_room: Room,
+    from_room: Annotated[str | None, Query(min_length=1, max_length=64)] = None,
+) -> LibrarySequencePublic:
+    """The modules a ``command`` task from ``from_room`` to ``to_room`` runs, by the newest
+    library entry: the ``$from`` / ``$to`` parameters filled in, as the planner fills them.
+
+    It tells nothing of any delivery, so every signed-in user may ask (the dashboard
+    draws the route of the robot's current delivery, whoever's it is, from it).
+    """
+    entry = next((e for e in await container.queue.library() if e.command == command), None)
+    if entry is None:
+        raise problem(
+            404, f"no library entry for {command!r}", loc=("path", "command"), type_="not_found"
+        )
+    rooms = container.queue.rooms
+    for field, room in (("from_room", from_room), ("to_room", to_room)):
+        if room is not None and room not in rooms:
+            valid = ", ".join(sorted(rooms))
+            msg = f"unknown room {room!r}; valid rooms: {valid}"
+            raise problem(422, msg, loc=("query", field), type_="value_error")
+    try:
+        subtasks = lib.parse_definition(entry.definition, rooms)
+        plan = lib.expand(command, entry.version, subtasks, from_room=from_room, to_room=to_room)
+    except ValidationFailed as exc:
+        raise problem(422, exc.message, loc=("query", exc.field or "command")) from exc
+    return LibrarySequencePublic(
+        command=command,
+        version=entry.version,
+        from_room=from_room,
+        to_room=to_room,
+        sequence=[
+            SubtaskPublic(
+                index=i,
+                name=s.name,
+                done=False,
+                modules=[
+                    ModulePublic(module=m.module, params=dict(m.params), state="pending")
+                    for m in s.modules
+                ],
+            )
+            for i, s in enumerate(plan.subtasks)
+        ],
+    )
 
 
 @router.put(
