@@ -261,6 +261,25 @@ def test_another_member_cannot_see_the_first_ones_note(
     assert secret not in bob.evaluate("JSON.stringify([...window.errand.state.history.values()])")
 
 
+def test_another_members_page_shows_the_robots_route_with_the_rooms_filled_in(
+    pages: Pages, make_user: Callable[..., tuple[str, str]]
+) -> None:
+    alice = pages.signed_in(make_user())
+    submit(alice, "room3", "room2")
+    # bob may not read alice's delivery: his page asks the server what it runs
+    bob = pages.signed_in(make_user())
+    steps = bob.locator("#robot-route li")
+    expect(steps).to_have_count(6, timeout=ROBOT_TIMEOUT_MS)
+    assert [re.sub(r"^\d+", "", t).strip() for t in steps.all_inner_texts()] == [
+        "navigate",
+        "go to room room3",
+        "find object",
+        "navigate",
+        "go to room room2",
+        "release object",
+    ]
+
+
 def test_a_command_without_a_library_entry_asks_its_owner_for_a_sequence(
     pages: Pages, make_user: Callable[..., tuple[str, str]]
 ) -> None:

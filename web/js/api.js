@@ -64,6 +64,12 @@ export const api = {
   queue: () => request("GET", "/api/queue"),
   robots: () => request("GET", "/api/robots"),
   library: () => request("GET", "/api/library"),
+  /** The modules a `command` task from `fromRoom` to `toRoom` runs, rooms filled in by the server. */
+  librarySequence: (command, fromRoom, toRoom) => {
+    const rooms = new URLSearchParams({ to_room: toRoom });
+    if (fromRoom) rooms.set("from_room", fromRoom);
+    return request("GET", `/api/library/${encodeURIComponent(command)}/sequence?${rooms}`);
+  },
   myDeliveries: () => request("GET", "/api/deliveries?mine=true&limit=50"),
   delivery: (id) => request("GET", `/api/deliveries/${id}`),
   submit: (body) => request("POST", "/api/deliveries", { json: body }),

@@ -40,6 +40,11 @@ export function parseJsonField(text, field) {
   }
 }
 
+/** An error shaped like the API's, for a field the page itself found wrong. */
+export function fieldError(field, msg) {
+  return Object.assign(new Error(msg), { detail: [{ loc: ["body", field], msg, type: "value_error" }] });
+}
+
 /** Run `action` with the form's submit button disabled, showing errors if it throws. */
 export async function submitting(form, action) {
   const button = form.querySelector("[type=submit]");

@@ -1,0 +1,93 @@
+// The live feed: what each kind of server event (queue, robot, world, notice) changes on
+// the page, and the connection status in the top bar.
+
+import { api, token } from "./api.js";
+import { LiveFeed } from "./live.js";
+import { eventSummary } from "./queue.js";
+
+const HISTORY_MAX = 40; // events kept per delivery for the "why" panels
+const STATUS_TEXT = { connecting: "connecting…", live: "live", reconnecting: "reconnecting…", offline: "offline" };
+
+/** Set up the live feed of `page`; returns `feed` (start it once signed in) and `onRobot`. */
+export function setupFeed(page) {
+  const { $, state } = page;
+
+  function onQueueEvent(event) {
+    const id = event.delivery_id;
+    if (id != null) {
+      const list = state.history.get(id) ?? [];
+      list.push(event);
+      if (list.length > HISTORY_MAX) list.shift();
+      state.history.set(id, list);
+      if (page.queueView.expanded.has(id)) page.queueView.refreshRow(id);
+    }
+    page.log("queue", id != null ? `#${id} ${event.kind}` : event.kind.replaceAll("_", " "), eventSummary(event.data), event.at);
+    page.refreshQueue();
+    if (id == null || page.mineView.items.has(id)) page.refreshMine();
+  }
+
+  function onRobot(t) {
+    const id = t.robot_id ?? t.id;
+    const previous = state.robots.get(id);
+    state.robots.set(id, t);
+    page.map.updateRobot(t);
+    // One robot in the panel: the first one seen (the office has one by default).
+    if (id !== state.robots.keys().next().value) return;
+    page.robotPanel.update(t);
+    if (previous && previous.module !== t.module && t.module) {
+      page.log("robot", `${id}: ${t.module.replaceAll("_", " ")}`, t.delivery_id ? `for #${t.delivery_id}` : "", t.at);
+    }
+    if (previous?.delivery_id !== t.delivery_id) page.updateActive();
+    else if (previous?.module !== t.module) page.markCurrentModule(t.module);
+  }
+
+  function onWorld(w) {
+    if (w.type === "door") {
+      page.map.setDoor(w.room, w.open);
+      const room = state.rooms.find((r) => r.name === w.room);
+      if (room) room.door_open = w.open;
+      page.renderDoorButtons();
+      page.log("world", `${w.room} door ${w.open ? "opened" : "closed"}`, "", w.at);
+    } else if (w.type === "speed") {
+      state.speed = w.speed;
+      page.showSpeed(w.speed);
+      page.log("world", `speed ${w.speed === 0 ? "max" : `${w.speed}×`}`, "", w.at);
+    }
+  }
+
+  function onNotice(n) {
+    if (n.type === "needs_input") {
+      page.log("notice", `#${n.delivery_id} needs input`, n.message ?? "");
+      page.refreshMine.now().then(page.showPendingNotices);
+    }
+  }
+
+  const feed = new LiveFeed(
+    () => token.get(),
+    { queue: onQueueEvent, robot: onRobot, world: onWorld, notice: onNotice },
+    {
+      onState: (s) => {
+        state.live = s;
+        const el = $("live-status");
+        el.dataset.state = s;
+        el.textContent = STATUS_TEXT[s];
+      },
+      // After a reconnect, anything may have changed (world events are not replayed).
+      onOpen: () => {
+        page.refreshQueue();
+        page.refreshMine();
+        page.refreshRooms();
+      },
+      onRejected: async () => {
+        try {
+          await api.me();
+          return true; // the token is fine: the stream failed for another reason
+        } catch {
+          return false; // api.me() has signed us out on a 401
+        }
+      },
+    },
+  );
+
+  return { feed, onRobot };
+}
