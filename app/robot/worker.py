@@ -219,7 +219,6 @@ class RobotWorker:
         self._last_doors = 0.0
         self._last_state = 0.0
         self._pacer = Pacer(self.config.step_s, 1.0)
-        self._door_colours = world.room_colours()
 
     # ----------------------------------------------------------------------------------
     # set-up
@@ -506,7 +505,7 @@ class RobotWorker:
             assignment.module,
             assignment.params,
             record=False,
-            door_colours=self._door_colours,  # the world's doors, not the default office's
+            door_colours=self.world.room_colours(),  # the world's doors, not the default office's
         )
         self._module_steps = 0
         self._module_started_in = self._believed
