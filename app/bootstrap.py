@@ -21,9 +21,10 @@ One rule lives here and nowhere else: **a user's write wakes the robots**.  The 
 queue service writes through a :class:`WakingStore`, so every committed submission,
 feedback, cancel, sequence or library version wakes this process's parked workers and
 its live feed; the office service does the same after a door or speed change.  The
-workers' own queue service writes through the plain store, so a robot's reports never
-wake itself.  Other processes learn of changes through PostgreSQL NOTIFY (``app.main``
-and ``errand worker`` listen) or at their next poll.
+workers' own queue service writes through the plain store, so a robot's claims, reports
+and heartbeats do not wake it.  Other processes learn of changes through PostgreSQL
+NOTIFY (``app.main`` and ``errand worker`` listen, and wake on every committed event,
+their own included) or at their next poll.
 """
 
 from __future__ import annotations

@@ -3,13 +3,25 @@
 The rule lives behind the services (the users' queue writes through a waking store, the
 office service wakes after a door or speed change), so every route that changes what
 the robots should do wakes them, and a refused or read-only request does not.
+
+SQLite only: on PostgreSQL every process also wakes on the database's NOTIFY after any
+committed event (docs/DEPLOY.md), which arrives when it arrives and would blur these
+exact counts.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+import pytest
+
 from tests.api.conftest import Api
+
+
+@pytest.fixture
+def backend() -> str:
+    return "sqlite"  # see the module docstring
+
 
 Headers = dict[str, str]
 DEFINITION = {
