@@ -23,8 +23,8 @@ from app.db.queue_repository import SqlQueueStore
 from app.db.robot_repository import SqlRobotStore
 from app.events import ROBOT, EventHub, LiveEvent, QueueFeed
 from app.office.service import OfficeService
+from app.robot.body import RobotBody
 from app.robot.fleet import FLEET_SNAPSHOT_FORMAT, Fleet
-from app.robot.sim import Simulator
 from app.robot.worker import RobotWorker, WorkerConfig
 from app.robot.world import World, load_world
 from app.scheduler.batcher import SubmitBatcher
@@ -192,7 +192,7 @@ class Container:
 
 
 def build_worker(
-    container: Container, robot_id: str | None = None, sim: Simulator | None = None
+    container: Container, robot_id: str | None = None, sim: RobotBody | None = None
 ) -> RobotWorker:
     """A robot worker wired to the container's services (``sim``: one robot of a fleet)."""
     settings = container.settings

@@ -9,6 +9,13 @@ one weighted round of Eq (2) is a single matrix-vector product::
 
 The Maes variant works proposition by proposition (``n`` = behaviours per proposition),
 which keeps it O(behaviours × propositions) per round instead of O(behaviours²).
+
+Small networks (the robot's modules have 2–7 behaviours) are computed with plain floats
+over precomputed link lists instead: for a handful of behaviours numpy's per-call
+overhead costs more than the arithmetic, and a control step runs three networks.  The
+list path does the reference's arithmetic in the reference's order (same products, same
+sums, same clipping), so its activations equal the reference's bit for bit; which path
+runs never changes a selection.
 """
 
 from __future__ import annotations
@@ -24,6 +31,12 @@ from app.behaviour.links import derive_links
 from app.behaviour.trace import StepTrace, selection_reason
 
 Vector = NDArray[np.float64]
+
+SMALL_NETWORK = 32
+"""Weighted networks with at most this many behaviours take the list path (see above)."""
+
+Incoming = tuple[tuple[tuple[int, float], ...], ...]
+"""For each behaviour i, the (j, weight × link count) pairs of the links j → i, in j order."""
 
 
 def _normalised(membership: Vector) -> Vector:
@@ -45,7 +58,15 @@ class BehaviourNetwork:
     no clock, no I/O, a few tens of microseconds for the paper's modules.
     """
 
-    def __init__(self, definition: NetworkDefinition, config: EngineConfig | None = None) -> None:
+    def __init__(
+        self,
+        definition: NetworkDefinition,
+        config: EngineConfig | None = None,
+        *,
+        vectorised: bool | None = None,
+    ) -> None:
+        """``vectorised`` forces the numpy path (True) or the list path (False, weighted
+        variant only); by default small weighted networks take the list path."""
         self.definition = definition
         self.config = config if config is not None else EngineConfig()
         self.links = derive_links(definition)
@@ -72,18 +93,58 @@ class BehaviourNetwork:
         self._self_forward = self._pre_w * links.add
         self._self_backward = self._add_w * links.precondition
         self._self_inhibit = self._del_w * links.precondition
+        if vectorised is None:
+            vectorised = c.variant is Variant.MAES or len(self._names) > SMALL_NETWORK
+        if not vectorised and c.variant is Variant.MAES:
+            raise ValueError("the list path computes the weighted variant only")
+        self.vectorised = vectorised
+        self._prepare_lists()
         self._activation: Vector = np.zeros(len(self._names))
+        self._values: list[float] = [0.0] * len(self._names)
         self._theta = c.theta
+
+    def _prepare_lists(self) -> None:
+        """The list path's tables: proposition bit masks and each behaviour's incoming links."""
+        c = self.config
+        links = self.links
+        bit = {p: 1 << n for n, p in enumerate(self.definition.propositions)}
+        self._bits = bit
+        self._pre_masks = tuple(
+            sum(bit[p] for p in b.preconditions) for b in self.definition.behaviours
+        )
+        self._goal_add_masks = tuple(
+            sum(bit[g] for g in self.definition.goals if g in b.add_list)
+            for b in self.definition.behaviours
+        )
+        n = len(self._names)
+
+        def incoming(matrix: Vector, weight: float) -> Incoming:
+            # The reference multiplies weight × count first, then the activation: same here.
+            return tuple(
+                tuple((j, weight * int(matrix[j, i])) for j in range(n) if j != i and matrix[j, i])
+                for i in range(n)
+            )
+
+        self._in_links = tuple(
+            zip(
+                incoming(links.successor, c.w_s),
+                incoming(links.predecessor, c.w_p),
+                incoming(links.conflictor, c.w_c),
+                strict=True,
+            )
+        )
 
     def reset(self) -> None:
         """Forget all activation and restore θ to its configured value."""
         self._activation = np.zeros(len(self._names))
+        self._values = [0.0] * len(self._names)
         self._theta = self.config.theta
 
     @property
     def activations(self) -> dict[str, float]:
         """The activation of every behaviour after the last step, by name."""
-        return dict(zip(self._names, self._activation.tolist(), strict=True))
+        values = self._activation.tolist() if self.vectorised else self._values
+        return dict(zip(self._names, values, strict=True))
 
     @property
     def theta(self) -> float:
@@ -98,6 +159,8 @@ class BehaviourNetwork:
         behaviour to run, or ``None`` when no behaviour is executable.
         """
         true = self.definition.true_propositions(state)
+        if not self.vectorised:
+            return self._step_lists(true)
         s = np.zeros(len(self._proposition_index))
         for p in true:
             s[self._proposition_index[p]] = 1.0
@@ -158,6 +221,89 @@ class BehaviourNetwork:
         if mean > c.pi:
             activation = activation * (c.pi / mean)
         return activation
+
+    def _step_lists(self, true: tuple[str, ...]) -> StepTrace:
+        """One weighted step on plain floats, in the reference's order of operations."""
+        c = self.config
+        bit = self._bits
+        holds = 0
+        for p in true:
+            holds |= bit[p]
+        executable = [pre & holds == pre for pre in self._pre_masks]
+        keep = 1.0 - c.decay
+        w_e, w_g, top = c.w_e, c.w_g, c.activation_max
+        # Eq (1) on top of what is kept from the last step: w_e per true precondition,
+        # w_g per goal in the add list that is not yet achieved.
+        activation = [
+            min(
+                max(
+                    keep * kept
+                    + w_e * (pre & holds).bit_count()
+                    + w_g * (adds & ~holds).bit_count(),
+                    0.0,
+                ),
+                top,
+            )
+            for kept, pre, adds in zip(
+                self._values, self._pre_masks, self._goal_add_masks, strict=True
+            )
+        ]
+        # Eq (2): every behaviour at once, `rounds` times.
+        for _ in range(c.rounds):
+            spread = []
+            for total, (successors, predecessors, conflictors) in zip(
+                activation, self._in_links, strict=True
+            ):
+                for j, weight in successors:
+                    if executable[j]:
+                        total += weight * activation[j]
+                for j, weight in predecessors:
+                    if not executable[j]:
+                        total += weight * activation[j]
+                for j, weight in conflictors:
+                    total -= weight * activation[j]
+                spread.append(min(max(total, 0.0), top))
+            activation = spread
+        self._values = activation
+        return self._select_lists(activation, executable, true)
+
+    def _select_lists(
+        self, activation: list[float], executable: list[bool], true: tuple[str, ...]
+    ) -> StepTrace:
+        c = self.config
+        names = self._names
+        candidates = [i for i, ok in enumerate(executable) if ok]
+        theta = self._theta
+        lowerings = 0
+        chosen: str | None = None
+        best = 0.0
+        if candidates:
+            top = max(activation[i] for i in candidates)
+            # θ falls by 10% a round until the best executable behaviour is above it.
+            while not top > theta + c.tolerance and lowerings < c.max_lowerings:
+                theta *= 1.0 - c.theta_lowering
+                lowerings += 1
+            if top > theta + c.tolerance:
+                best = top
+                # Ties (within tolerance) go to the behaviour defined first.
+                first = next(
+                    i
+                    for i in candidates
+                    if activation[i] > theta + c.tolerance and activation[i] >= best - c.tolerance
+                )
+                chosen = names[first]
+            self._theta = c.theta if chosen is not None else theta
+        executable_names = tuple(names[i] for i in candidates)
+        return StepTrace(
+            network=self.definition.name,
+            activations=dict(zip(names, activation, strict=True)),
+            theta=theta,
+            theta_lowerings=lowerings,
+            executable=executable_names,
+            chosen=chosen,
+            reason=selection_reason(chosen, best, theta, lowerings, executable_names),
+            true_propositions=true,
+        )
 
     def _select(self, executable: NDArray[np.bool_], true: tuple[str, ...]) -> StepTrace:
         c = self.config

@@ -33,6 +33,7 @@ from app.db import migrate
 from app.db.engine import Database
 from app.db.queue_repository import SqlQueueStore
 from app.db.robot_repository import SqlRobotStore
+from app.robot.body import RobotBody
 from app.robot.fleet import Fleet
 from app.robot.sim import Pose, Simulator
 from app.robot.worker import RobotWorker, TaskStats, WorkerConfig, WorkerStats
@@ -259,7 +260,10 @@ async def _run(
     schedule = list(scenario.doors)
     stop = asyncio.Event()
 
-    def on_step(sim: Simulator, step: int) -> None:
+    # The run's own simulator, so that metrics and figures can read its ground truth.
+    sim = Simulator(world, seed=seed, start=scenario.start)
+
+    def on_step(_body: RobotBody, step: int) -> None:
         if observe is not None:
             observe(sim, step)
         if step >= step_limit:
@@ -284,8 +288,9 @@ async def _run(
         door_wishes=door_wishes,
         advance_time=clock.advance,
         on_step=on_step,
+        sim=sim,
     )
-    sim = await worker.load()
+    await worker.load()
     # Scheduled changes at step 0 hold before the robot moves.
     await door_wishes()
     for room, open_ in doors.items():
@@ -419,7 +424,7 @@ async def run_fleet_scenario(
                 if target > clock.now():
                     clock.set(target)
 
-            def on_step(_sim: Simulator, step: int) -> None:
+            def on_step(_body: RobotBody, step: int) -> None:
                 if step >= step_limit:
                     stop.set()
 

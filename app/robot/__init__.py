@@ -17,6 +17,7 @@ Only this package imports pymunk.
 
 from __future__ import annotations
 
+from app.robot.body import LocalBody, RobotBody
 from app.robot.fleet import Fleet, FleetRobot
 from app.robot.localisation import RoomTracker, TrackerConfig
 from app.robot.render import render_image, render_png
@@ -34,8 +35,10 @@ __all__ = [
     "Fleet",
     "FleetRobot",
     "GroundTruth",
+    "LocalBody",
     "ObjectTruth",
     "Pose",
+    "RobotBody",
     "RobotPlacement",
     "RoomTracker",
     "SimConfig",

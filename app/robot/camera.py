@@ -60,15 +60,20 @@ class CameraRenderer:
 
     def __init__(self, model: CameraModel) -> None:
         self.model = model
-        self._rel = model.column_angles()
-        self._cos_rel = np.cos(self._rel)
+        self.column_angles = model.column_angles()
+        """Each column's ray angle relative to the heading (radians, + = left)."""
+        self.column_cos = np.cos(self.column_angles)
         rows = np.arange(model.height, dtype=np.float64) + 0.5 - model.height / 2.0
-        self._row_offset = np.abs(rows)[:, None]
-        self._ceiling = np.asarray(CEILING, dtype=np.float64)
-        self._floor = np.asarray(FLOOR, dtype=np.float64)
+        self.row_offset: FloatArray = np.abs(rows)
+        """Each row's distance (pixels) from the horizon."""
+        ceiling = np.asarray(CEILING, dtype=np.float64)
+        floor = np.asarray(FLOOR, dtype=np.float64)
         upper = rows[:, None] < 0.0
-        self._background = np.where(upper[..., None], self._ceiling, self._floor)
-        self._background = np.broadcast_to(self._background, (model.height, model.width, 3)).copy()
+        self.background_rows: FloatArray = np.where(upper, ceiling, floor)
+        """Each row's colour where no surface is seen (ceiling above the horizon, floor below)."""
+        self._background = np.broadcast_to(
+            self.background_rows[:, None, :], (model.height, model.width, 3)
+        ).copy()
 
     def render(
         self,
@@ -90,14 +95,14 @@ class CameraRenderer:
         darker), which changes brightness but not hue.
         """
         m = self.model
-        angles = heading + self._rel
+        angles = heading + self.column_angles
         dx = np.cos(angles)
         dy = np.sin(angles)
         ox = np.full(m.width, x)
         oy = np.full(m.width, y)
         dist, idx = cast_segments(ox, oy, dx, dy, segs)
         hit = idx >= 0
-        z = np.where(hit, dist * self._cos_rel, np.inf)
+        z = np.where(hit, dist * self.column_cos, np.inf)
         band = m.focal * m.surface_height / np.maximum(z, 1.0)
         sx = segs.bx - segs.ax
         sy = segs.by - segs.ay
@@ -113,7 +118,7 @@ class CameraRenderer:
             nearer = disc_d < dist
             if np.any(nearer):
                 hit = hit | nearer
-                z = np.where(nearer, disc_d * self._cos_rel, z)
+                z = np.where(nearer, disc_d * self.column_cos, z)
                 band = m.focal * m.surface_height / np.maximum(z, 1.0)
                 # A cylinder is seen square-on where the ray meets its surface head-on.
                 along = np.where(nearer, disc_d, 0.0)  # finite everywhere: no inf - inf
@@ -126,7 +131,7 @@ class CameraRenderer:
                 facing = np.where(nearer, np.abs(dx * nx + dy * ny), 1.0)
                 disc_rows = disc_colour[None, :] * (0.75 + 0.25 * facing)[:, None]
                 col_colour = np.where(nearer[:, None], disc_rows, col_colour)
-        in_band = (self._row_offset < band[None, :] / 2.0) & hit[None, :]
+        in_band = (self.row_offset[:, None] < band[None, :] / 2.0) & hit[None, :]
         img = np.where(in_band[..., None], col_colour[None, :, :], self._background)
         result: Image = np.clip(img + 0.5, 0.0, 255.0).astype(np.uint8)
         return result

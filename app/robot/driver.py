@@ -40,9 +40,10 @@ from typing import Any
 import numpy as np
 
 from app.behaviour import ControlStep, ModuleController, ModuleStatus, create_controller
+from app.robot.body import LocalBody, RobotBody
 from app.robot.fleet import Fleet
 from app.robot.khepera import KHEPERA_II
-from app.robot.sim import Pose, Simulator, StepResult
+from app.robot.sim import Pose, StepResult
 from app.robot.world import World
 
 TimelineRow = tuple[int, str, str | None, str | None, str | None]
@@ -88,7 +89,7 @@ class DriveStep:
 
 
 class ModuleSession:
-    """One module (with its common helpers) driving one simulator, step by step.
+    """One module (with its common helpers) driving one robot, step by step.
 
     ``module`` and ``params`` are what the planner's sequence lists (for example
     ``"go_to_room", {"room": "room1"}``); ``options`` go to
@@ -104,7 +105,7 @@ class ModuleSession:
 
     def __init__(
         self,
-        sim: Simulator,
+        sim: RobotBody,
         module: str,
         params: Mapping[str, str] | None = None,
         *,
@@ -130,9 +131,13 @@ class ModuleSession:
     def step(self) -> DriveStep:
         """Run exactly one control cycle and return its record; never blocks.
 
-        The controller sees the percept the simulator's previous step produced (not a
-        fresh reading: a percept is computed once per step).
+        Only for a robot that steps at once (a :class:`~app.robot.body.LocalBody`);
+        others are driven with :meth:`decide`, their own step and :meth:`apply`.  The
+        controller sees the percept the robot's previous step produced (not a fresh
+        reading: a percept is computed once per step).
         """
+        if not isinstance(self.sim, LocalBody):
+            raise TypeError("this robot steps asynchronously: use decide() and apply()")
         control = self.decide()
         return self.apply(control, self.sim.step(control.command))
 
@@ -224,7 +229,7 @@ class ModuleRunner:
 
     def __init__(
         self,
-        sim: Simulator,
+        sim: LocalBody,
         module: str,
         params: Mapping[str, str] | None = None,
         *,
@@ -292,7 +297,7 @@ class ModuleRunner:
 
 
 def run_module(
-    sim: Simulator,
+    sim: LocalBody,
     module: str,
     params: Mapping[str, str] | None = None,
     *,
@@ -324,7 +329,7 @@ class SequenceRunner:
 
     def __init__(
         self,
-        sim: Simulator,
+        sim: LocalBody,
         calls: Sequence[ModuleCall],
         *,
         budget: int,
@@ -398,7 +403,7 @@ class SequenceRunner:
 
 
 def run_sequence(
-    sim: Simulator,
+    sim: LocalBody,
     calls: Sequence[ModuleCall],
     *,
     budget: int,
@@ -460,7 +465,7 @@ class Delivery:
 
 
 def deliver(
-    sim: Simulator,
+    sim: LocalBody,
     from_room: str,
     to_room: str,
     *,
@@ -482,7 +487,7 @@ def deliver(
     return _judge(sim, from_room, to_room, parcel, run)
 
 
-def _judge(sim: Simulator, from_room: str, to_room: str, parcel: str, run: SequenceRun) -> Delivery:
+def _judge(sim: LocalBody, from_room: str, to_room: str, parcel: str, run: SequenceRun) -> Delivery:
     """A finished *deliver* run as the user sees it (ground truth: where the parcel lies)."""
     fetched = [r for r in run.runs if r.module == "find_object" and r.succeeded]
     gripped = fetched[0].held if fetched else None

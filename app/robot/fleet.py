@@ -15,14 +15,14 @@ collected per tick and committed together:
 * :meth:`Fleet.submit` records one robot's command for the pending tick and
   :meth:`Fleet.commit` runs it; a robot without a command in a tick holds still
   (wheels stopped, gripper idle);
-* :meth:`FleetRobot.step` (the :class:`~app.robot.sim.Simulator` interface) submits
-  and commits at once: one robot driven alone, the others still or with what they
-  submitted;
-* :meth:`FleetRobot.step_async` is a barrier for several asyncio loops in one
-  process (one robot worker each): the tick runs when every *engaged* robot has
-  submitted.  Every robot starts engaged (so the first tick waits for every loop);
-  :meth:`FleetRobot.disengage` (parked, stopping) takes a robot out until its next
-  ``step_async``, so a parked robot never holds the others up.  The commands of a
+* :meth:`FleetRobot.step` submits and commits at once: one robot driven alone, the
+  others still or with what they submitted;
+* :meth:`FleetRobot.step_async` (the :class:`~app.robot.body.RobotBody` step) is a
+  barrier for several asyncio loops in one process (one robot worker each): the tick
+  runs when every *engaged* robot has submitted.  Every robot starts engaged (so the
+  first tick waits for every loop); :meth:`FleetRobot.release` (parked, stopping)
+  takes a robot out until its next ``step_async``, so a parked robot never holds the
+  others up.  The commands of a
   tick depend only on the percepts, never on the order the loops happen to run in,
   so a fleet driven this way is deterministic too.
 
@@ -36,16 +36,10 @@ from collections.abc import Mapping
 from typing import Any
 
 from app.core.percept import MotorCommand, Percept
-from app.robot.sim import (
-    GroundTruth,
-    Pose,
-    SimConfig,
-    Simulator,
-    StepResult,
-    _Office,
-    check_snapshot,
-    resolve_start,
-)
+from app.robot.office import Office, RobotView, Spawn
+from app.robot.sim import resolve_start
+from app.robot.snapshot import check_snapshot, load_office, robot_state, shared_state
+from app.robot.types import GroundTruth, Pose, SimConfig, StepResult
 from app.robot.world import World, WorldError, check_robot_positions
 
 FLEET_SNAPSHOT_FORMAT = "fleet-1"
@@ -78,7 +72,7 @@ class Fleet:
         )
         if not starts:
             raise ValueError("a fleet needs at least one robot")
-        spawns: list[tuple[str, Pose, str | None]] = []
+        spawns: list[Spawn] = []
         for i, (robot_id, start) in enumerate(starts.items()):
             try:
                 spawns.append((str(robot_id), *resolve_start(world, start, tell_start)))
@@ -89,14 +83,16 @@ class Fleet:
         check_robot_positions(
             [(robot_id, pose.x, pose.y) for robot_id, pose, _ in spawns], world.name, "robots"
         )
-        self._build(_Office(world, int(seed), spawns, config or SimConfig()))
+        self._build(Office(world, int(seed), spawns, config or SimConfig()))
 
-    def _build(self, office: _Office) -> None:
+    def _build(self, office: Office) -> None:
         self._office = office
         self.world = office.world
         self.seed = office.seed
         self.config = office.config
-        self._robots = {bot.id: FleetRobot._view(self, office, bot) for bot in office.bots}
+        self._robots = {
+            robot.id: FleetRobot._view(self, office, robot.index) for robot in office.robots
+        }
         self._pending: dict[str, MotorCommand] = {}
         # Every robot starts engaged, so the first tick waits for every loop; a loop that
         # parks or stops disengages its robot.
@@ -111,7 +107,7 @@ class Fleet:
         return tuple(self._robots)
 
     def robot(self, robot_id: str) -> FleetRobot:
-        """The view of one robot, with the single-robot simulator's interface."""
+        """The view of one robot (a :class:`~app.robot.body.RobotBody`)."""
         try:
             return self._robots[robot_id]
         except KeyError:
@@ -120,6 +116,10 @@ class Fleet:
     def robots(self) -> tuple[FleetRobot, ...]:
         """Every robot's view, in fleet order."""
         return tuple(self._robots.values())
+
+    def office_robots(self) -> tuple[FleetRobot, ...]:
+        """Every robot of the office (the renderer's question), in fleet order."""
+        return self.robots()
 
     def percept(self, robot_id: str) -> Percept:
         """``robot_id``'s latest percept (from the last tick, or the start)."""
@@ -180,23 +180,23 @@ class Fleet:
 
     def door_open(self, room: str) -> bool:
         """Whether ``room``'s door is open now; ``KeyError`` for an unknown room."""
-        return self._office.door_open[room]
+        return self._office.physics.door_open[room]
 
     def doors(self) -> dict[str, bool]:
         """Every room's door state, ``True`` = open."""
-        return dict(self._office.door_open)
+        return dict(self._office.physics.door_open)
 
     def place_parcel(self, room: str) -> str:
-        """A user puts a parcel in ``room`` (see :meth:`Simulator.place_parcel`)."""
-        return self._office.place_parcel(room)
+        """A user puts a parcel in ``room`` (see :meth:`RobotView.place_parcel`)."""
+        return self._office.physics.place_parcel(room)
 
     def collect(self, object_id: str) -> None:
-        """The recipient takes an object away (see :meth:`Simulator.collect`)."""
-        self._office.collect(object_id)
+        """The recipient takes an object away (see :meth:`RobotView.collect`)."""
+        self._office.physics.collect(object_id)
 
     def object_ids(self) -> tuple[str, ...]:
         """The ids of every object in the office, in placement order."""
-        return tuple(o.name for o in self._office.objects)
+        return tuple(o.name for o in self._office.physics.objects)
 
     # --- snapshot / restore -----------------------------------------------------------
 
@@ -210,8 +210,10 @@ class Fleet:
             "format": FLEET_SNAPSHOT_FORMAT,
             "world": self.world.name,
             "seed": self.seed,
-            **office.shared_state(),
-            "robots": [{"id": bot.id, **office.robot_state(bot)} for bot in office.bots],
+            **shared_state(office),
+            "robots": [
+                {"id": robot.id, **robot_state(office, robot.index)} for robot in office.robots
+            ],
         }
 
     @classmethod
@@ -234,13 +236,13 @@ class Fleet:
         ]
         fleet = cls.__new__(cls)
         # Built directly: robots in contact may be closer than a fresh start allows.
-        fleet._build(_Office(world, int(snap["seed"]), spawns, config or SimConfig()))
-        fleet._office.load(snap, snap["robots"])
+        fleet._build(Office(world, int(snap["seed"]), spawns, config or SimConfig()))
+        load_office(fleet._office, snap, snap["robots"])
         return fleet
 
 
-class FleetRobot(Simulator):
-    """One robot of a :class:`Fleet`, with the single-robot simulator's interface.
+class FleetRobot(RobotView):
+    """One robot of a :class:`Fleet` (a :class:`~app.robot.body.RobotBody`).
 
     ``percept``, ``pose``, ``ground_truth``, ``trail``, ``held_object``,
     ``camera_image`` and ``tracker`` are this robot's; ``step_count``, doors and
@@ -256,10 +258,10 @@ class FleetRobot(Simulator):
         raise TypeError("a FleetRobot is made by its Fleet (Fleet.robot(robot_id))")
 
     @classmethod
-    def _view(cls, fleet: Fleet, office: _Office, bot: Any) -> FleetRobot:
+    def _view(cls, fleet: Fleet, office: Office, index: int) -> FleetRobot:
         view = cls.__new__(cls)
         view.fleet = fleet
-        view._attach_view(office, bot)
+        view._attach_view(office, index)
         return view
 
     def step(self, command: MotorCommand) -> StepResult:
@@ -273,7 +275,9 @@ class FleetRobot(Simulator):
     def advance(self, command: MotorCommand) -> None:
         """Only the physics of a tick in which this robot drives and the others hold still."""
         self.fleet._pending.clear()
-        super().advance(command)
+        commands = [MotorCommand.stop()] * len(self._office.robots)
+        commands[self._index] = command
+        self._office.advance(commands)
 
     async def step_async(self, command: MotorCommand) -> StepResult:
         """Engage this robot, submit ``command`` and wait until the tick has run.
@@ -293,10 +297,10 @@ class FleetRobot(Simulator):
             # A cancelled loop takes its command back and stops holding the others up.
             fleet._waiters.pop(self.robot_id, None)
             fleet._pending.pop(self.robot_id, None)
-            self.disengage()
+            self.release()
             raise
 
-    def disengage(self) -> None:
+    def release(self) -> None:
         """Stop waiting for this robot (it parks: it holds still in the ticks that follow).
 
         If every other engaged robot has already submitted, the tick runs now.  The next
@@ -306,13 +310,13 @@ class FleetRobot(Simulator):
         fleet._engaged.discard(self.robot_id)
         fleet._commit_if_ready()
 
+    disengage = release
+    """The fleet's own word for :meth:`release`."""
+
+    def office_robots(self) -> tuple[FleetRobot, ...]:
+        """Every robot of the shared office, in fleet order."""
+        return self.fleet.robots()
+
     def snapshot(self) -> dict[str, Any]:
         """The whole fleet's snapshot (:meth:`Fleet.snapshot`): the office is shared."""
         return self.fleet.snapshot()
-
-    @classmethod
-    def restore(
-        cls, world: World, snap: Mapping[str, Any], *, config: SimConfig | None = None
-    ) -> Simulator:
-        """Not for a single robot: restore the fleet (:meth:`Fleet.restore`) instead."""
-        raise TypeError("restore the whole fleet with Fleet.restore(world, snapshot)")

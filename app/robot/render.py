@@ -3,8 +3,8 @@
 North (+y) is up.  Walls are dark grey, each door is drawn in its colour (black
 when closed), lamps are pale yellow discs with their glow, objects are brown
 discs, the robot is a white disc with a line showing its heading, and its trail is
-a thin blue line.  Region names are written at their centres.  A fleet's robots
-each get their own outline and trail colour and are labelled with their ids.
+a thin blue line.  Region names are written at their centres.  When an office holds
+several robots, each gets its own outline and trail colour and is labelled with its id.
 """
 
 from __future__ import annotations
@@ -12,14 +12,15 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Protocol
 
 import cv2
 import numpy as np
 
 from app.robot.camera import Image
 from app.robot.colours import CLOSED_DOOR, DOOR_COLOURS, FLOOR_TOP_DOWN
-from app.robot.fleet import Fleet, FleetRobot
-from app.robot.sim import Simulator
+from app.robot.types import GroundTruth, Pose, SimConfig
+from app.robot.world import World
 
 _MARGIN = 20
 _WALL_BGR = (70, 70, 70)
@@ -32,26 +33,50 @@ _FLEET_BGR = ((30, 30, 30), (170, 40, 170), (0, 120, 230), (120, 90, 0), (60, 60
 """Outline and trail colours of a fleet's robots, in fleet order (then repeating)."""
 
 
+class RobotOnMap(Protocol):
+    """What the picture needs of one robot (a solo simulator or a fleet's robot)."""
+
+    @property
+    def robot_id(self) -> str: ...
+
+    @property
+    def trail(self) -> list[tuple[float, float]]: ...
+
+    def pose(self) -> Pose: ...
+
+    def ground_truth(self) -> GroundTruth: ...
+
+
+class OfficeOnMap(Protocol):
+    """What the picture needs of an office: a solo simulator, a fleet or a fleet's robot."""
+
+    @property
+    def world(self) -> World: ...
+
+    @property
+    def config(self) -> SimConfig: ...
+
+    def doors(self) -> dict[str, bool]: ...
+
+    def office_robots(self) -> Sequence[RobotOnMap]:
+        """Every robot of the office, in fleet order."""
+        ...
+
+
 def render_image(
-    sim: Simulator | Fleet,
+    sim: OfficeOnMap,
     *,
     trail: Sequence[tuple[float, float]] | None = None,
     scale: float = 0.5,
 ) -> Image:
-    """Draw the simulator's (or the whole fleet's) current state; ``scale`` is px per mm.
+    """Draw the office's current state, every robot in it; ``scale`` is px per mm.
 
-    ``trail`` defaults to the simulator's own trail; pass ``()`` for none.  For a fleet
-    (or one robot of a fleet) every robot is drawn with its own trail, outline colour
-    and id label, and ``trail`` is ignored.
+    ``trail`` defaults to the robot's own trail; pass ``()`` for none.  An office with
+    several robots draws each with its own trail, outline colour and id label, and
+    ``trail`` is ignored.
     """
-    fleet: Fleet | None
-    views: tuple[Simulator, ...]
-    if isinstance(sim, Fleet):
-        fleet, views = sim, sim.robots()
-    elif isinstance(sim, FleetRobot):
-        fleet, views = sim.fleet, sim.fleet.robots()
-    else:
-        fleet, views = None, (sim,)
+    views = tuple(sim.office_robots())
+    several = len(views) > 1
     world = sim.world
     w_px = round(world.size[0] * scale) + 2 * _MARGIN
     h_px = round(world.size[1] * scale) + 2 * _MARGIN
@@ -96,8 +121,8 @@ def render_image(
         cv2.circle(img, px(*lamp.at), 5, (0, 200, 255), thickness=-1, lineType=cv2.LINE_AA)
     robot_radius = sim.config.robot.radius
     for i, view in enumerate(views):
-        points = view.trail if trail is None or fleet is not None else list(trail)
-        colour = _TRAIL_BGR if fleet is None else _FLEET_BGR[i % len(_FLEET_BGR)]
+        points = view.trail if trail is None or several else list(trail)
+        colour = _FLEET_BGR[i % len(_FLEET_BGR)] if several else _TRAIL_BGR
         if len(points) >= 2:
             poly = np.array([px(x, y) for x, y in points], dtype=np.int32).reshape(-1, 1, 2)
             cv2.polylines(img, [poly], False, colour, thickness=1, lineType=cv2.LINE_AA)
@@ -107,7 +132,7 @@ def render_image(
         cv2.circle(img, px(obj.x, obj.y), radius, _OBJECT_BGR, thickness=-1, lineType=cv2.LINE_AA)
     r_px = max(3, round(robot_radius * scale))
     for i, view in enumerate(views):
-        outline = _OUTLINE_BGR if fleet is None else _FLEET_BGR[i % len(_FLEET_BGR)]
+        outline = _FLEET_BGR[i % len(_FLEET_BGR)] if several else _OUTLINE_BGR
         pose = view.pose()
         centre = px(pose.x, pose.y)
         cv2.circle(img, centre, r_px, _ROBOT_BGR, thickness=-1, lineType=cv2.LINE_AA)
@@ -117,7 +142,7 @@ def render_image(
             pose.y + robot_radius * math.sin(pose.heading),
         )
         cv2.line(img, centre, tip, outline, thickness=2, lineType=cv2.LINE_AA)
-        if fleet is not None:
+        if several:
             cv2.putText(
                 img,
                 view.robot_id,
@@ -132,13 +157,13 @@ def render_image(
 
 
 def render_png(
-    sim: Simulator | Fleet,
+    sim: OfficeOnMap,
     path: str | Path,
     *,
     trail: Sequence[tuple[float, float]] | None = None,
     scale: float = 0.5,
 ) -> Path:
-    """Draw the simulator or fleet (see :func:`render_image`) and save it as a PNG."""
+    """Draw the office (see :func:`render_image`) and save it as a PNG."""
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     if not cv2.imwrite(str(out), render_image(sim, trail=trail, scale=scale)):

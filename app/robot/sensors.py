@@ -144,9 +144,13 @@ class IrModel:
 
     def read(self, distance: FloatArray, rng: np.random.Generator, noise: float) -> FloatArray:
         """Readings 0..1023 with noise scaled by ``noise`` (0 = exact)."""
+        return self.with_noise(distance, rng.standard_normal((distance.shape[0],)), noise)
+
+    def with_noise(self, distance: FloatArray, normal: FloatArray, noise: float) -> FloatArray:
+        """:meth:`read` with its standard-normal draws given (one per reading)."""
         ideal = self.ideal(distance)
         sigma = (self.noise_floor + self.noise_rel * ideal) * noise
-        noisy = ideal + rng.standard_normal(ideal.shape[0]) * sigma
+        noisy = ideal + normal * sigma
         result: FloatArray = np.clip(noisy, 0.0, IR_MAX)
         return result
 
@@ -206,8 +210,10 @@ class LightModel:
 
     def read(self, ideal: FloatArray, rng: np.random.Generator, noise: float) -> FloatArray:
         """Add noise scaled by ``noise`` (0 = exact) and clip to 0..1023."""
+        return self.with_noise(ideal, rng.standard_normal((ideal.shape[0],)), noise)
+
+    def with_noise(self, ideal: FloatArray, normal: FloatArray, noise: float) -> FloatArray:
+        """:meth:`read` with its standard-normal draws given (one per reading)."""
         sigma = (self.noise_floor + self.noise_rel * ideal) * noise
-        result: FloatArray = np.clip(
-            ideal + rng.standard_normal(ideal.shape[0]) * sigma, 0.0, IR_MAX
-        )
+        result: FloatArray = np.clip(ideal + normal * sigma, 0.0, IR_MAX)
         return result

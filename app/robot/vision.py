@@ -83,17 +83,38 @@ class DoorDetector:
             np.array([0, 0, 0], dtype=np.uint8),
             np.array([179, 255, cfg.black_max_value], dtype=np.uint8),
         )
+        # Every door colour needs this saturation and value whatever its hue.
+        self._coloured = (
+            np.array([0, cfg.min_saturation, cfg.min_value], dtype=np.uint8),
+            np.array([179, 255, 255], dtype=np.uint8),
+        )
+        shape = (camera.height, camera.width)
+        self._hsv = np.zeros((*shape, 3), dtype=np.uint8)
+        self._mask = np.zeros(shape, dtype=np.uint8)
+        self._part = np.zeros(shape, dtype=np.uint8)
 
     def detect(self, image: Image) -> tuple[DoorSighting, ...]:
         """Door sightings in a BGR image from this camera, largest (nearest) first."""
-        hsv = cv2.cvtColor(image, cv2.COLOR_BGR2HSV)
+        if image.shape[:2] != self._mask.shape:
+            return self._detect(image, cv2.cvtColor(image, cv2.COLOR_BGR2HSV), fresh=True)
+        return self._detect(image, cv2.cvtColor(image, cv2.COLOR_BGR2HSV, dst=self._hsv))
+
+    def _detect(
+        self, image: Image, hsv: np.ndarray, *, fresh: bool = False
+    ) -> tuple[DoorSighting, ...]:
         found: list[tuple[int, DoorSighting]] = []
-        for name, ranges in self._bands:
-            mask = cv2.inRange(hsv, ranges[0][0], ranges[0][1])
-            for lo, hi in ranges[1:]:
-                mask = cv2.bitwise_or(mask, cv2.inRange(hsv, lo, hi))
-            found.extend(self._blobs(name, mask))
-        found.extend(self._blobs(BLACK, cv2.inRange(hsv, *self._black)))
+        mask = None if fresh else self._mask
+        part = None if fresh else self._part
+        # Fewer saturated, bright pixels than a blob needs: no door colour can be seen,
+        # so the hue bands need not be looked at (their blobs would all be too small).
+        coloured = cv2.inRange(hsv, *self._coloured, dst=mask)
+        if cv2.countNonZero(coloured) >= self.config.min_area:
+            for name, ranges in self._bands:
+                band = cv2.inRange(hsv, ranges[0][0], ranges[0][1], dst=mask)
+                for lo, hi in ranges[1:]:
+                    band = cv2.bitwise_or(band, cv2.inRange(hsv, lo, hi, dst=part), dst=mask)
+                found.extend(self._blobs(name, band))
+        found.extend(self._blobs(BLACK, cv2.inRange(hsv, *self._black, dst=mask)))
         found.sort(key=lambda item: (-item[0], item[1].colour, item[1].bearing))
         return tuple(s for _, s in found)
 

@@ -40,8 +40,8 @@ from app.behaviour import ModuleStatus
 from app.core.clock import Clock
 from app.core.percept import GripperAction, MotorCommand
 from app.core.robot_state import RobotState, RobotStatus
+from app.robot.body import RobotBody
 from app.robot.driver import DriveStep, ModuleSession
-from app.robot.fleet import FleetRobot
 from app.robot.sim import ParcelError, Pose, Simulator, StepResult
 from app.robot.world import World
 from app.scheduler.errors import DomainError, LeaseLost, ReportMismatch
@@ -184,9 +184,9 @@ class RobotWorker:
         door_wishes: Callable[[], Awaitable[Mapping[str, bool]]] | None = None,
         publish: Callable[[dict[str, Any]], None] | None = None,
         advance_time: Callable[[float], object] | None = None,
-        on_step: Callable[[Simulator, int], None] | None = None,
+        on_step: Callable[[RobotBody, int], None] | None = None,
         wake: asyncio.Event | None = None,
-        sim: Simulator | None = None,
+        sim: RobotBody | None = None,
     ) -> None:
         self.world = world
         self.queue = queue
@@ -202,7 +202,7 @@ class RobotWorker:
         self._advance_time = advance_time
         self._on_step = on_step
         self.wake = wake or asyncio.Event()
-        self.sim: Simulator | None = sim
+        self.sim: RobotBody | None = sim
         self._given_sim = sim is not None
         self._loaded = False
         self._doors: dict[str, bool] = {}
@@ -223,13 +223,14 @@ class RobotWorker:
     # ----------------------------------------------------------------------------------
     # set-up
 
-    async def load(self) -> Simulator:
-        """Restore the robot's world from its last snapshot, or start a fresh one.
+    async def load(self) -> RobotBody:
+        """Restore the robot's world from its last snapshot, or start a fresh solo one.
 
-        A simulator given at construction (one robot of a shared :class:`Fleet`, which
-        its owner restores as a whole) is used as it is.
+        A body given at construction (one robot of a shared office, which its owner
+        restores as a whole, or a simulator its owner built) is used as it is.
         """
         snapshot = None if self._given_sim else await self.robots.snapshot(self.robot_id)
+        sim: RobotBody
         if self._given_sim:
             assert self.sim is not None
             sim = self.sim
@@ -254,10 +255,9 @@ class RobotWorker:
         try:
             return await self._loop(sim, stop, until_idle)
         finally:
-            if isinstance(sim, FleetRobot):
-                sim.disengage()  # the other robots of the office go on without this one
+            sim.release()  # the other robots of the office go on without this one
 
-    async def _loop(self, sim: Simulator, stop: asyncio.Event, until_idle: bool) -> WorkerStats:
+    async def _loop(self, sim: RobotBody, stop: asyncio.Event, until_idle: bool) -> WorkerStats:
         await self._refresh_speed()
         await self._apply_doors(force=True)
         while not stop.is_set():
@@ -295,7 +295,7 @@ class RobotWorker:
         await self._save(sim, with_snapshot=True)
         return self.stats
 
-    async def _step(self, sim: Simulator) -> None:
+    async def _step(self, sim: RobotBody) -> None:
         assert self.assignment is not None and self.session is not None
         if self.assignment.paused:
             await self._sim_step(sim, MotorCommand.stop())
@@ -349,7 +349,7 @@ class RobotWorker:
         elif time.monotonic() - self._last_state > self.config.state_every_s:
             await self._save(sim, with_snapshot=False)
 
-    def _after_step(self, sim: Simulator, drive: DriveStep | None) -> None:
+    def _after_step(self, sim: RobotBody, drive: DriveStep | None) -> None:
         self.stats.steps += 1
         if self._advance_time is not None:
             self._advance_time(self.config.step_s)
@@ -369,7 +369,7 @@ class RobotWorker:
     # ----------------------------------------------------------------------------------
     # check events
 
-    async def _report_success(self, sim: Simulator, believed: str | None) -> None:
+    async def _report_success(self, sim: RobotBody, believed: str | None) -> None:
         assert self.assignment is not None
         if believed != self._believed and believed is not None:
             self._believed = believed
@@ -388,7 +388,7 @@ class RobotWorker:
             stats.delivered_region = obj.region if obj else None
         await self._report(sim, event)
 
-    async def _report(self, sim: Simulator, event: CheckEvent) -> None:
+    async def _report(self, sim: RobotBody, event: CheckEvent) -> None:
         assert self.assignment is not None
         # The snapshot goes first: a crash between the two leaves a world that is at
         # least as far as the planner believes, and goals are states, so a re-run
@@ -403,7 +403,7 @@ class RobotWorker:
         await self._take(directive.assignment, previous=self.assignment)
         await self._drop_orphan_object(sim)
 
-    def _finish(self, sim: Simulator, directive: Directive) -> None:
+    def _finish(self, sim: RobotBody, directive: Directive) -> None:
         if directive.decision is not None and directive.decision.switch:
             self.stats.switches += 1
         for delivery_id in directive.finished:
@@ -415,13 +415,11 @@ class RobotWorker:
                     sim.collect(stats.object_name)  # the recipient takes the parcel
 
     @staticmethod
-    async def _sim_step(sim: Simulator, command: MotorCommand) -> StepResult:
+    async def _sim_step(sim: RobotBody, command: MotorCommand) -> StepResult:
         """One step: alone, at once; in a shared office, when every robot has moved."""
-        if isinstance(sim, FleetRobot):
-            return await sim.step_async(command)
-        return sim.step(command)
+        return await sim.step_async(command)
 
-    async def _drop_orphan_object(self, sim: Simulator) -> None:
+    async def _drop_orphan_object(self, sim: RobotBody) -> None:
         """Holding an object no task of ours carries (its task failed or was cancelled)?
 
         Put it down where the robot stands, so the next pick-up is not fooled by a full
@@ -520,9 +518,8 @@ class RobotWorker:
     # ----------------------------------------------------------------------------------
     # parking, saving, telemetry
 
-    async def _park(self, sim: Simulator) -> None:
-        if isinstance(sim, FleetRobot):
-            sim.disengage()
+    async def _park(self, sim: RobotBody) -> None:
+        sim.release()
         if self.status is not RobotStatus.PARKED:
             self.status = RobotStatus.PARKED
             await self._save(sim, with_snapshot=True)
@@ -540,7 +537,7 @@ class RobotWorker:
         speed = self._speed if isinstance(self._speed, int | float) else await self._speed()
         self._pacer.set_speed(float(speed))
 
-    async def _save(self, sim: Simulator, *, with_snapshot: bool) -> None:
+    async def _save(self, sim: RobotBody, *, with_snapshot: bool) -> None:
         truth = sim.ground_truth()
         control = self.session.last.control if self.session and self.session.last else None
         state = RobotState(
@@ -559,7 +556,7 @@ class RobotWorker:
         self._last_state = time.monotonic()
         await self.robots.save(state, self.clock.now(), sim.snapshot() if with_snapshot else None)
 
-    def _telemetry(self, sim: Simulator, drive: DriveStep | None, *, force: bool = False) -> None:
+    def _telemetry(self, sim: RobotBody, drive: DriveStep | None, *, force: bool = False) -> None:
         if self._publish is None:
             return
         now = time.monotonic()

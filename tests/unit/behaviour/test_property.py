@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import pytest
 from hypothesis import given, settings
@@ -63,7 +63,7 @@ def cases(draw: st.DrawFn) -> Case:
 @given(cases())
 def test_reference_and_vectorised_engines_agree(case: Case) -> None:
     reference = ReferenceNetwork(case.definition, case.config)
-    vectorised = BehaviourNetwork(case.definition, case.config)
+    vectorised = BehaviourNetwork(case.definition, case.config, vectorised=True)
     for state in case.states:
         expected = reference.step(state)
         actual = vectorised.step(state)
@@ -74,3 +74,27 @@ def test_reference_and_vectorised_engines_agree(case: Case) -> None:
         assert list(actual.activations) == list(expected.activations)
         for name, value in expected.activations.items():
             assert actual.activations[name] == pytest.approx(value, abs=1e-9, rel=0.0)
+
+
+@settings(max_examples=300, deadline=None)
+@given(cases())
+def test_the_list_path_equals_the_reference_bit_for_bit(case: Case) -> None:
+    config = replace(case.config, variant=Variant.WEIGHTED)
+    reference = ReferenceNetwork(case.definition, config)
+    lists = BehaviourNetwork(case.definition, config, vectorised=False)
+    assert not lists.vectorised
+    for state in case.states:
+        expected = reference.step(state)
+        actual = lists.step(state)
+        # Not approximately: the same operations in the same order give the same floats.
+        assert actual == expected
+        assert lists.activations == reference.activations
+        assert lists.theta == reference.theta
+
+
+def test_small_weighted_networks_take_the_list_path_and_maes_the_vectorised() -> None:
+    definition = NetworkDefinition("tiny", ("p", "q"), ("q",), (Behaviour("b", ("p",), ("q",)),))
+    assert not BehaviourNetwork(definition).vectorised
+    assert BehaviourNetwork(definition, EngineConfig.maes()).vectorised
+    with pytest.raises(ValueError, match="weighted variant only"):
+        BehaviourNetwork(definition, EngineConfig.maes(), vectorised=False)

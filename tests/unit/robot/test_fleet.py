@@ -14,7 +14,16 @@ import numpy as np
 import pytest
 
 from app.core.percept import MotorCommand
-from app.robot import Pose, Simulator, World, WorldError, parse_world, render_png, world_data
+from app.robot import (
+    Pose,
+    RobotBody,
+    Simulator,
+    World,
+    WorldError,
+    parse_world,
+    render_png,
+    world_data,
+)
 from app.robot.driver import ModuleSession, run_module
 from app.robot.fleet import Fleet
 from app.robot.world import RobotPlacement
@@ -247,8 +256,10 @@ def test_a_fleet_robot_is_saved_and_restored_with_its_fleet(office: World) -> No
     fleet = Fleet(office, seed=5, robots={"r1": "corridor", "r2": "room1"})
     r1 = fleet.robot("r1")
     assert r1.snapshot() == fleet.snapshot()
-    with pytest.raises(TypeError):
-        type(r1).restore(office, fleet.snapshot())
+    # One robot interface, two implementations: a fleet's robot is no simulator, and
+    # only the whole fleet restores.
+    assert isinstance(r1, RobotBody) and not isinstance(r1, Simulator)
+    assert not hasattr(r1, "restore")
     with pytest.raises(ValueError, match="unknown snapshot format"):
         Simulator.restore(office, fleet.snapshot())
 
