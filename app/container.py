@@ -17,6 +17,7 @@ from app.accounts.ratelimit import SignInLimiter
 from app.accounts.service import AccountService
 from app.core.clock import Clock, WallClock
 from app.core.config import Settings
+from app.core.telemetry import RobotTelemetry
 from app.db import feed
 from app.db.engine import Database
 from app.db.queue_repository import SqlQueueStore
@@ -198,8 +199,8 @@ def build_worker(
     settings = container.settings
     hub = container.hub
 
-    def publish(data: dict[str, object]) -> None:
-        hub.publish(LiveEvent(ROBOT, dict(data)))
+    def publish(telemetry: RobotTelemetry) -> None:
+        hub.publish(LiveEvent(ROBOT, telemetry.to_json()))
 
     return RobotWorker(
         container.world,

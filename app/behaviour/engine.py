@@ -233,36 +233,33 @@ class BehaviourNetwork:
         keep = 1.0 - c.decay
         w_e, w_g, top = c.w_e, c.w_g, c.activation_max
         # Eq (1) on top of what is kept from the last step: w_e per true precondition,
-        # w_g per goal in the add list that is not yet achieved.
-        activation = [
-            min(
-                max(
-                    keep * kept
-                    + w_e * (pre & holds).bit_count()
-                    + w_g * (adds & ~holds).bit_count(),
-                    0.0,
-                ),
-                top,
+        # w_g per goal in the add list that is not yet achieved.  Clipping is written
+        # out as min(max(v, 0), top) would do it (the first argument wins ties).
+        activation = []
+        for kept, pre, adds in zip(
+            self._values, self._pre_masks, self._goal_add_masks, strict=True
+        ):
+            value = (
+                keep * kept + w_e * (pre & holds).bit_count() + w_g * (adds & ~holds).bit_count()
             )
-            for kept, pre, adds in zip(
-                self._values, self._pre_masks, self._goal_add_masks, strict=True
-            )
+            value = 0.0 if value < 0.0 else value
+            activation.append(top if top < value else value)
+        # Eq (2): what flows into each behaviour this step, in the reference's order:
+        # executable successors, then non-executable predecessors, then conflictors (a
+        # subtraction is the addition of the negated product, exactly).
+        inflows = [
+            [(j, w) for j, w in successors if executable[j]]
+            + [(j, w) for j, w in predecessors if not executable[j]]
+            + [(j, -w) for j, w in conflictors]
+            for successors, predecessors, conflictors in self._in_links
         ]
-        # Eq (2): every behaviour at once, `rounds` times.
         for _ in range(c.rounds):
             spread = []
-            for total, (successors, predecessors, conflictors) in zip(
-                activation, self._in_links, strict=True
-            ):
-                for j, weight in successors:
-                    if executable[j]:
-                        total += weight * activation[j]
-                for j, weight in predecessors:
-                    if not executable[j]:
-                        total += weight * activation[j]
-                for j, weight in conflictors:
-                    total -= weight * activation[j]
-                spread.append(min(max(total, 0.0), top))
+            for total, inflow in zip(activation, inflows, strict=True):
+                for j, weight in inflow:
+                    total += weight * activation[j]
+                total = 0.0 if total < 0.0 else total
+                spread.append(top if top < total else total)
             activation = spread
         self._values = activation
         return self._select_lists(activation, executable, true)

@@ -104,7 +104,8 @@ class OfficeSensing:
         self._cam_rel = np.ascontiguousarray(renderer.column_angles)
         self._cam_cos_rel = np.ascontiguousarray(renderer.column_cos)
         self._row_offset = np.ascontiguousarray(renderer.row_offset)
-        self._background = np.ascontiguousarray(renderer.background_rows)
+        # Each row's level where no surface is seen, rounded as the renderer rounds.
+        self._background = np.floor(np.clip(renderer.background_rows + 0.5, 0.0, 255.0))
         if len(world.lights) > raycast.MAX_LAMPS:
             raise ValueError(f"{world.name}: at most {raycast.MAX_LAMPS} lamps")
         params = np.zeros(raycast.PARAMS, dtype=np.float64)
@@ -146,16 +147,14 @@ class OfficeSensing:
         if self._discs.shape[0] < n:
             self._discs = np.zeros((2 * n, 3), dtype=np.float64)
         table = self._discs
-        k = 0
-        for o in physics.objects:
-            if o.holder is None:  # a held object is lifted out of the beams
-                table[k, 0], table[k, 1] = body_xy(o.body)
-                table[k, 2] = o.shape.radius
-                k += 1
-        for row in others:
-            table[k] = row
-            k += 1
-        return table[:k]
+        # A held object is lifted out of the beams.
+        rows = [(*body_xy(o.body), o.radius) for o in physics.objects if o.holder is None]
+        k = len(rows)
+        if rows:
+            table[:k] = rows
+        if others.shape[0]:
+            table[k : k + others.shape[0]] = others
+        return table[: k + others.shape[0]]
 
     def _cast(
         self,

@@ -73,6 +73,8 @@ class SimObject:
     name: str
     body: pymunk.Body
     shape: pymunk.Circle
+    radius: float
+    """The disc's radius (mm), as its shape has it."""
     holder: PhysicalRobot | None = None
     """The robot whose gripper holds the object, or ``None`` when it lies on the floor."""
 
@@ -184,7 +186,7 @@ class OfficePhysics:
         shape.filter = _OBJECT_FILTER
         shape.friction = 0.5
         self.space.add(body, shape)
-        obj = SimObject(name, body, shape)
+        obj = SimObject(name, body, shape, float(shape.radius))
         self.objects.append(obj)
         return obj
 
@@ -203,7 +205,7 @@ class OfficePhysics:
         for o in self.objects:
             if o.holder is None:
                 x, y = body_xy(o.body)
-                out.append((x, y, float(o.shape.radius)))
+                out.append((x, y, o.radius))
         return out
 
     def _on_bump(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
@@ -241,19 +243,22 @@ class OfficePhysics:
         raw_space = space._space
         dt = self._dt
         joints, grips = self._make_joints()
+        get_angle, set_velocity = lib.cpBodyGetAngle, lib.cpBodySetVelocity
+        set_spin, space_step = lib.cpBodySetAngularVelocity, lib.cpSpaceStep
+        cos, sin = math.cos, math.sin
         try:
             last = cfg.substeps - 1
             for i in range(cfg.substeps):
                 if i == last:
                     self._without_position_correction(grips)
                 for body, control, v, w in drives:
-                    a = lib.cpBodyGetAngle(body)
-                    lib.cpBodySetVelocity(control, (v * math.cos(a), v * math.sin(a)))
-                    lib.cpBodySetAngularVelocity(control, w)
+                    a = get_angle(body)
+                    set_velocity(control, (v * cos(a), v * sin(a)))
+                    set_spin(control, w)
                 if i == 0:
                     space.step(dt)  # pymunk's bookkeeping of bodies added and shapes removed
                 else:
-                    lib.cpSpaceStep(raw_space, dt)
+                    space_step(raw_space, dt)
         finally:
             for joint in joints:
                 lib.cpSpaceRemoveConstraint(raw_space, joint)
@@ -341,7 +346,7 @@ class OfficePhysics:
             px, py = ox - x, oy - y
             ahead = px * hx + py * hy
             side = -px * hy + py * hx
-            radius = float(o.shape.radius)
+            radius = o.radius
             gap = ahead - radius - spec.radius
             reachable = -radius <= gap <= spec.grip_reach
             if reachable and abs(side) <= spec.grip_half_width and (best is None or gap < best[0]):

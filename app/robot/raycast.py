@@ -40,9 +40,14 @@ _EPS = 1e-9
 
 @njit(cache=True, nogil=True)
 def _segment_hit(
-    ox: float, oy: float, dx: float, dy: float, seg: FloatArray, k: int
+    ox: float, oy: float, dx: float, dy: float, seg: FloatArray, k: int, best: float
 ) -> float:  # pragma: no cover - compiled
-    """Distance along the ray to segment ``k`` (``inf`` when it misses), as cast_segments."""
+    """Distance along the ray to segment ``k`` if it is hit nearer than ``best``, else ``inf``.
+
+    The arithmetic of :func:`app.robot.sensors.cast_segments`; a segment at ``best`` or
+    farther cannot change the nearest hit (ties go to the first segment, as argmin's),
+    so its second quotient is not worked out.
+    """
     sx = seg[k, 2]
     sy = seg[k, 3]
     qx = seg[k, 0] - ox
@@ -51,8 +56,10 @@ def _segment_hit(
     if abs(denom) < _EPS:
         return math.inf
     t = (qx * sy - qy * sx) / denom
+    if not (t >= 0.0 and t < best):
+        return math.inf
     u = (qx * dy - qy * dx) / denom
-    if t >= 0.0 and u >= 0.0 and u <= 1.0:
+    if u >= 0.0 and u <= 1.0:
         return float(t)
     return math.inf
 
@@ -141,7 +148,7 @@ def sense_rays(
     cam_rel: FloatArray,
     cam_cos_rel: FloatArray,
     row_offset: FloatArray,
-    background: FloatArray,
+    background_levels: FloatArray,
     robot_colour: FloatArray,
     frame_noise: FloatArray,
     ir_normal: FloatArray,
@@ -161,7 +168,8 @@ def sense_rays(
     their ``(S, 3)`` BGR colours.  ``discs`` ``(D, 3)`` are what the IR beams meet
     besides walls (objects on the floor, other robots), ``robots`` ``(R, 3)`` what the
     camera sees besides walls (other robots), ``lamps`` ``(L ≤ MAX_LAMPS, 3)`` the
-    lamps' x, y and intensity; ``params`` the models' scalars (``P_*``).  The noise
+    lamps' x, y and intensity; ``params`` the models' scalars (``P_*``);
+    ``background_levels`` ``(H, 3)`` each row's rounded level where no surface is seen.  The noise
     draws come in: ``ir_normal`` and ``light_normal`` (one standard normal a sensor)
     and ``frame_noise`` (the camera's noise frame, used when ``with_frame_noise``).
     Writes the eight IR readings into ``ir_out``, the eight light readings into
@@ -183,7 +191,7 @@ def sense_rays(
         best = math.inf
         for k in range(n_seg):
             if seg[k, 5] != 0.0:
-                t = _segment_hit(sx, sy, cs, sn, seg, k)
+                t = _segment_hit(sx, sy, cs, sn, seg, k, best)
                 if t < best:
                     best = t
         best = best - params[P_WALL_RADIUS]
@@ -220,8 +228,10 @@ def sense_rays(
                 wx = seg[k, 0] - sx
                 wy = seg[k, 1] - sy
                 t = (wx * ey - wy * ex) / denom
+                if not (t > 0.0 and t < 1.0):
+                    continue
                 u = (wx * vy - wy * vx) / denom
-                if t > 0.0 and t < 1.0 and u >= 0.0 and u <= 1.0:
+                if u >= 0.0 and u <= 1.0:
                     shaded = True
                     break
             value = params[P_LIGHT_PEAK] * lamps[j, 2] * response * falloff
@@ -241,7 +251,7 @@ def sense_rays(
         dist = math.inf
         idx = -1
         for k in range(n_seg):
-            t = _segment_hit(x, y, dx, dy, seg, k)
+            t = _segment_hit(x, y, dx, dy, seg, k, dist)
             if t < dist:
                 dist = t
                 idx = k
@@ -277,13 +287,17 @@ def sense_rays(
             b = robot_colour[0] * facing
             g = robot_colour[1] * facing
             rr = robot_colour[2] * facing
-        surface = (b, g, rr)
+        # The surface's levels, as CameraRenderer rounds them (the background's are fixed).
+        surface = (
+            float(math.floor(min(max(b + 0.5, 0.0), 255.0))),
+            float(math.floor(min(max(g + 0.5, 0.0), 255.0))),
+            float(math.floor(min(max(rr + 0.5, 0.0), 255.0))),
+        )
         half_band = (band_k / max(z, 1.0)) / 2.0
         for row in range(height):
             in_band = hit and row_offset[row] < half_band
             for ch in range(3):
-                value = surface[ch] if in_band else background[row, ch]
-                level = math.floor(min(max(value + 0.5, 0.0), 255.0))
+                level = surface[ch] if in_band else background_levels[row, ch]
                 if with_frame_noise:
                     level = math.floor(min(max(level + frame_noise[row, c, ch], 0.0), 255.0))
                 image[row, c, ch] = level

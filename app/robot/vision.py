@@ -92,6 +92,18 @@ class DoorDetector:
         self._hsv = np.zeros((*shape, 3), dtype=np.uint8)
         self._mask = np.zeros(shape, dtype=np.uint8)
         self._part = np.zeros(shape, dtype=np.uint8)
+        self._hue = np.zeros(shape, dtype=np.uint8)
+        self._classes = np.zeros(shape, dtype=np.uint8)
+        # With at most eight colours, one look-up table gives every pixel's hue bands as
+        # bits (a band's pixels are then those with its bit and enough saturation and
+        # value): the same pixels as one inRange per band, in fewer OpenCV calls.
+        self._bits: list[tuple[str, np.ndarray]] = []
+        self._hue_bits = np.zeros((1, 256), dtype=np.uint8)
+        if len(self._bands) <= 8:
+            for k, (name, band_ranges) in enumerate(self._bands):
+                for lo_hsv, hi_hsv in band_ranges:
+                    self._hue_bits[0, int(lo_hsv[0]) : int(hi_hsv[0]) + 1] |= 1 << k
+                self._bits.append((name, np.full(shape, 1 << k, dtype=np.uint8)))
 
     def detect(self, image: Image) -> tuple[DoorSighting, ...]:
         """Door sightings in a BGR image from this camera, largest (nearest) first."""
@@ -108,7 +120,15 @@ class DoorDetector:
         # Fewer saturated, bright pixels than a blob needs: no door colour can be seen,
         # so the hue bands need not be looked at (their blobs would all be too small).
         coloured = cv2.inRange(hsv, *self._coloured, dst=mask)
-        if cv2.countNonZero(coloured) >= self.config.min_area:
+        if cv2.countNonZero(coloured) < self.config.min_area:
+            pass
+        elif self._bits and not fresh:
+            hue = cv2.extractChannel(hsv, 0, dst=self._hue)
+            classes = cv2.LUT(hue, self._hue_bits, dst=self._classes)
+            classes = cv2.bitwise_and(classes, coloured, dst=self._classes)
+            for name, bit in self._bits:
+                found.extend(self._blobs(name, cv2.bitwise_and(classes, bit, dst=part)))
+        else:
             for name, ranges in self._bands:
                 band = cv2.inRange(hsv, ranges[0][0], ranges[0][1], dst=mask)
                 for lo, hi in ranges[1:]:
@@ -121,7 +141,9 @@ class DoorDetector:
     def _blobs(self, colour: str, mask: np.ndarray) -> list[tuple[int, DoorSighting]]:
         if cv2.countNonZero(mask) < self.config.min_area:
             return []
-        count, _, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=4)
+        count, _, stats, _ = cv2.connectedComponentsWithStats(
+            mask, connectivity=4, ltype=cv2.CV_16U
+        )
         cam = self.camera
         out: list[tuple[int, DoorSighting]] = []
         for i in range(1, count):

@@ -21,8 +21,17 @@ restore succeeds at once if it had already succeeded: nothing is done twice, and
 planner's fencing tokens refuse any report from an older process of the same robot.
 
 Pacing: ``speed`` 1 runs one 64 ms step per 64 ms of wall time, 0 as fast as possible
-(yielding to the event loop every step, so the API never starves).  The speed is read
-again whenever it may have changed.
+(yielding to the event loop every ``yield_every`` steps, so the API never starves).  The
+speed is read again whenever it may have changed.
+
+Off the per-step path: the lease is renewed when a third of it has passed on the
+planner's clock (and at least every ``heartbeat_s`` of wall time, which is how a Wait
+from another process reaches a working robot); the robot's row is written once a wall
+second; telemetry is built at most ``telemetry_hz`` times a wall second, and only when
+someone listens (a ``publish`` callback).  Only check events talk to the planner.
+
+A database error the loop cannot tell from an outage is a bug: only connection, lock
+and timeout errors (:func:`app.db.outage.is_outage`) are waited out and retried.
 """
 
 from __future__ import annotations
@@ -38,8 +47,11 @@ from typing import Any, Protocol
 
 from app.behaviour import ModuleStatus
 from app.core.clock import Clock
+from app.core.modules import ModuleName
 from app.core.percept import GripperAction, MotorCommand
 from app.core.robot_state import RobotState, RobotStatus
+from app.core.telemetry import ObjectMark, RobotTelemetry, TelemetryPose
+from app.db.outage import is_outage
 from app.robot.body import RobotBody
 from app.robot.driver import DriveStep, ModuleSession
 from app.robot.sim import ParcelError, Pose, Simulator, StepResult
@@ -79,7 +91,9 @@ class WorkerConfig:
     save_every: int = 250
     """Steps between periodic snapshot saves (a crash loses at most this much motion)."""
     heartbeat_s: float = 2.0
-    """Seconds (on the planner's clock) between lease renewals while working."""
+    """Wall seconds between lease renewals while working (each also tells whether Wait
+    holds the task); the lease is renewed sooner when a third of it has passed on the
+    planner's clock (simulated time runs faster than the wall's)."""
     telemetry_hz: float = 10.0
     """Most telemetry events per wall second."""
     module_budget: int = 3000
@@ -92,6 +106,8 @@ class WorkerConfig:
     """Back-off after a database error."""
     state_every_s: float = 1.0
     """Wall seconds between writes of the robot's row (pose, module) for other processes."""
+    yield_every: int = 8
+    """At speed 0, steps between yields to the event loop (the API's requests run then)."""
 
 
 @dataclass
@@ -121,11 +137,19 @@ class WorkerStats:
 
 
 class Pacer:
-    """Keeps the loop at ``speed`` × real time (0: as fast as possible)."""
+    """Keeps the loop at ``speed`` × real time (0: as fast as possible).
 
-    def __init__(self, step_s: float, speed: float) -> None:
+    At speed 0 it yields to the event loop every ``yield_every`` steps: a yield costs
+    an event-loop turn, far more than a step's bookkeeping, and every few steps is
+    often enough for the other tasks (the API) to run between them.
+    """
+
+    def __init__(self, step_s: float, speed: float, *, yield_every: int = 1) -> None:
+        if yield_every < 1:
+            raise ValueError(f"yield_every must be >= 1, got {yield_every}")
         self.step_s = step_s
         self.speed = speed
+        self.yield_every = yield_every
         self._origin = time.monotonic()
         self._steps = 0
 
@@ -143,7 +167,8 @@ class Pacer:
         """
         self._steps += 1
         if self.speed <= 0:
-            await asyncio.sleep(0)
+            if self._steps % self.yield_every == 0:
+                await asyncio.sleep(0)
             return
         due = self._origin + self._steps * self.step_s / self.speed
         delay = due - time.monotonic()
@@ -182,11 +207,12 @@ class RobotWorker:
         start: str | Pose = "corridor",
         speed: float | Callable[[], Awaitable[float]] = 1.0,
         door_wishes: Callable[[], Awaitable[Mapping[str, bool]]] | None = None,
-        publish: Callable[[dict[str, Any]], None] | None = None,
+        publish: Callable[[RobotTelemetry], None] | None = None,
         advance_time: Callable[[float], object] | None = None,
         on_step: Callable[[RobotBody, int], None] | None = None,
         wake: asyncio.Event | None = None,
         sim: RobotBody | None = None,
+        outage: Callable[[BaseException], bool] = is_outage,
     ) -> None:
         self.world = world
         self.queue = queue
@@ -201,6 +227,7 @@ class RobotWorker:
         self._publish = publish
         self._advance_time = advance_time
         self._on_step = on_step
+        self._outage = outage
         self.wake = wake or asyncio.Event()
         self.sim: RobotBody | None = sim
         self._given_sim = sim is not None
@@ -215,10 +242,11 @@ class RobotWorker:
         self._believed: str | None = None
         self._last_pair: tuple[str, str | None] | None = None
         self._last_telemetry = 0.0
-        self._last_heartbeat = 0.0
+        self._last_heartbeat_wall = 0.0
+        self._renew_by = 0.0
         self._last_doors = 0.0
         self._last_state = 0.0
-        self._pacer = Pacer(self.config.step_s, 1.0)
+        self._pacer = Pacer(self.config.step_s, 1.0, yield_every=self.config.yield_every)
 
     # ----------------------------------------------------------------------------------
     # set-up
@@ -286,8 +314,8 @@ class RobotWorker:
             except DomainError:
                 raise
             except Exception as exc:  # the database may be away for a moment: wait, retry
-                if _is_programming_error(exc):
-                    raise
+                if not self._outage(exc):
+                    raise  # a bug, not an outage: surface it
                 log.warning(
                     "robot %s: %s; retrying in %.1fs", self.robot_id, exc, self.config.retry_s
                 )
@@ -381,7 +409,7 @@ class RobotWorker:
             self._module_started_in,
             believed,
         )
-        if self.assignment.module == "release_object":
+        if self.assignment.module == ModuleName.RELEASE_OBJECT:
             stats = self._task(self.assignment.delivery_id)
             truth = sim.ground_truth()
             obj = next((o for o in truth.objects if o.name == stats.object_name), None)
@@ -398,9 +426,9 @@ class RobotWorker:
             self.robot_id, self.assignment.delivery_id, self.assignment.lease_token, event
         )
         self.stats.reports += 1
-        self._last_heartbeat = self._now_s()
         self._finish(sim, directive)
         await self._take(directive.assignment, previous=self.assignment)
+        self._leased()  # a report renews the lease too
         await self._drop_orphan_object(sim)
 
     def _finish(self, sim: RobotBody, directive: Directive) -> None:
@@ -433,16 +461,27 @@ class RobotWorker:
         self._after_step(sim, None)
         log.info("robot %s put down an object no task carries", self.robot_id)
 
+    def _leased(self, expires_at: datetime | None = None) -> None:
+        """A lease was just granted or renewed: note when the next renewal is due."""
+        now = self._now_s()
+        self._last_heartbeat_wall = time.monotonic()
+        expires = expires_at or (self.assignment.lease_expires_at if self.assignment else None)
+        # Renew when a third of the lease has passed on the planner's clock.
+        self._renew_by = now + (expires.timestamp() - now) / 3.0 if expires else now
+
     async def _heartbeat(self, *, force: bool = False) -> None:
         if self.assignment is None:
             return
-        now = self._now_s()
-        if not force and now - self._last_heartbeat < self.config.heartbeat_s:
+        if (
+            not force
+            and self._now_s() < self._renew_by
+            and time.monotonic() - self._last_heartbeat_wall < self.config.heartbeat_s
+        ):
             return
-        self._last_heartbeat = now
         lease = await self.queue.heartbeat(
             self.robot_id, self.assignment.delivery_id, self.assignment.lease_token
         )
+        self._leased(lease.lease_expires_at)
         if lease.paused != self.assignment.paused:
             # Wait arrived (stop now) or was lifted (ask the planner what to run).
             if lease.paused:
@@ -491,7 +530,7 @@ class RobotWorker:
         # A new module, or a retry after STUCK: a fresh controller (its stuck count and
         # memory start again, so the retry gets the module's whole stuck limit).
         assert self.sim is not None
-        if assignment.module == "find_object" and not assignment.carrying:
+        if assignment.module == ModuleName.FIND_OBJECT and not assignment.carrying:
             # The sender has put the parcel under the light of the room it is picked up
             # from (placing is a no-op when a parcel already waits there).  On a retry
             # too: in a shared office another robot may have taken the one waiting.
@@ -501,7 +540,7 @@ class RobotWorker:
         self.session = ModuleSession(self.sim, assignment.module, assignment.params, record=False)
         self._module_steps = 0
         self._module_started_in = self._believed
-        self._last_heartbeat = self._now_s()
+        self._leased()
 
     def _now_s(self) -> float:
         # Leases live on the planner's clock (simulated time in experiments), so renewals
@@ -565,35 +604,30 @@ class RobotWorker:
         self._last_telemetry = now
         truth = sim.ground_truth()
         trace = drive.control.trace if drive is not None else None
+        assignment = self.assignment
         self._publish(
-            {
-                "robot_id": self.robot_id,
-                "status": self.status,
-                "pose": {
-                    "x": round(truth.pose.x, 1),
-                    "y": round(truth.pose.y, 1),
-                    "heading": round(truth.pose.heading, 4),
-                },
-                "believed_room": self._believed,
-                "true_room": truth.region,
-                "module": drive.control.module if drive else None,
-                "behaviour": drive.control.behaviour if drive else None,
-                "reason": drive.control.reason if drive else None,
-                "carrying": self.assignment.delivery_id
-                if self.assignment and truth.holding
-                else None,
-                "delivery_id": self.assignment.delivery_id if self.assignment else None,
-                "step": sim.step_count,
-                "activations": {k: round(v, 4) for k, v in trace.activations.items()}
-                if trace
-                else {},
-                "threshold": round(trace.theta, 4) if trace else None,
-                "objects": [
-                    {"x": round(o.x, 1), "y": round(o.y, 1), "held": o.held} for o in truth.objects
-                ],
-                "doors": dict(truth.doors),
-                "at": self.clock.now().isoformat(),
-            }
+            RobotTelemetry(
+                robot_id=self.robot_id,
+                status=self.status,
+                step=sim.step_count,
+                at=self.clock.now(),
+                pose=TelemetryPose(
+                    round(truth.pose.x, 1), round(truth.pose.y, 1), round(truth.pose.heading, 4)
+                ),
+                believed_room=self._believed,
+                true_room=truth.region,
+                module=drive.control.module if drive else None,
+                behaviour=drive.control.behaviour if drive else None,
+                reason=drive.control.reason if drive else None,
+                carrying=assignment.delivery_id if assignment and truth.holding else None,
+                delivery_id=assignment.delivery_id if assignment else None,
+                activations={k: round(v, 4) for k, v in trace.activations.items()} if trace else {},
+                threshold=round(trace.theta, 4) if trace else None,
+                objects=tuple(
+                    ObjectMark(round(o.x, 1), round(o.y, 1), o.held) for o in truth.objects
+                ),
+                doors=dict(truth.doors),
+            )
         )
 
 
@@ -601,10 +635,6 @@ def _replace(assignment: Assignment, **changes: Any) -> Assignment:
     from dataclasses import replace
 
     return replace(assignment, **changes)
-
-
-def _is_programming_error(exc: Exception) -> bool:
-    return isinstance(exc, TypeError | AttributeError | AssertionError | NameError | KeyError)
 
 
 async def _sleep_or_stop(stop: asyncio.Event, seconds: float) -> None:

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import asyncio
+import itertools
 import math
+import sqlite3
 from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import timedelta
+from typing import Any
 
 import pytest
+from sqlalchemy.exc import IntegrityError, OperationalError
 
 from app.accounts.service import AccountService
 from app.behaviour.find_object import FindObjectConfig
@@ -81,6 +85,8 @@ class Live:
     clock: ManualClock
     poses: dict[int, tuple[float, float]]
     actor: Actor
+    paused_steps: list[int]
+    """The steps the robot ran as paused (its task held by Wait), in order."""
 
 
 async def start_worker(db: Database) -> tuple[Live, asyncio.Task[object], asyncio.Event]:
@@ -88,10 +94,13 @@ async def start_worker(db: Database) -> tuple[Live, asyncio.Task[object], asynci
     queue = QueueService(SqlQueueStore(db), clock, rooms=WORLD.rooms)
     user = await AccountService(db, clock).create_user("alice", "alice-password", Role.MEMBER)
     poses: dict[int, tuple[float, float]] = {}
+    paused_steps: list[int] = []
 
     def on_step(sim: Simulator, step: int) -> None:
         pose = sim.pose()
         poses[step] = (pose.x, pose.y)
+        if worker.assignment is not None and worker.assignment.paused:
+            paused_steps.append(step)
 
     worker = RobotWorker(
         WORLD,
@@ -105,7 +114,7 @@ async def start_worker(db: Database) -> tuple[Live, asyncio.Task[object], asynci
     )
     stop = asyncio.Event()
     task = asyncio.create_task(worker.run(stop))
-    return Live(queue, worker, clock, poses, Actor(user.id, user.role)), task, stop
+    return Live(queue, worker, clock, poses, Actor(user.id, user.role), paused_steps), task, stop
 
 
 async def wait_for(condition: Callable[[], bool], *, steps: int = 20_000) -> None:
@@ -134,7 +143,9 @@ async def test_wait_stops_the_robot_within_a_few_steps_and_critical_resumes(db: 
         asked_at = live.worker.sim.step_count if live.worker.sim else 0
         await wait_for(lambda: live.worker.status == "paused")
         assert live.worker.sim is not None
-        paused_at = live.worker.sim.step_count
+        # The first step the robot ran held by Wait (the test itself looks only when the
+        # worker yields, every few steps).
+        paused_at = live.paused_steps[0]
         assert paused_at - asked_at <= 3, f"stopped {paused_at - asked_at} steps after Wait"
         await wait_for(
             lambda: live.worker.sim is not None and live.worker.sim.step_count >= paused_at + 100
@@ -193,3 +204,105 @@ async def test_a_retry_after_stuck_starts_the_module_afresh_and_puts_the_parcel_
     assert task.status == "done" and task.delivered, task.failure_reason
     # The first attempt found nothing: STUCK after find_object's whole stuck limit.
     assert task.steps - taken[0][0] >= FindObjectConfig().stuck_after, task
+
+
+@pytest.mark.parametrize("backend", ["sqlite"], indirect=True)
+async def test_the_api_gets_a_turn_every_few_steps_while_the_robot_runs_at_speed_0(
+    db: Database,
+) -> None:
+    # What the API needs at speed 0: the event loop comes round between a few steps,
+    # never after a whole delivery.  Another task records the step count at each of its
+    # turns; between two turns the robot may have moved at most `yield_every` steps.
+    live, task, stop = await start_worker(db)
+    turns: list[int] = []
+    try:
+        view = await live.queue.submit(
+            live.actor,
+            from_room="room4",
+            to_room="room3",
+            deadline=live.clock.now() + timedelta(minutes=30),
+        )
+        live.worker.wake.set()
+        for _ in range(100_000):  # bounded: the delivery takes a few hundred steps
+            sim = live.worker.sim
+            turns.append(sim.step_count if sim is not None else 0)
+            if live.worker.stats.finished == [view.id]:
+                break
+            await asyncio.sleep(0)
+        assert live.worker.stats.finished == [view.id]
+    finally:
+        stop.set()
+        await asyncio.wait_for(task, timeout=30)
+    gaps = [b - a for a, b in itertools.pairwise(turns)]
+    assert turns[-1] >= 300, f"the delivery took only {turns[-1]} steps"
+    assert max(gaps) <= WorkerConfig().yield_every, f"{max(gaps)} steps without a turn"
+
+
+class _FlakyQueue(QueueService):
+    """The real queue service, whose first ``claim`` calls raise ``error`` instead."""
+
+    def __init__(self, *args: Any, error: Exception, times: int, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.error = error
+        self.times = times
+        self.raised = 0
+
+    async def claim(self, *args: Any, **kwargs: Any) -> Any:
+        if self.raised < self.times:
+            self.raised += 1
+            raise self.error
+        return await super().claim(*args, **kwargs)
+
+
+async def _run_with_flaky_claims(db: Database, error: Exception, times: int) -> _FlakyQueue:
+    clock = ManualClock()
+    queue = _FlakyQueue(SqlQueueStore(db), clock, rooms=WORLD.rooms, error=error, times=times)
+    name = f"user{id(queue)}"
+    user = await AccountService(db, clock).create_user(name, "a-password", Role.MEMBER)
+    await queue.submit(
+        Actor(user.id, user.role),
+        from_room="room4",
+        to_room="room3",
+        deadline=clock.now() + timedelta(minutes=30),
+    )
+    worker = RobotWorker(
+        WORLD,
+        queue,
+        SqlRobotStore(db),
+        clock,
+        config=WorkerConfig(doors_poll_s=None, retry_s=0.01),
+        speed=0.0,
+        advance_time=clock.advance,
+    )
+    stats = await asyncio.wait_for(worker.run(asyncio.Event(), until_idle=True), timeout=120)
+    assert len(stats.finished) == 1
+    return queue
+
+
+@pytest.mark.parametrize("backend", ["sqlite"], indirect=True)
+async def test_a_database_outage_is_waited_out_and_the_delivery_still_done(db: Database) -> None:
+    # Twice the database is not there when the robot asks for work (a lock held too
+    # long, a connection refused): the worker waits, asks again and delivers.
+    locked = OperationalError("SELECT", {}, sqlite3.OperationalError("database is locked"))
+    queue = await _run_with_flaky_claims(db, locked, times=1)
+    assert queue.raised == 1
+    refused = OperationalError("connect", {}, ConnectionRefusedError(111, "refused"))
+    queue = await _run_with_flaky_claims(db, refused, times=1)
+    assert queue.raised == 1
+
+
+@pytest.mark.parametrize("backend", ["sqlite"], indirect=True)
+@pytest.mark.parametrize(
+    "bug",
+    [
+        IntegrityError("INSERT", {}, sqlite3.IntegrityError("UNIQUE constraint failed")),
+        ValueError("a value the code should never have made"),
+        LookupError("no such thing"),
+    ],
+    ids=["integrity", "value", "lookup"],
+)
+async def test_a_bug_is_not_mistaken_for_an_outage_it_stops_the_worker(
+    db: Database, bug: Exception
+) -> None:
+    with pytest.raises(type(bug)):
+        await _run_with_flaky_claims(db, bug, times=1)

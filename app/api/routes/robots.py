@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from datetime import datetime, timedelta
+from datetime import timedelta
 
 from fastapi import APIRouter
 
@@ -10,6 +10,7 @@ from app.api.deps import ContainerDep, CurrentUser
 from app.api.errors import responses
 from app.api.schemas import PosePublic, RobotPublic, RobotsPublic
 from app.core.robot_state import RobotStatus
+from app.core.telemetry import RobotTelemetry
 
 router = APIRouter(prefix="/api", tags=["robots"])
 
@@ -22,34 +23,49 @@ async def list_robots(user: CurrentUser, container: ContainerDep) -> RobotsPubli
     now = container.clock.now()
     data = []
     for state in await container.robots.all():
-        live = container.hub.last_robot.get(state.id, {})
-        pose = live.get("pose") or (
-            {"x": state.x, "y": state.y, "heading": state.heading}
-            if state.x is not None and state.y is not None and state.heading is not None
-            else None
-        )
+        last = container.hub.last_robot.get(state.id)
+        live = RobotTelemetry.from_json(last) if last else None
         stale = state.updated_at is None or now - state.updated_at > OFFLINE_AFTER
+        if live is not None:
+            pose = (
+                PosePublic(x=live.pose.x, y=live.pose.y, heading=live.pose.heading)
+                if live.pose
+                else None
+            )
+            data.append(
+                RobotPublic(
+                    id=state.id,
+                    status=live.status,
+                    pose=pose,
+                    believed_room=live.believed_room,
+                    true_room=live.true_room,
+                    module=live.module,
+                    behaviour=live.behaviour,
+                    carrying=live.carrying,
+                    delivery_id=live.delivery_id,
+                    step=live.step,
+                    activations=dict(live.activations),
+                    threshold=live.threshold,
+                    updated_at=live.at,
+                )
+            )
+            continue
+        known = state.x is not None and state.y is not None and state.heading is not None
         data.append(
             RobotPublic(
                 id=state.id,
-                status=(
-                    RobotStatus.OFFLINE if stale and not live else live.get("status", state.status)
-                ),
-                pose=PosePublic(**pose) if pose else None,
-                believed_room=live.get("believed_room", state.believed_room),
-                true_room=live.get("true_room", state.true_room),
-                module=live.get("module", state.module),
-                behaviour=live.get("behaviour", state.behaviour),
-                carrying=live.get("carrying", state.carrying),
-                delivery_id=live.get("delivery_id"),
-                step=int(live.get("step", state.step)),
-                activations=live.get("activations", {}),
-                threshold=live.get("threshold"),
-                updated_at=_parse(live.get("at")) or state.updated_at,
+                status=RobotStatus.OFFLINE if stale else state.status,
+                pose=PosePublic(x=state.x, y=state.y, heading=state.heading) if known else None,
+                believed_room=state.believed_room,
+                true_room=state.true_room,
+                module=state.module,
+                behaviour=state.behaviour,
+                carrying=state.carrying,
+                delivery_id=None,
+                step=state.step,
+                activations={},
+                threshold=None,
+                updated_at=state.updated_at,
             )
         )
     return RobotsPublic(data=data, count=len(data))
-
-
-def _parse(value: object) -> datetime | None:
-    return datetime.fromisoformat(value) if isinstance(value, str) else None
