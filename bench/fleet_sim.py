@@ -6,12 +6,15 @@ Every robot runs the same open-loop wheel script (shifted per robot) from its ow
 start; one fleet tick steps every robot (physics once, then each robot's IR, light,
 camera, vision and tracker).  Rounds of the sizes alternate in one run, so the
 ratios are not skewed by machine load.  Prints ticks per second, robot-steps per
-second and the cost of a tick against a one-robot fleet and the plain ``Simulator``.
+second and the cost of a tick against a one-robot fleet and the plain ``Simulator``; the
+last line of stdout is JSON with the figures.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import time
 
 from app.core.percept import MotorCommand
@@ -48,14 +51,25 @@ def main() -> None:
             for i in range(args.steps):
                 fleet.step({r: scripts[k][i] for k, r in enumerate(ids)})
             best[n] = min(best.get(n, float("inf")), time.perf_counter() - t0)
+    load = os.getloadavg()[0]
     print(f"ticks per round: {args.steps}, rounds: {args.rounds} (best round reported)")
+    print(f"load average (1 min) at the end: {load:.2f}")
     print(f"Simulator (1 robot):      {args.steps / best['sim']:7.0f} steps/s")
+    figures: dict[str, object] = {
+        "bench": "fleet_sim",
+        "ticks": args.steps,
+        "simulator_steps_per_s": round(args.steps / best["sim"], 1),
+        "load_average_1min": round(load, 2),
+    }
     for n in sizes:
         ticks = args.steps / best[n]
         print(
             f"Fleet of {n}:               {ticks:7.0f} ticks/s  {ticks * n:7.0f} robot-steps/s"
             f"  tick cost x{best[n] / best[1]:.2f} of one robot"
         )
+        figures[f"fleet{n}_ticks_per_s"] = round(ticks, 1)
+        figures[f"fleet{n}_tick_cost_over_one"] = round(best[n] / best[1], 3)
+    print(json.dumps(figures))
 
 
 if __name__ == "__main__":

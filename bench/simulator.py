@@ -13,6 +13,8 @@ skewed by machine load (the best round of each is reported):
   body among the office's walls, its velocity set, one ``space.step`` of 64 ms and
   eight ``segment_query_first`` calls a step.
 
+``--profile`` prints instead a cProfile table of the full step (where its time goes).
+
 Prints steps per second, the cost ratios and the real-time factor (steps per second ×
 the 64 ms step); the last line of stdout is JSON with ``full_steps_per_s``,
 ``baseline_steps_per_s``, ``reference_steps_per_s``, ``full_over_reference`` (cost
@@ -22,9 +24,12 @@ ratio) and ``real_time_factor`` (of the full step).
 from __future__ import annotations
 
 import argparse
+import cProfile
+import io
 import json
 import math
 import os
+import pstats
 import time
 
 import pymunk
@@ -64,14 +69,35 @@ def _reference_round(world: World, script: list[MotorCommand]) -> float:
     return time.perf_counter() - t0
 
 
+def _profile(world: World, script: list[MotorCommand]) -> None:
+    """Print the functions the full step spends its time in (cProfile, own time first)."""
+    sim = Simulator(world, seed=1, start="corridor")
+    profiler = cProfile.Profile()
+    profiler.enable()
+    for command in script:
+        sim.step(command)
+    profiler.disable()
+    out = io.StringIO()
+    stats = pstats.Stats(profiler, stream=out)
+    stats.sort_stats("tottime").print_stats(15)
+    print(f"cProfile of {len(script)} full steps (own time first):")
+    print(out.getvalue())
+    total = sum(row[2] for row in stats.stats.values())  # type: ignore[attr-defined]
+    print(json.dumps({"bench": "simulator_profile", "steps": len(script), "seconds": total}))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=500)
     parser.add_argument("--rounds", type=int, default=20)
+    parser.add_argument("--profile", action="store_true", help="a cProfile table instead")
     args = parser.parse_args()
     world = load_world()
     script = _script(args.steps)
     Simulator(world).step(MotorCommand.stop())  # compiled kernels loaded before any clock
+    if args.profile:
+        _profile(world, _script(args.steps * args.rounds))
+        return
     times: dict[str, list[float]] = {"full": [], "baseline": [], "reference": []}
     for _ in range(args.rounds):
         sim = Simulator(world, seed=1, start="corridor")

@@ -15,6 +15,7 @@ import argparse
 import asyncio
 import json
 import logging
+import os
 import time
 
 from app.core.percept import MotorCommand
@@ -57,6 +58,7 @@ def main() -> None:
                 "simulator_steps_per_s": round(alone, 1),
                 "ratio_loop_to_simulator": round(loop / alone, 3),
                 "loop_real_time_factor": round(realtime, 1),
+                "load_average_1min": round(os.getloadavg()[0], 2),
             }
         )
     )
