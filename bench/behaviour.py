@@ -1,8 +1,9 @@
-"""Selection speed of the behaviour engines: reference (loops) vs vectorised (numpy).
+"""Selection speed of the behaviour engines: reference (loops), the engine's numpy path and
+the engine as the robot runs it (its list path for small weighted networks).
 
-Runs both engines in the same process on the same random states, for each of the
-paper's modules and for a random 200-behaviour network, and prints a table followed by
-one line of JSON (the last line of stdout) with the figures and the ratios.
+Runs the engines in the same process on the same random states, for each of the paper's
+modules and for a random 200-behaviour network, and prints a table followed by one line
+of JSON (the last line of stdout) with the figures and the ratios.
 
     .venv/bin/python bench/behaviour.py [--seed 7] [--quick]
 """
@@ -61,19 +62,25 @@ def measure(
     vec_steps: int,
 ) -> dict[str, Any]:
     reference = ReferenceNetwork(definition, config)
-    vectorised = BehaviourNetwork(definition, config)
+    vectorised = BehaviourNetwork(definition, config, vectorised=True)
+    engine = BehaviourNetwork(definition, config)
     ref = steps_per_second(reference.step, states, ref_steps)
     vec = steps_per_second(vectorised.step, states, vec_steps)
+    run = steps_per_second(engine.step, states, vec_steps)
     return {
         "network": name,
         "variant": config.variant.value,
         "behaviours": len(definition.behaviours),
         "propositions": len(definition.propositions),
+        "path": "vectorised" if engine.vectorised else "lists",
         "reference_steps_per_s": round(ref, 1),
         "vectorised_steps_per_s": round(vec, 1),
+        "engine_steps_per_s": round(run, 1),
         "reference_us_per_step": round(1e6 / ref, 2),
         "vectorised_us_per_step": round(1e6 / vec, 2),
+        "engine_us_per_step": round(1e6 / run, 2),
         "speedup": round(vec / ref, 2),
+        "engine_speedup": round(run / ref, 2),
     }
 
 
@@ -105,17 +112,18 @@ def main() -> None:
 
     header = (
         f"{'network':<16}{'variant':<10}{'B':>5}{'N':>5}"
-        f"{'ref µs/step':>14}{'vec µs/step':>14}{'vec/ref':>10}"
+        f"{'ref µs/step':>14}{'vec µs/step':>14}{'engine µs':>11}{'path':>12}"
     )
     print(header)
     print("-" * len(header))
     for row in rows:
         print(
             f"{row['network']:<16}{row['variant']:<10}{row['behaviours']:>5}{row['propositions']:>5}"
-            f"{row['reference_us_per_step']:>14.1f}{row['vectorised_us_per_step']:>14.1f}{row['speedup']:>9.1f}×"
+            f"{row['reference_us_per_step']:>14.1f}{row['vectorised_us_per_step']:>14.1f}"
+            f"{row['engine_us_per_step']:>11.1f}{row['path']:>12}"
         )
     modules = [r for r in rows if r["network"] in MODULE_NAMES]
-    worst_module = max(r["vectorised_us_per_step"] for r in modules)
+    worst_module = max(r["engine_us_per_step"] for r in modules)
     weighted_large = next(
         r for r in rows if r["network"] == "random-200" and r["variant"] == "weighted"
     )
@@ -123,7 +131,7 @@ def main() -> None:
         "seed": args.seed,
         "rows": rows,
         "large_network_speedup": weighted_large["speedup"],
-        "worst_module_vectorised_us_per_step": worst_module,
+        "worst_module_engine_us_per_step": worst_module,
         "targets_met": weighted_large["speedup"] >= 5.0 and worst_module < 100.0,
     }
     print(

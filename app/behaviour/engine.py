@@ -38,6 +38,15 @@ SMALL_NETWORK = 32
 Incoming = tuple[tuple[tuple[int, float], ...], ...]
 """For each behaviour i, the (j, weight × link count) pairs of the links j → i, in j order."""
 
+_StepInputs = tuple[
+    tuple[tuple[float, float], ...], tuple[bool, ...], tuple[tuple[tuple[int, float], ...], ...]
+]
+"""Eq (1)'s products, the executable flags and the inflow links of one set of true
+propositions (see :meth:`BehaviourNetwork._eq1_inputs`)."""
+
+_STATE_CACHE = 1024
+"""How many sets of true propositions a network remembers the step inputs of."""
+
 
 def _normalised(membership: Vector) -> Vector:
     """``membership[i, p] / (n[p] · |list(i)|)``, 0 where either count is 0 (Maes' division)."""
@@ -98,6 +107,7 @@ class BehaviourNetwork:
         if not vectorised and c.variant is Variant.MAES:
             raise ValueError("the list path computes the weighted variant only")
         self.vectorised = vectorised
+        self._inputs: dict[int, _StepInputs] = {}
         self._prepare_lists()
         self._activation: Vector = np.zeros(len(self._names))
         self._values: list[float] = [0.0] * len(self._names)
@@ -229,30 +239,20 @@ class BehaviourNetwork:
         holds = 0
         for p in true:
             holds |= bit[p]
-        executable = [pre & holds == pre for pre in self._pre_masks]
+        inputs = self._inputs.get(holds)
+        if inputs is None:
+            inputs = self._remember(self._inputs, holds, self._eq1_inputs(holds))
+        executable, inflows = inputs[1], inputs[2]
         keep = 1.0 - c.decay
-        w_e, w_g, top = c.w_e, c.w_g, c.activation_max
-        # Eq (1) on top of what is kept from the last step: w_e per true precondition,
-        # w_g per goal in the add list that is not yet achieved.  Clipping is written
-        # out as min(max(v, 0), top) would do it (the first argument wins ties).
+        top = c.activation_max
+        # Eq (1) on top of what is kept from the last step.  Clipping is written out as
+        # min(max(v, 0), top) would do it (the first argument wins ties).
         activation = []
-        for kept, pre, adds in zip(
-            self._values, self._pre_masks, self._goal_add_masks, strict=True
-        ):
-            value = (
-                keep * kept + w_e * (pre & holds).bit_count() + w_g * (adds & ~holds).bit_count()
-            )
+        for kept, (from_environment, from_goals) in zip(self._values, inputs[0], strict=True):
+            value = keep * kept + from_environment + from_goals
             value = 0.0 if value < 0.0 else value
             activation.append(top if top < value else value)
-        # Eq (2): what flows into each behaviour this step, in the reference's order:
-        # executable successors, then non-executable predecessors, then conflictors (a
-        # subtraction is the addition of the negated product, exactly).
-        inflows = [
-            [(j, w) for j, w in successors if executable[j]]
-            + [(j, w) for j, w in predecessors if not executable[j]]
-            + [(j, -w) for j, w in conflictors]
-            for successors, predecessors, conflictors in self._in_links
-        ]
+        # Eq (2), `rounds` times, every behaviour at once.
         for _ in range(c.rounds):
             spread = []
             for total, inflow in zip(activation, inflows, strict=True):
@@ -264,8 +264,43 @@ class BehaviourNetwork:
         self._values = activation
         return self._select_lists(activation, executable, true)
 
+    def _eq1_inputs(self, holds: int) -> _StepInputs:
+        """What a step's arithmetic needs that depends on the true propositions only.
+
+        * per behaviour, Eq (1)'s two products: w_e × true preconditions and w_g ×
+          unachieved goals in the add list (added to the kept activation in this order);
+        * which behaviours are executable;
+        * per behaviour, the links flowing into it this step, in the reference's order:
+          executable successors, then non-executable predecessors, then conflictors
+          with their weight negated (subtracting a product is adding its negation,
+          exactly).
+        """
+        c = self.config
+        products = tuple(
+            (c.w_e * (pre & holds).bit_count(), c.w_g * (adds & ~holds).bit_count())
+            for pre, adds in zip(self._pre_masks, self._goal_add_masks, strict=True)
+        )
+        executable = tuple(pre & holds == pre for pre in self._pre_masks)
+        inflows = tuple(
+            tuple(
+                [(j, w) for j, w in successors if executable[j]]
+                + [(j, w) for j, w in predecessors if not executable[j]]
+                + [(j, -w) for j, w in conflictors]
+            )
+            for successors, predecessors, conflictors in self._in_links
+        )
+        return products, executable, inflows
+
+    @staticmethod
+    def _remember(cache: dict[int, _StepInputs], key: int, value: _StepInputs) -> _StepInputs:
+        # A network sees few distinct states; the bound only guards against many.
+        if len(cache) >= _STATE_CACHE:
+            cache.clear()
+        cache[key] = value
+        return value
+
     def _select_lists(
-        self, activation: list[float], executable: list[bool], true: tuple[str, ...]
+        self, activation: list[float], executable: tuple[bool, ...], true: tuple[str, ...]
     ) -> StepTrace:
         c = self.config
         names = self._names
