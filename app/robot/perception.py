@@ -68,6 +68,7 @@ class RobotSenses:
         self.ir: FloatArray = np.zeros(IR_SENSOR_COUNT)
         self.light: FloatArray = np.zeros(IR_SENSOR_COUNT)
         self.light_parts: FloatArray = np.zeros((IR_SENSOR_COUNT, len(world.lights)))
+        self.columns: FloatArray = np.zeros((cam.width, 4))
 
 
 class OfficeSensing:
@@ -194,6 +195,7 @@ class OfficeSensing:
             senses.ir,
             senses.light,
             senses.light_parts,
+            senses.columns,
             senses.image,
         )
 

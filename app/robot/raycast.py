@@ -55,7 +55,12 @@ def _segment_hit(
     denom = dx * sy - dy * sx
     if abs(denom) < _EPS:
         return math.inf
-    t = (qx * sy - qy * sx) / denom
+    along = qx * sy - qy * sx
+    # Opposite signs: the segment lies behind the ray's origin (the quotient is
+    # negative; nothing here is small enough to underflow to -0), no need to divide.
+    if along != 0.0 and (along < 0.0) != (denom < 0.0):
+        return math.inf
+    t = along / denom
     if not (t >= 0.0 and t < best):
         return math.inf
     u = (qx * dy - qy * dx) / denom
@@ -159,6 +164,7 @@ def sense_rays(
     ir_out: FloatArray,
     light_out: FloatArray,
     light_parts: FloatArray,
+    columns: FloatArray,
     image: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
     """Cast every ray of one step for a robot at ``(x, y)`` facing ``heading``.
@@ -173,8 +179,8 @@ def sense_rays(
     draws come in: ``ir_normal`` and ``light_normal`` (one standard normal a sensor)
     and ``frame_noise`` (the camera's noise frame, used when ``with_frame_noise``).
     Writes the eight IR readings into ``ir_out``, the eight light readings into
-    ``light_out`` (``light_parts`` ``(8, L)`` is scratch) and the camera frame into
-    ``image`` (``H × W × 3`` uint8).
+    ``light_out`` (``light_parts`` ``(8, L)`` and ``columns`` ``(W, 4)`` are scratch)
+    and the camera frame into ``image`` (``H × W × 3`` uint8).
     """
     radius = params[P_RADIUS]
     noise = params[P_NOISE]
@@ -244,7 +250,8 @@ def sense_rays(
         return
     band_k = params[P_BAND]
     height = image.shape[0]
-    for c in range(image.shape[1]):
+    width = image.shape[1]
+    for c in range(width):
         angle = heading + cam_rel[c]
         dx = math.cos(angle)
         dy = math.sin(angle)
@@ -287,17 +294,27 @@ def sense_rays(
             b = robot_colour[0] * facing
             g = robot_colour[1] * facing
             rr = robot_colour[2] * facing
-        # The surface's levels, as CameraRenderer rounds them (the background's are fixed).
-        surface = (
-            float(math.floor(min(max(b + 0.5, 0.0), 255.0))),
-            float(math.floor(min(max(g + 0.5, 0.0), 255.0))),
-            float(math.floor(min(max(rr + 0.5, 0.0), 255.0))),
-        )
-        half_band = (band_k / max(z, 1.0)) / 2.0
-        for row in range(height):
-            in_band = hit and row_offset[row] < half_band
-            for ch in range(3):
-                level = surface[ch] if in_band else background_levels[row, ch]
-                if with_frame_noise:
-                    level = math.floor(min(max(level + frame_noise[row, c, ch], 0.0), 255.0))
-                image[row, c, ch] = level
+        # The column: where its band ends and its surface's levels, rounded as
+        # CameraRenderer rounds them (the background's are fixed).
+        columns[c, 0] = (band_k / max(z, 1.0)) / 2.0 if hit else -1.0
+        columns[c, 1] = math.floor(min(max(b + 0.5, 0.0), 255.0))
+        columns[c, 2] = math.floor(min(max(g + 0.5, 0.0), 255.0))
+        columns[c, 3] = math.floor(min(max(rr + 0.5, 0.0), 255.0))
+    # The frame, row by row (the order the image and the noise lie in memory).
+    for row in range(height):
+        offset = row_offset[row]
+        back0 = background_levels[row, 0]
+        back1 = background_levels[row, 1]
+        back2 = background_levels[row, 2]
+        for c in range(width):
+            if offset < columns[c, 0]:
+                l0, l1, l2 = columns[c, 1], columns[c, 2], columns[c, 3]
+            else:
+                l0, l1, l2 = back0, back1, back2
+            if with_frame_noise:
+                l0 = math.floor(min(max(l0 + frame_noise[row, c, 0], 0.0), 255.0))
+                l1 = math.floor(min(max(l1 + frame_noise[row, c, 1], 0.0), 255.0))
+                l2 = math.floor(min(max(l2 + frame_noise[row, c, 2], 0.0), 255.0))
+            image[row, c, 0] = l0
+            image[row, c, 1] = l1
+            image[row, c, 2] = l2

@@ -106,6 +106,7 @@ def test_the_compiled_pass_equals_the_numpy_models(office: World, scene: int) ->
         ir,
         light,
         parts,
+        np.zeros((cam.width, 4)),
         image,
     )
     want_ir, want_light, want_image = _reference(
