@@ -183,11 +183,16 @@ class Pacer:
 
 
 class RobotWorker:
-    """One robot: claims modules from the planner and runs them on the simulator.
+    """One robot: claims modules from the planner and runs them on its robot.
 
-    Several robots of one shared office (a :class:`~app.robot.fleet.Fleet`) each get a
-    worker with ``sim=fleet.robot(id)``; their ticks meet in ``step_async``.  Give
-    ``advance_time`` (simulated time) to one of them only: a tick is one step for all.
+    The robot is a :class:`~app.robot.body.RobotBody`: by default a solo
+    :class:`~app.robot.sim.Simulator` the worker restores from its last snapshot (or
+    starts at ``start``); ``sim=`` hands it another, e.g. one robot of a shared office
+    (``sim=fleet.robot(id)``, one worker per robot; their ticks meet in ``step_async``).
+    Give ``advance_time`` (simulated time) to one of them only: a tick is one step for
+    all.  ``publish`` receives :class:`~app.core.telemetry.RobotTelemetry` records;
+    ``outage`` says which exceptions are a database outage to wait out (anything else
+    propagates out of :meth:`run`).
 
     Lifecycle: construct, then ``await run(stop)``; it returns when ``stop`` is set
     (or, with ``until_idle``, when the robot parks with nothing to do).  ``wake`` is
