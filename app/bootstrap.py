@@ -40,14 +40,17 @@ from app.accounts.service import AccountService
 from app.container import Container
 from app.core.clock import Clock, WallClock
 from app.core.config import Settings
+from app.core.telemetry import RobotTelemetry
 from app.db import feed
 from app.db.engine import Database
+from app.db.outage import is_outage
 from app.db.queue_repository import SqlQueueStore
 from app.db.robot_repository import SqlRobotStore
 from app.events import ROBOT, EventHub, LiveEvent, QueueFeed
 from app.office.service import OfficeService
+from app.robot.body import RobotBody
 from app.robot.fleet import FLEET_SNAPSHOT_FORMAT, Fleet
-from app.robot.sim import Pose, Simulator
+from app.robot.sim import Pose
 from app.robot.worker import RobotWorker, WorkerConfig
 from app.robot.world import World, load_world
 from app.scheduler.batcher import SubmitBatcher
@@ -158,14 +161,14 @@ def build_worker(
     container: Container,
     robot_id: str | None = None,
     *,
-    sim: Simulator | None = None,
+    sim: RobotBody | None = None,
     config: WorkerConfig | None = None,
     start: str | Pose = "corridor",
     speed: float | Literal[_Default.PROCESS] = PROCESS,
     door_wishes: DoorWishes | Literal[_Default.PROCESS] | None = PROCESS,
     telemetry: bool = True,
     advance_time: Callable[[float], object] | None = None,
-    on_step: Callable[[Simulator, int], None] | None = None,
+    on_step: Callable[[RobotBody, int], None] | None = None,
 ) -> RobotWorker:
     """A robot worker on the container's world, queue, robot store and clock.
 
@@ -180,8 +183,8 @@ def build_worker(
     settings = container.settings
     hub = container.hub
 
-    def publish(data: dict[str, object]) -> None:
-        hub.publish(LiveEvent(ROBOT, dict(data)))
+    def publish(telemetry: RobotTelemetry) -> None:
+        hub.publish(LiveEvent(ROBOT, telemetry.to_json()))
 
     return RobotWorker(
         container.world,
@@ -198,6 +201,7 @@ def build_worker(
         on_step=on_step,
         wake=container.work_available,
         sim=sim,
+        outage=is_outage,
     )
 
 

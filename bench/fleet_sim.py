@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 
 from app.core.percept import MotorCommand
@@ -50,7 +51,9 @@ def main() -> None:
             for i in range(args.steps):
                 fleet.step({r: scripts[k][i] for k, r in enumerate(ids)})
             best[n] = min(best.get(n, float("inf")), time.perf_counter() - t0)
+    load = os.getloadavg()[0]
     print(f"ticks per round: {args.steps}, rounds: {args.rounds} (best round reported)")
+    print(f"load average (1 min) at the end: {load:.2f}")
     print(f"Simulator (1 robot):      {args.steps / best['sim']:7.0f} steps/s")
     fleets: dict[str, dict[str, float]] = {}
     for n in sizes:
@@ -73,6 +76,7 @@ def main() -> None:
                 "rounds": args.rounds,
                 "simulator_steps_per_s": round(args.steps / best["sim"], 1),
                 "fleets": fleets,
+                "load_average_1min": round(load, 2),
             }
         )
     )

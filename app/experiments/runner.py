@@ -32,6 +32,7 @@ from app.core.clock import ManualClock
 from app.core.config import PlannerSettings, Settings
 from app.core.roles import Role
 from app.db import migrate
+from app.robot.body import RobotBody
 from app.robot.fleet import Fleet
 from app.robot.sim import Pose, Simulator
 from app.robot.worker import TaskStats, WorkerConfig, WorkerStats
@@ -282,7 +283,10 @@ async def _run(
     schedule = list(scenario.doors)
     stop = asyncio.Event()
 
-    def on_step(sim: Simulator, step: int) -> None:
+    # The run's own simulator, so that metrics and figures can read its ground truth.
+    sim = Simulator(office.world, seed=office.settings.seed, start=scenario.start)
+
+    def on_step(_body: RobotBody, step: int) -> None:
         if observe is not None:
             observe(sim, step)
         if step >= step_limit:
@@ -304,8 +308,9 @@ async def _run(
         telemetry=False,
         advance_time=clock.advance,
         on_step=on_step,
+        sim=sim,
     )
-    sim = await worker.load()
+    await worker.load()
     # Scheduled changes at step 0 hold before the robot moves.
     await door_wishes()
     for room, open_ in doors.items():
@@ -426,7 +431,7 @@ async def run_fleet_scenario(
                 if target > clock.now():
                     clock.set(target)
 
-            def on_step(_sim: Simulator, step: int) -> None:
+            def on_step(_body: RobotBody, step: int) -> None:
                 if step >= step_limit:
                     stop.set()
 

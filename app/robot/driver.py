@@ -43,9 +43,10 @@ import numpy as np
 from app.behaviour import ControlStep, ModuleController, ModuleStatus, create_controller
 from app.core.default_library import DEFAULT_LIBRARY
 from app.core.modules import ModuleName
+from app.robot.body import LocalBody, RobotBody
 from app.robot.fleet import Fleet
 from app.robot.khepera import KHEPERA_II
-from app.robot.sim import Pose, Simulator, StepResult
+from app.robot.sim import Pose, StepResult
 from app.robot.world import World, point_segment_distance
 from app.scheduler.library import expand, parse_definition
 
@@ -92,7 +93,7 @@ class DriveStep:
 
 
 class ModuleSession:
-    """One module (with its common helpers) driving one simulator, step by step.
+    """One module (with its common helpers) driving one robot, step by step.
 
     ``module`` and ``params`` are what the planner's sequence lists (for example
     ``ModuleName.GO_TO_ROOM, {"room": "room1"}``); ``door_colours`` (room → colour) is
@@ -109,7 +110,7 @@ class ModuleSession:
 
     def __init__(
         self,
-        sim: Simulator,
+        sim: RobotBody,
         module: str,
         params: Mapping[str, str] | None = None,
         *,
@@ -140,9 +141,13 @@ class ModuleSession:
     def step(self) -> DriveStep:
         """Run exactly one control cycle and return its record; never blocks.
 
-        The controller sees the percept the simulator's previous step produced (not a
-        fresh reading: a percept is computed once per step).
+        Only for a robot that steps at once (a :class:`~app.robot.body.LocalBody`);
+        others are driven with :meth:`decide`, their own step and :meth:`apply`.  The
+        controller sees the percept the robot's previous step produced (not a fresh
+        reading: a percept is computed once per step).
         """
+        if not isinstance(self.sim, LocalBody):
+            raise TypeError("this robot steps asynchronously: use decide() and apply()")
         control = self.decide()
         return self.apply(control, self.sim.step(control.command))
 
@@ -234,7 +239,7 @@ class ModuleRunner:
 
     def __init__(
         self,
-        sim: Simulator,
+        sim: LocalBody,
         module: str,
         params: Mapping[str, str] | None = None,
         *,
@@ -302,7 +307,7 @@ class ModuleRunner:
 
 
 def run_module(
-    sim: Simulator,
+    sim: LocalBody,
     module: str,
     params: Mapping[str, str] | None = None,
     *,
@@ -334,7 +339,7 @@ class SequenceRunner:
 
     def __init__(
         self,
-        sim: Simulator,
+        sim: LocalBody,
         calls: Sequence[SequenceItem],
         *,
         budget: int,
@@ -408,7 +413,7 @@ class SequenceRunner:
 
 
 def run_sequence(
-    sim: Simulator,
+    sim: LocalBody,
     calls: Sequence[SequenceItem],
     *,
     budget: int,
@@ -474,7 +479,7 @@ class DeliveryOutcome:
 
 
 def deliver(
-    sim: Simulator,
+    sim: LocalBody,
     from_room: str,
     to_room: str,
     *,
@@ -497,7 +502,7 @@ def deliver(
 
 
 def _judge(
-    sim: Simulator, from_room: str, to_room: str, parcel: str, run: SequenceRun
+    sim: LocalBody, from_room: str, to_room: str, parcel: str, run: SequenceRun
 ) -> DeliveryOutcome:
     """A finished *deliver* run as the user sees it (ground truth: where the parcel lies)."""
     fetched = [r for r in run.runs if r.module == ModuleName.FIND_OBJECT and r.succeeded]

@@ -21,8 +21,18 @@ restore succeeds at once if it had already succeeded: nothing is done twice, and
 planner's fencing tokens refuse any report from an older process of the same robot.
 
 Pacing: ``speed`` 1 runs one 64 ms step per 64 ms of wall time, 0 as fast as possible
-(yielding to the event loop every step, so the API never starves).  The speed is read
-again whenever it may have changed.
+(yielding to the event loop every ``yield_every`` steps, so the API never starves).  The
+speed is read again whenever it may have changed.
+
+Off the per-step path: the lease is renewed when a third of it has passed on the
+planner's clock (and at least every ``heartbeat_s`` of wall time, which is how a Wait
+from another process reaches a working robot); the robot's row is written once a wall
+second; telemetry is built at most ``telemetry_hz`` times a wall second, and only when
+someone listens (a ``publish`` callback).  Only check events talk to the planner.
+
+A database error the loop cannot tell from an outage is a bug: only connection, lock
+and timeout errors (:func:`app.db.outage.is_outage`, handed in by the bootstrap) are
+waited out and retried.
 """
 
 from __future__ import annotations
@@ -38,10 +48,12 @@ from typing import Any, Protocol
 
 from app.behaviour import ModuleStatus
 from app.core.clock import Clock
+from app.core.modules import ModuleName
 from app.core.percept import GripperAction, MotorCommand
 from app.core.robot_state import RobotState, RobotStatus
+from app.core.telemetry import ObjectMark, RobotTelemetry, TelemetryPose
+from app.robot.body import RobotBody
 from app.robot.driver import DriveStep, ModuleSession
-from app.robot.fleet import FleetRobot
 from app.robot.sim import ParcelError, Pose, Simulator, StepResult
 from app.robot.world import World
 from app.scheduler.errors import DomainError, LeaseLost, ReportMismatch
@@ -79,7 +91,9 @@ class WorkerConfig:
     save_every: int = 250
     """Steps between periodic snapshot saves (a crash loses at most this much motion)."""
     heartbeat_s: float = 2.0
-    """Seconds (on the planner's clock) between lease renewals while working."""
+    """Wall seconds between lease renewals while working (each also tells whether Wait
+    holds the task); the lease is renewed sooner when a third of it has passed on the
+    planner's clock (simulated time runs faster than the wall's)."""
     telemetry_hz: float = 10.0
     """Most telemetry events per wall second."""
     module_budget: int = 3000
@@ -92,6 +106,8 @@ class WorkerConfig:
     """Back-off after a database error."""
     state_every_s: float = 1.0
     """Wall seconds between writes of the robot's row (pose, module) for other processes."""
+    yield_every: int = 8
+    """At speed 0, steps between yields to the event loop (the API's requests run then)."""
 
 
 @dataclass
@@ -121,11 +137,19 @@ class WorkerStats:
 
 
 class Pacer:
-    """Keeps the loop at ``speed`` × real time (0: as fast as possible)."""
+    """Keeps the loop at ``speed`` × real time (0: as fast as possible).
 
-    def __init__(self, step_s: float, speed: float) -> None:
+    At speed 0 it yields to the event loop every ``yield_every`` steps: a yield costs
+    an event-loop turn, far more than a step's bookkeeping, and every few steps is
+    often enough for the other tasks (the API) to run between them.
+    """
+
+    def __init__(self, step_s: float, speed: float, *, yield_every: int = 1) -> None:
+        if yield_every < 1:
+            raise ValueError(f"yield_every must be >= 1, got {yield_every}")
         self.step_s = step_s
         self.speed = speed
+        self.yield_every = yield_every
         self._origin = time.monotonic()
         self._steps = 0
 
@@ -143,7 +167,8 @@ class Pacer:
         """
         self._steps += 1
         if self.speed <= 0:
-            await asyncio.sleep(0)
+            if self._steps % self.yield_every == 0:
+                await asyncio.sleep(0)
             return
         due = self._origin + self._steps * self.step_s / self.speed
         delay = due - time.monotonic()
@@ -158,11 +183,18 @@ class Pacer:
 
 
 class RobotWorker:
-    """One robot: claims modules from the planner and runs them on the simulator.
+    """One robot: claims modules from the planner and runs them on its robot.
 
-    Several robots of one shared office (a :class:`~app.robot.fleet.Fleet`) each get a
-    worker with ``sim=fleet.robot(id)``; their ticks meet in ``step_async``.  Give
-    ``advance_time`` (simulated time) to one of them only: a tick is one step for all.
+    The robot is a :class:`~app.robot.body.RobotBody`: by default a solo
+    :class:`~app.robot.sim.Simulator` the worker restores from its last snapshot (or
+    starts at ``start``); ``sim=`` hands it another, e.g. one robot of a shared office
+    (``sim=fleet.robot(id)``, one worker per robot; their ticks meet in ``step_async``).
+    Give ``advance_time`` (simulated time) to one of them only: a tick is one step for
+    all.  ``publish`` receives :class:`~app.core.telemetry.RobotTelemetry` records;
+    ``outage`` says which exceptions are a database outage to wait out (anything else
+    propagates out of :meth:`run`); the bootstrap passes the storage adapter's own
+    (:func:`app.db.outage.is_outage`), the default knows only lost connections and
+    timeouts.
 
     Lifecycle: construct, then ``await run(stop)``; it returns when ``stop`` is set
     (or, with ``until_idle``, when the robot parks with nothing to do).  ``wake`` is
@@ -182,11 +214,12 @@ class RobotWorker:
         start: str | Pose = "corridor",
         speed: float | Callable[[], Awaitable[float]] = 1.0,
         door_wishes: Callable[[], Awaitable[Mapping[str, bool]]] | None = None,
-        publish: Callable[[dict[str, Any]], None] | None = None,
+        publish: Callable[[RobotTelemetry], None] | None = None,
         advance_time: Callable[[float], object] | None = None,
-        on_step: Callable[[Simulator, int], None] | None = None,
+        on_step: Callable[[RobotBody, int], None] | None = None,
         wake: asyncio.Event | None = None,
-        sim: Simulator | None = None,
+        sim: RobotBody | None = None,
+        outage: Callable[[BaseException], bool] | None = None,
     ) -> None:
         self.world = world
         self.queue = queue
@@ -201,8 +234,9 @@ class RobotWorker:
         self._publish = publish
         self._advance_time = advance_time
         self._on_step = on_step
+        self._outage = outage or _connection_lost
         self.wake = wake or asyncio.Event()
-        self.sim: Simulator | None = sim
+        self.sim: RobotBody | None = sim
         self._given_sim = sim is not None
         self._loaded = False
         self._doors: dict[str, bool] = {}
@@ -215,21 +249,23 @@ class RobotWorker:
         self._believed: str | None = None
         self._last_pair: tuple[str, str | None] | None = None
         self._last_telemetry = 0.0
-        self._last_heartbeat = 0.0
+        self._last_heartbeat_wall = 0.0
+        self._renew_by = 0.0
         self._last_doors = 0.0
         self._last_state = 0.0
-        self._pacer = Pacer(self.config.step_s, 1.0)
+        self._pacer = Pacer(self.config.step_s, 1.0, yield_every=self.config.yield_every)
 
     # ----------------------------------------------------------------------------------
     # set-up
 
-    async def load(self) -> Simulator:
-        """Restore the robot's world from its last snapshot, or start a fresh one.
+    async def load(self) -> RobotBody:
+        """Restore the robot's world from its last snapshot, or start a fresh solo one.
 
-        A simulator given at construction (one robot of a shared :class:`Fleet`, which
-        its owner restores as a whole) is used as it is.
+        A body given at construction (one robot of a shared office, which its owner
+        restores as a whole, or a simulator its owner built) is used as it is.
         """
         snapshot = None if self._given_sim else await self.robots.snapshot(self.robot_id)
+        sim: RobotBody
         if self._given_sim:
             assert self.sim is not None
             sim = self.sim
@@ -254,10 +290,9 @@ class RobotWorker:
         try:
             return await self._loop(sim, stop, until_idle)
         finally:
-            if isinstance(sim, FleetRobot):
-                sim.disengage()  # the other robots of the office go on without this one
+            sim.release()  # the other robots of the office go on without this one
 
-    async def _loop(self, sim: Simulator, stop: asyncio.Event, until_idle: bool) -> WorkerStats:
+    async def _loop(self, sim: RobotBody, stop: asyncio.Event, until_idle: bool) -> WorkerStats:
         await self._refresh_speed()
         await self._apply_doors(force=True)
         while not stop.is_set():
@@ -286,8 +321,8 @@ class RobotWorker:
             except DomainError:
                 raise
             except Exception as exc:  # the database may be away for a moment: wait, retry
-                if _is_programming_error(exc):
-                    raise
+                if not self._outage(exc):
+                    raise  # a bug, not an outage: surface it
                 log.warning(
                     "robot %s: %s; retrying in %.1fs", self.robot_id, exc, self.config.retry_s
                 )
@@ -295,7 +330,7 @@ class RobotWorker:
         await self._save(sim, with_snapshot=True)
         return self.stats
 
-    async def _step(self, sim: Simulator) -> None:
+    async def _step(self, sim: RobotBody) -> None:
         assert self.assignment is not None and self.session is not None
         if self.assignment.paused:
             await self._sim_step(sim, MotorCommand.stop())
@@ -349,7 +384,7 @@ class RobotWorker:
         elif time.monotonic() - self._last_state > self.config.state_every_s:
             await self._save(sim, with_snapshot=False)
 
-    def _after_step(self, sim: Simulator, drive: DriveStep | None) -> None:
+    def _after_step(self, sim: RobotBody, drive: DriveStep | None) -> None:
         self.stats.steps += 1
         if self._advance_time is not None:
             self._advance_time(self.config.step_s)
@@ -369,7 +404,7 @@ class RobotWorker:
     # ----------------------------------------------------------------------------------
     # check events
 
-    async def _report_success(self, sim: Simulator, believed: str | None) -> None:
+    async def _report_success(self, sim: RobotBody, believed: str | None) -> None:
         assert self.assignment is not None
         if believed != self._believed and believed is not None:
             self._believed = believed
@@ -381,14 +416,14 @@ class RobotWorker:
             self._module_started_in,
             believed,
         )
-        if self.assignment.module == "release_object":
+        if self.assignment.module == ModuleName.RELEASE_OBJECT:
             stats = self._task(self.assignment.delivery_id)
             truth = sim.ground_truth()
             obj = next((o for o in truth.objects if o.name == stats.object_name), None)
             stats.delivered_region = obj.region if obj else None
         await self._report(sim, event)
 
-    async def _report(self, sim: Simulator, event: CheckEvent) -> None:
+    async def _report(self, sim: RobotBody, event: CheckEvent) -> None:
         assert self.assignment is not None
         # The snapshot goes first: a crash between the two leaves a world that is at
         # least as far as the planner believes, and goals are states, so a re-run
@@ -398,12 +433,12 @@ class RobotWorker:
             self.robot_id, self.assignment.delivery_id, self.assignment.lease_token, event
         )
         self.stats.reports += 1
-        self._last_heartbeat = self._now_s()
         self._finish(sim, directive)
         await self._take(directive.assignment, previous=self.assignment)
+        self._leased()  # a report renews the lease too
         await self._drop_orphan_object(sim)
 
-    def _finish(self, sim: Simulator, directive: Directive) -> None:
+    def _finish(self, sim: RobotBody, directive: Directive) -> None:
         if directive.decision is not None and directive.decision.switch:
             self.stats.switches += 1
         for delivery_id in directive.finished:
@@ -415,13 +450,11 @@ class RobotWorker:
                     sim.collect(stats.object_name)  # the recipient takes the parcel
 
     @staticmethod
-    async def _sim_step(sim: Simulator, command: MotorCommand) -> StepResult:
+    async def _sim_step(sim: RobotBody, command: MotorCommand) -> StepResult:
         """One step: alone, at once; in a shared office, when every robot has moved."""
-        if isinstance(sim, FleetRobot):
-            return await sim.step_async(command)
-        return sim.step(command)
+        return await sim.step_async(command)
 
-    async def _drop_orphan_object(self, sim: Simulator) -> None:
+    async def _drop_orphan_object(self, sim: RobotBody) -> None:
         """Holding an object no task of ours carries (its task failed or was cancelled)?
 
         Put it down where the robot stands, so the next pick-up is not fooled by a full
@@ -435,16 +468,27 @@ class RobotWorker:
         self._after_step(sim, None)
         log.info("robot %s put down an object no task carries", self.robot_id)
 
+    def _leased(self, expires_at: datetime | None = None) -> None:
+        """A lease was just granted or renewed: note when the next renewal is due."""
+        now = self._now_s()
+        self._last_heartbeat_wall = time.monotonic()
+        expires = expires_at or (self.assignment.lease_expires_at if self.assignment else None)
+        # Renew when a third of the lease has passed on the planner's clock.
+        self._renew_by = now + (expires.timestamp() - now) / 3.0 if expires else now
+
     async def _heartbeat(self, *, force: bool = False) -> None:
         if self.assignment is None:
             return
-        now = self._now_s()
-        if not force and now - self._last_heartbeat < self.config.heartbeat_s:
+        if (
+            not force
+            and self._now_s() < self._renew_by
+            and time.monotonic() - self._last_heartbeat_wall < self.config.heartbeat_s
+        ):
             return
-        self._last_heartbeat = now
         lease = await self.queue.heartbeat(
             self.robot_id, self.assignment.delivery_id, self.assignment.lease_token
         )
+        self._leased(lease.lease_expires_at)
         if lease.paused != self.assignment.paused:
             # Wait arrived (stop now) or was lifted (ask the planner what to run).
             if lease.paused:
@@ -493,7 +537,7 @@ class RobotWorker:
         # A new module, or a retry after STUCK: a fresh controller (its stuck count and
         # memory start again, so the retry gets the module's whole stuck limit).
         assert self.sim is not None
-        if assignment.module == "find_object" and not assignment.carrying:
+        if assignment.module == ModuleName.FIND_OBJECT and not assignment.carrying:
             # The sender has put the parcel under the light of the room it is picked up
             # from (placing is a no-op when a parcel already waits there).  On a retry
             # too: in a shared office another robot may have taken the one waiting.
@@ -509,7 +553,7 @@ class RobotWorker:
         )
         self._module_steps = 0
         self._module_started_in = self._believed
-        self._last_heartbeat = self._now_s()
+        self._leased()
 
     def _now_s(self) -> float:
         # Leases live on the planner's clock (simulated time in experiments), so renewals
@@ -526,9 +570,8 @@ class RobotWorker:
     # ----------------------------------------------------------------------------------
     # parking, saving, telemetry
 
-    async def _park(self, sim: Simulator) -> None:
-        if isinstance(sim, FleetRobot):
-            sim.disengage()
+    async def _park(self, sim: RobotBody) -> None:
+        sim.release()
         if self.status is not RobotStatus.PARKED:
             self.status = RobotStatus.PARKED
             await self._save(sim, with_snapshot=True)
@@ -546,7 +589,7 @@ class RobotWorker:
         speed = self._speed if isinstance(self._speed, int | float) else await self._speed()
         self._pacer.set_speed(float(speed))
 
-    async def _save(self, sim: Simulator, *, with_snapshot: bool) -> None:
+    async def _save(self, sim: RobotBody, *, with_snapshot: bool) -> None:
         truth = sim.ground_truth()
         control = self.session.last.control if self.session and self.session.last else None
         state = RobotState(
@@ -565,7 +608,7 @@ class RobotWorker:
         self._last_state = time.monotonic()
         await self.robots.save(state, self.clock.now(), sim.snapshot() if with_snapshot else None)
 
-    def _telemetry(self, sim: Simulator, drive: DriveStep | None, *, force: bool = False) -> None:
+    def _telemetry(self, sim: RobotBody, drive: DriveStep | None, *, force: bool = False) -> None:
         if self._publish is None:
             return
         now = time.monotonic()
@@ -574,46 +617,42 @@ class RobotWorker:
         self._last_telemetry = now
         truth = sim.ground_truth()
         trace = drive.control.trace if drive is not None else None
+        assignment = self.assignment
         self._publish(
-            {
-                "robot_id": self.robot_id,
-                "status": self.status,
-                "pose": {
-                    "x": round(truth.pose.x, 1),
-                    "y": round(truth.pose.y, 1),
-                    "heading": round(truth.pose.heading, 4),
-                },
-                "believed_room": self._believed,
-                "true_room": truth.region,
-                "module": drive.control.module if drive else None,
-                "behaviour": drive.control.behaviour if drive else None,
-                "reason": drive.control.reason if drive else None,
-                "carrying": self.assignment.delivery_id
-                if self.assignment and truth.holding
-                else None,
-                "delivery_id": self.assignment.delivery_id if self.assignment else None,
-                "step": sim.step_count,
-                "activations": {k: round(v, 4) for k, v in trace.activations.items()}
-                if trace
-                else {},
-                "threshold": round(trace.theta, 4) if trace else None,
-                "objects": [
-                    {"x": round(o.x, 1), "y": round(o.y, 1), "held": o.held} for o in truth.objects
-                ],
-                "doors": dict(truth.doors),
-                "at": self.clock.now().isoformat(),
-            }
+            RobotTelemetry(
+                robot_id=self.robot_id,
+                status=self.status,
+                step=sim.step_count,
+                at=self.clock.now(),
+                pose=TelemetryPose(
+                    round(truth.pose.x, 1), round(truth.pose.y, 1), round(truth.pose.heading, 4)
+                ),
+                believed_room=self._believed,
+                true_room=truth.region,
+                module=drive.control.module if drive else None,
+                behaviour=drive.control.behaviour if drive else None,
+                reason=drive.control.reason if drive else None,
+                carrying=assignment.delivery_id if assignment and truth.holding else None,
+                delivery_id=assignment.delivery_id if assignment else None,
+                activations={k: round(v, 4) for k, v in trace.activations.items()} if trace else {},
+                threshold=round(trace.theta, 4) if trace else None,
+                objects=tuple(
+                    ObjectMark(round(o.x, 1), round(o.y, 1), o.held) for o in truth.objects
+                ),
+                doors=dict(truth.doors),
+            )
         )
+
+
+def _connection_lost(exc: BaseException) -> bool:
+    """The outage test without a storage adapter's own: lost connections and timeouts."""
+    return isinstance(exc, ConnectionError | TimeoutError)
 
 
 def _replace(assignment: Assignment, **changes: Any) -> Assignment:
     from dataclasses import replace
 
     return replace(assignment, **changes)
-
-
-def _is_programming_error(exc: Exception) -> bool:
-    return isinstance(exc, TypeError | AttributeError | AssertionError | NameError | KeyError)
 
 
 async def _sleep_or_stop(stop: asyncio.Event, seconds: float) -> None:
