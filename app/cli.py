@@ -76,6 +76,15 @@ def cmd_serve(args: argparse.Namespace) -> None:
 
     settings = load_settings(host=args.host, port=args.port)
     configure_logging(settings.log_level)
+    if settings.admin_password is not None:
+        from app.accounts.service import AccountError, validate_new_user
+
+        try:
+            validate_new_user("admin", settings.admin_password.get_secret_value())
+        except AccountError as exc:
+            raise CliError(
+                f"errand: invalid configuration: ERRAND_ADMIN_PASSWORD: {exc.message}", EXIT_USAGE
+            ) from None
     asyncio.run(_require_database(settings))
     host, port = settings.host, settings.port
     where: dict[str, Any] = {"host": host, "port": port}
@@ -90,12 +99,26 @@ def cmd_serve(args: argparse.Namespace) -> None:
         f"(dashboard at /, API docs at /docs; Ctrl-C stops it)",
         flush=True,
     )
-    uvicorn.run(
-        create_app(settings),
-        **where,
-        log_level=settings.log_level.lower(),
-        lifespan="on",
-    )
+    uvicorn.run(create_app(settings), **where, **uvicorn_options(settings))
+
+
+def uvicorn_options(settings: Settings) -> dict[str, Any]:
+    """How ``errand serve`` runs uvicorn: redacted logs, proxy headers only from
+    ``ERRAND_FORWARDED_ALLOW_IPS`` (uvicorn's own default trusts 127.0.0.1), no
+    ``Server`` header."""
+    from uvicorn.config import LOGGING_CONFIG
+
+    from app.core.logging import uvicorn_log_config
+
+    trusted = settings.forwarded_allow_ips.strip()
+    return {
+        "log_level": settings.log_level.lower(),
+        "log_config": uvicorn_log_config(LOGGING_CONFIG),
+        "lifespan": "on",
+        "proxy_headers": bool(trusted),
+        "forwarded_allow_ips": trusted or None,
+        "server_header": False,
+    }
 
 
 def cmd_db(args: argparse.Namespace) -> None:
@@ -123,6 +146,12 @@ async def _add_user(settings: Settings, args: argparse.Namespace, password: str)
     from app.container import Container
 
     container = Container.build(settings)
+    rooms = container.room_names
+    if args.home_room is not None and args.home_room not in rooms:
+        await container.close()
+        raise CliError(
+            f"errand: home_room: unknown room {args.home_room!r}; valid rooms: {', '.join(rooms)}"
+        )
     try:
         user = await container.accounts.create_user(
             args.name, password, Role(args.role), args.home_room

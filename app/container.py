@@ -13,7 +13,8 @@ from datetime import datetime
 from pathlib import Path
 from typing import Protocol
 
-from app.accounts.ratelimit import SignInLimiter
+from app.accounts.passwords import PasswordHasher
+from app.accounts.ratelimit import SignInThrottle
 from app.accounts.service import AccountService
 from app.core.clock import Clock, WallClock
 from app.core.config import Settings
@@ -122,7 +123,9 @@ class Container:
     robots: SqlRobotStore
     feed: QueueFeed
     batcher: SubmitBatcher
-    sign_in_limiter: SignInLimiter = field(default_factory=SignInLimiter)
+    sign_in_throttle: SignInThrottle = field(default_factory=SignInThrottle)
+    streams: dict[int, int] = field(default_factory=dict)
+    """Live-feed connections open in this process, per user id."""
     work_available: asyncio.Event = field(default_factory=asyncio.Event)
     queue_cache: QueueCache = field(default_factory=QueueCache)
 
@@ -144,7 +147,13 @@ class Container:
             settings=settings,
             clock=clock,
             db=db,
-            accounts=AccountService(db, clock, settings.token_ttl_s),
+            accounts=AccountService(
+                db,
+                clock,
+                settings.token_ttl_s,
+                hasher=PasswordHasher(settings.sign_in.hash_concurrency, settings.sign_in.wait_s),
+            ),
+            sign_in_throttle=SignInThrottle(settings.sign_in),
             world=world,
             hub=hub,
             office=OfficeService(db, clock, world, hub, settings.sim_speed),

@@ -8,14 +8,17 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import os
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from pathlib import Path
 from typing import Any
 
 from fastapi import FastAPI
 
 from app import __version__
-from app.api.errors import install_error_handlers
+from app.api.errors import allow_table, install_error_handlers
+from app.api.headers import SecurityHeaders, mount_docs
 from app.api.limits import BodySizeLimit
 from app.api.routes import auth, deliveries, events, health, queue, robots, users, world
 from app.api.routes.web import mount_dashboard
@@ -36,18 +39,7 @@ def create_app(settings: Settings | None = None, clock: Clock | None = None) -> 
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         container = Container.build(settings, clock)
         app.state.container = container
-        admin_password = settings.admin_password
-        created = await container.accounts.ensure_operator(
-            password=admin_password.get_secret_value() if admin_password else None
-        )
-        if created is not None:
-            user, password = created
-            log.warning(
-                "created the first operator: sign in as %r with password %r "
-                "(change it, or add users with `errand users add`)",
-                user.username,
-                password,
-            )
+        await _ensure_first_operator(container, settings)
         stop = asyncio.Event()
         await container.feed.start_at_latest(await latest_event_id(container.db))
         tasks: list[asyncio.Task[Any]] = [
@@ -78,10 +70,15 @@ def create_app(settings: Settings | None = None, clock: Clock | None = None) -> 
         version=__version__,
         summary="Office deliveries by a robot with a hybrid behaviour-network architecture",
         lifespan=lifespan,
+        # the docs come from bundled files (app.api.headers), never from a CDN
+        docs_url=None,
+        redoc_url=None,
+        swagger_ui_oauth2_redirect_url=None,
     )
     install_error_handlers(app)
     app.add_middleware(BodySizeLimit)
-    for router in (
+    app.add_middleware(SecurityHeaders)  # added last: outermost, so every answer has them
+    routers = (
         health.router,
         auth.router,
         users.router,
@@ -90,7 +87,51 @@ def create_app(settings: Settings | None = None, clock: Clock | None = None) -> 
         robots.router,
         world.router,
         events.router,
-    ):
+    )
+    for router in routers:
         app.include_router(router)
+    mount_docs(app)
     mount_dashboard(app)
+    app.state.allow_table = allow_table(
+        [*(r for router in routers for r in router.routes), *app.router.routes]
+    )
     return app
+
+
+async def _ensure_first_operator(container: Container, settings: Settings) -> None:
+    """Create the operator ``admin`` on first start; never log its password.
+
+    From ``ERRAND_ADMIN_PASSWORD`` when set; otherwise a random one, written to
+    ``ERRAND_ADMIN_PASSWORD_FILE`` (readable by the service's user only) — the log says
+    where, not what.
+    """
+    given = settings.admin_password
+    created = await container.accounts.ensure_operator(
+        password=given.get_secret_value() if given else None
+    )
+    if created is None:
+        return
+    user, password = created
+    if given is not None:
+        log.warning(
+            "created the first operator %r with the password from ERRAND_ADMIN_PASSWORD",
+            user.username,
+        )
+        return
+    path = write_secret(settings.admin_password_file, password + "\n")
+    log.warning(
+        "created the first operator %r; its password is in %s (readable by this user only: "
+        "sign in with it, then delete the file)",
+        user.username,
+        path,
+    )
+
+
+def write_secret(path: Path, text: str) -> Path:
+    """Write ``text`` to a new file only its owner can read (0600), replacing any old one."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.unlink(missing_ok=True)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w", encoding="utf-8") as out:
+        out.write(text)
+    return path.resolve()

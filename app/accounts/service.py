@@ -17,17 +17,19 @@ import re
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 
-from sqlalchemy import func, select, update
+from sqlalchemy import delete, func, select, update
 from sqlalchemy.exc import IntegrityError
 
+from app.accounts.passwords import PasswordHasher, password_problem
 from app.core.clock import Clock
 from app.core.roles import Role
-from app.core.security import hash_password, new_password, new_token, token_digest, verify_password
+from app.core.security import new_password, new_token, token_digest
 from app.db.engine import Database
-from app.db.tables import TokenRow, UserRow
+from app.db.tables import StreamTicketRow, TokenRow, UserRow
 
 USERNAME_PATTERN = re.compile(r"^[A-Za-z0-9_.-]{2,64}$")
-MIN_PASSWORD_LENGTH = 8
+TICKET_TTL_S = 30.0
+"""How long a live-feed ticket may wait to be used (seconds); it works once."""
 TOKEN_CACHE_S = 2.0
 """How long a resolved token is trusted without asking the database again (seconds)."""
 MAX_REMEMBERED_TOKENS = 10_000
@@ -85,11 +87,21 @@ def _user(row: UserRow) -> User:
 
 
 def validate_new_user(username: str, password: str) -> None:
-    """Raise :class:`AccountError` when the name or password is unacceptable."""
-    if not USERNAME_PATTERN.match(username):
+    """Raise :class:`AccountError` when the name or password is unacceptable.
+
+    The one place the rules live: the API and the ``errand users`` command both call it
+    (through :meth:`AccountService.create_user`).
+    """
+    if not USERNAME_PATTERN.fullmatch(username):
         raise AccountError("username", "2-64 characters: letters, digits, '_', '.', '-'")
-    if len(password) < MIN_PASSWORD_LENGTH:
-        raise AccountError("password", f"at least {MIN_PASSWORD_LENGTH} characters")
+    problem = password_problem(password, username)
+    if problem is not None:
+        raise AccountError("password", problem)
+
+
+def name_key(username: str) -> str:
+    """The form a user name is compared in: names are unique without regard to case."""
+    return username.lower()
 
 
 class AccountService:
@@ -105,8 +117,10 @@ class AccountService:
         clock: Clock,
         token_ttl_s: int = 12 * 3600,
         token_cache_s: float = TOKEN_CACHE_S,
+        hasher: PasswordHasher | None = None,
     ) -> None:
         self._db = db
+        self._hasher = hasher or PasswordHasher()
         self._clock = clock
         self._ttl = timedelta(seconds=token_ttl_s)
         self._cache_for = timedelta(seconds=token_cache_s)
@@ -119,11 +133,16 @@ class AccountService:
     async def create_user(
         self, username: str, password: str, role: Role, home_room: str | None = None
     ) -> User:
-        """Create an account; :class:`UsernameTaken` when the name exists."""
+        """Create an account; :class:`UsernameTaken` when the name exists in any case."""
         validate_new_user(username, password)
+        async with self._db.read_session() as session:
+            if await session.scalar(
+                select(UserRow.id).where(func.lower(UserRow.username) == name_key(username))
+            ):
+                raise UsernameTaken("username", f"{username!r} is already taken")
         row = UserRow(
             username=username,
-            password_hash=hash_password(password),
+            password_hash=await self._hasher.hash(password),
             role=role,
             home_room=home_room,
             is_active=True,
@@ -174,10 +193,17 @@ class AccountService:
         return user, password
 
     async def authenticate(self, username: str, password: str) -> User | None:
-        """The user when the password matches, else ``None`` (constant-time either way)."""
+        """The user when the password matches, else ``None`` (the same work either way).
+
+        The name matches without regard to case.  The password is checked in a worker
+        thread, a bounded number at a time; :class:`~app.accounts.passwords.HashingBusy`
+        when no slot comes free soon enough.
+        """
         async with self._db.read_session() as session:
-            row = await session.scalar(select(UserRow).where(UserRow.username == username))
-        ok = verify_password(row.password_hash if row else None, password)
+            row = await session.scalar(
+                select(UserRow).where(func.lower(UserRow.username) == name_key(username))
+            )
+        ok = await self._hasher.verify(row.password_hash if row else None, password)
         if row is None or not ok or not row.is_active:
             return None
         return _user(row)
@@ -204,7 +230,10 @@ class AccountService:
         Answers from memory for up to ``token_cache_s`` after the database last
         confirmed the token (never past the token's expiry).
         """
-        digest = token_digest(token)
+        return await self.resolve_digest(token_digest(token))
+
+    async def resolve_digest(self, digest: str) -> User | None:
+        """:meth:`resolve_token` for a token known by its digest (the live feed's)."""
         now = self._clock.now()
         cached = self._resolved.get(digest)
         if cached is not None:
@@ -269,6 +298,47 @@ class AccountService:
         finally:
             # again: a lookup may have read the token while the update was under way
             self._forget(digest)
+
+    async def issue_ticket(self, token: str) -> IssuedToken:
+        """A single-use ticket that opens the live feed as ``token``'s user.
+
+        Browsers' EventSource cannot send an ``Authorization`` header, and a bearer token
+        in a URL ends up in logs and histories; a ticket may be seen there, because it
+        works once, within :data:`TICKET_TTL_S` seconds, and only while its token lives.
+        Only its SHA-256 is stored.
+        """
+        ticket = new_token()
+        now = self._clock.now()
+        expires = now + timedelta(seconds=TICKET_TTL_S)
+        async with self._db.session.begin() as session:
+            # tickets are short-lived: the expired ones go as new ones come
+            await session.execute(delete(StreamTicketRow).where(StreamTicketRow.expires_at <= now))
+            session.add(
+                StreamTicketRow(
+                    ticket_hash=token_digest(ticket),
+                    token_hash=token_digest(token),
+                    expires_at=expires,
+                )
+            )
+        return IssuedToken(ticket, expires)
+
+    async def redeem_ticket(self, ticket: str) -> str | None:
+        """Use a ticket up: the digest of the token it stands for, or None when it is
+        unknown, used or expired.  Works once, across processes (one conditional delete).
+        """
+        now = self._clock.now()
+        async with self._db.session.begin() as session:
+            row = (
+                await session.execute(
+                    delete(StreamTicketRow)
+                    .where(
+                        StreamTicketRow.ticket_hash == token_digest(ticket),
+                        StreamTicketRow.expires_at > now,
+                    )
+                    .returning(StreamTicketRow.token_hash)
+                )
+            ).first()
+        return None if row is None else str(row[0])
 
     def _forget(self, digest: str) -> None:
         self._revocations += 1

@@ -7,6 +7,10 @@ request was malformed or refused by a domain rule.  Nothing is ever a 500 for ba
 
 from __future__ import annotations
 
+import logging
+import re
+import traceback
+from collections.abc import Iterable
 from typing import Any
 
 from fastapi import FastAPI, HTTPException, Request, status
@@ -14,14 +18,16 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel
 from starlette.exceptions import HTTPException as StarletteHTTPException
-from starlette.routing import Match
+from starlette.routing import BaseRoute
 
+from app.api.headers import security_headers
 from app.scheduler.errors import (
     DomainError,
     InvalidTransition,
     NotFound,
     PermissionDenied,
     QueueFull,
+    QuotaExceeded,
     ReportMismatch,
     ValidationFailed,
 )
@@ -39,6 +45,10 @@ class ErrorPublic(BaseModel):
     """The body of every 4xx answer."""
 
     detail: list[ErrorItem]
+
+
+log = logging.getLogger("errand.api")
+_seen_failures: set[tuple[str, ...]] = set()
 
 
 def problem(
@@ -64,18 +74,38 @@ def responses(*codes: int) -> dict[int | str, dict[str, Any]]:
         409: "the resource is in a state that does not allow this",
         413: "request body too large",
         422: "a field is invalid; `loc` names it and `msg` says why",
-        429: "too many attempts; retry after the number of seconds in Retry-After",
+        429: "too many at once (sign-ins, open deliveries or live feeds); Retry-After says "
+        "when to try again where waiting helps",
         503: "the queue is full or the database is unavailable; try again later",
     }
     return {code: {"model": ErrorPublic, "description": descriptions[code]} for code in codes}
 
 
+AllowTable = list[tuple[re.Pattern[str], frozenset[str]]]
+
+
+def allow_table(routes: Iterable[BaseRoute]) -> AllowTable:
+    """Each route's path pattern and methods, for the ``Allow`` header of a 405.
+
+    Built once the app's routes are all added, from the routes themselves (the routers'
+    own lists: the app's list may hold wrappers that do not show their paths).
+    """
+    table: AllowTable = []
+    for route in routes:
+        pattern = getattr(route, "path_regex", None)
+        methods = getattr(route, "methods", None)
+        if isinstance(pattern, re.Pattern) and methods:
+            table.append((pattern, frozenset(methods)))
+    return table
+
+
 def _allowed_methods(request: Request) -> list[str]:
+    table: AllowTable = getattr(request.app.state, "allow_table", [])
+    path = request.url.path
     methods: set[str] = set()
-    for route in request.app.router.routes:
-        match, _ = route.matches(request.scope)
-        if match is not Match.NONE:
-            methods |= set(getattr(route, "methods", None) or ())
+    for pattern, route_methods in table:
+        if pattern.match(path):
+            methods |= route_methods
     return sorted(methods)
 
 
@@ -92,6 +122,7 @@ DOMAIN_STATUS: dict[type[DomainError], int] = {
     ReportMismatch: status.HTTP_409_CONFLICT,
     PermissionDenied: status.HTTP_403_FORBIDDEN,
     QueueFull: status.HTTP_503_SERVICE_UNAVAILABLE,
+    QuotaExceeded: status.HTTP_429_TOO_MANY_REQUESTS,
 }
 
 
@@ -123,6 +154,30 @@ def install_error_handlers(app: FastAPI) -> None:
             headers["Allow"] = ", ".join(_allowed_methods(request))
         return JSONResponse(
             {"detail": _normalise(exc.detail)}, status_code=exc.status_code, headers=headers
+        )
+
+    @app.exception_handler(Exception)
+    async def _unexpected(request: Request, exc: Exception) -> JSONResponse:
+        # A bug, not bad input.  One line per request; the traceback only the first time
+        # this exception is raised at this place, so a repeated request cannot flood the log.
+        where = traceback.extract_tb(exc.__traceback__)[-1:] if exc.__traceback__ else []
+        key = (type(exc).__name__, *(f"{f.filename}:{f.lineno}" for f in where))
+        first = key not in _seen_failures
+        if first and len(_seen_failures) < 1000:
+            _seen_failures.add(key)
+        log.error(
+            "%s %s failed: %s: %s",
+            request.method,
+            request.url.path,
+            type(exc).__name__,
+            str(exc)[:200],
+            exc_info=exc if first else None,
+        )
+        headers = {k.decode(): v.decode() for k, v in security_headers(request.url.path)}
+        return JSONResponse(
+            {"detail": [{"loc": [], "msg": "internal error", "type": "internal"}]},
+            status_code=status.HTTP_500_INTERNAL_SERVER_ERROR,
+            headers=headers,
         )
 
     @app.exception_handler(RequestValidationError)

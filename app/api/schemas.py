@@ -2,15 +2,84 @@
 
 from __future__ import annotations
 
-from datetime import datetime
-from typing import Any
+import re
+from datetime import UTC, datetime
+from typing import Annotated, Any
 
-from pydantic import AwareDatetime, BaseModel, ConfigDict, Field, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    StrictBool,
+    StrictInt,
+    StrictStr,
+    model_validator,
+)
 
 from app.core.limits import MAX_NOTE_LENGTH
 from app.core.robot_state import RobotStatus
 from app.core.roles import Role
 from app.scheduler.model import DeliveryStatus, FeedbackKind
+
+# ---------------------------------------------------------------------------------------
+# Strict input types: a field takes exactly its JSON type (no "600" for a number, no
+# true for 1), and text takes no control characters or unpaired surrogates, which no
+# user means and which some databases refuse (a NUL in PostgreSQL text).
+
+_BAD_TEXT = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f\ud800-\udfff]")
+_BAD_NAME = re.compile(r"[\x00-\x1f\x7f\ud800-\udfff]")
+
+
+def _clean_text(value: str) -> str:
+    if _BAD_TEXT.search(value):
+        raise ValueError(
+            "must not contain control characters (other than tab and line breaks) "
+            "or unpaired surrogates"
+        )
+    return value
+
+
+def _clean_name(value: str) -> str:
+    if _BAD_NAME.search(value):
+        raise ValueError("must not contain control characters or unpaired surrogates")
+    return value
+
+
+Text = Annotated[StrictStr, AfterValidator(_clean_text)]
+"""Free text (notes, reasons)."""
+Name = Annotated[StrictStr, AfterValidator(_clean_name)]
+"""A one-line name (rooms, subtasks, parameter values)."""
+
+_RFC3339 = re.compile(
+    r"^(\d{4}-\d{2}-\d{2})[Tt](\d{2}:\d{2}:\d{2})(\.\d{1,9})?([Zz]|[+-]\d{2}:\d{2})$"
+)
+
+
+def _rfc3339(value: object) -> datetime:
+    """An RFC 3339 date-time with a ``T`` and an offset (``Z`` or ``±hh:mm``), nothing else."""
+    if not isinstance(value, str):
+        raise ValueError("must be an RFC 3339 date-time string, e.g. 2026-12-15T10:00:00Z")
+    match = _RFC3339.fullmatch(value)
+    if match is None:
+        raise ValueError(
+            "must be RFC 3339 with a 'T' and a timezone offset (Z or ±hh:mm), "
+            "e.g. 2026-12-15T10:00:00Z or 2026-12-15T11:00:00+01:00"
+        )
+    day, time, fraction, offset = match.groups()
+    fraction = (fraction or "")[:7]  # Python keeps microseconds
+    offset = "+00:00" if offset in ("Z", "z") else offset
+    try:
+        parsed = datetime.fromisoformat(f"{day}T{time}{fraction}{offset}")
+        parsed.astimezone(UTC)  # an instant that exists (not out of range once in UTC)
+    except (ValueError, OverflowError) as exc:
+        raise ValueError(f"not a valid date-time: {exc}") from None
+    return parsed
+
+
+Rfc3339 = Annotated[datetime, BeforeValidator(_rfc3339)]
+"""A deadline as a client writes it: RFC 3339 with ``T`` and an offset."""
 
 
 class HealthPublic(BaseModel):
@@ -36,10 +105,20 @@ class UserCreate(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    username: str = Field(min_length=2, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")
-    password: str = Field(min_length=8, max_length=256)
+    username: StrictStr = Field(
+        min_length=2,
+        max_length=64,
+        pattern=r"^[A-Za-z0-9_.-]+$",
+        description="unique without regard to case",
+    )
+    password: Text = Field(
+        min_length=10,
+        max_length=256,
+        description="at least 10 characters and not easy to guess (common passwords, "
+        "keyboard walks, repeats and the user name are refused)",
+    )
     role: Role = Role.MEMBER
-    home_room: str | None = Field(None, max_length=32)
+    home_room: Name | None = Field(None, max_length=32)
 
 
 class UserPublic(BaseModel):
@@ -76,7 +155,7 @@ class DoorUpdate(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    open: bool
+    open: StrictBool
 
 
 class SpeedUpdate(BaseModel):
@@ -84,7 +163,7 @@ class SpeedUpdate(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    speed: float = Field(ge=0, le=100)
+    speed: float = Field(ge=0, le=100, allow_inf_nan=False, strict=True)
 
 
 class SpeedPublic(BaseModel):
@@ -146,12 +225,16 @@ class DeliveryCreate(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    command: str = Field("deliver", min_length=1, max_length=32, pattern=r"^[a-z][a-z0-9_]*$")
-    from_room: str | None = Field(None, min_length=1, max_length=32)
-    to_room: str = Field(min_length=1, max_length=32)
-    deadline: AwareDatetime | None = None
-    due_in_s: float | None = Field(None, gt=0, le=30 * 24 * 3600)
-    note: str | None = Field(None, max_length=NOTE_MAX)
+    command: StrictStr = Field("deliver", min_length=1, max_length=32, pattern=r"^[a-z][a-z0-9_]*$")
+    from_room: Name | None = Field(None, min_length=1, max_length=32)
+    to_room: Name = Field(min_length=1, max_length=32)
+    deadline: Rfc3339 | None = Field(
+        None, description="RFC 3339 with a 'T' and an offset, e.g. 2026-12-15T10:00:00Z"
+    )
+    due_in_s: StrictInt | None = Field(
+        None, gt=0, le=30 * 24 * 3600, description="seconds from now (a whole number)"
+    )
+    note: Text | None = Field(None, max_length=NOTE_MAX)
 
     @model_validator(mode="after")
     def _one_deadline(self) -> DeliveryCreate:
@@ -166,7 +249,42 @@ class FeedbackCreate(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     kind: FeedbackKind
-    note: str | None = Field(None, max_length=NOTE_MAX)
+    note: Text | None = Field(None, max_length=NOTE_MAX)
+
+
+class ModuleCallIn(BaseModel):
+    """One module of a subtask: its name and its parameters (``room``: a room or
+    ``$from`` / ``$to``)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    module: StrictStr = Field(
+        min_length=1, max_length=32, pattern=r"^[a-z][a-z0-9_]*$", examples=["go_to_room"]
+    )
+    params: dict[
+        Annotated[StrictStr, Field(max_length=32)], Annotated[Name, Field(max_length=32)]
+    ] = Field(default_factory=dict, max_length=8, examples=[{"room": "$from"}])
+
+
+class SubtaskIn(BaseModel):
+    """One subtask of a definition: a name and its modules in order."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    name: Name = Field(min_length=1, max_length=32)
+    modules: list[ModuleCallIn] = Field(min_length=1, max_length=16)
+
+
+class DefinitionIn(BaseModel):
+    """A command's module sequence, as the library stores it."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    subtasks: list[SubtaskIn] = Field(min_length=1, max_length=16)
+
+    def as_json(self) -> dict[str, Any]:
+        """The plain JSON form the library and the planner read."""
+        return self.model_dump(mode="json")
 
 
 class SequenceSupply(BaseModel):
@@ -174,9 +292,7 @@ class SequenceSupply(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    definition: dict[str, Any] = Field(
-        description='{"subtasks": [{"name", "modules": [{"module", "params"}]}]}'
-    )
+    definition: DefinitionIn
 
 
 class PriorityPublic(BaseModel):
@@ -239,7 +355,13 @@ class DeliveryPublic(BaseModel):
     dispatch: str | None = Field(description="in_progress, ready, held or needs_input")
     priority: PriorityPublic | None
     sequence: list[SubtaskPublic]
-    events: list[EventPublic] = Field(default_factory=list)
+    events: list[EventPublic] = Field(
+        default_factory=list, description="the newest events, oldest first (see events_older)"
+    )
+    events_older: int | None = Field(
+        None,
+        description="older events exist: pass this as events_before to read the page before",
+    )
 
 
 class DeliveriesPublic(BaseModel):
@@ -290,8 +412,8 @@ class LibraryUpdate(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    definition: dict[str, Any]
-    reason: str | None = Field(None, max_length=NOTE_MAX)
+    definition: DefinitionIn
+    reason: Text | None = Field(None, max_length=NOTE_MAX)
 
 
 class PosePublic(BaseModel):

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pydantic import Field, SecretStr, field_validator
+from pydantic import AliasChoices, Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 DEFAULT_VAR_DIR = Path("var")
@@ -36,12 +36,50 @@ class PlannerSettings(BaseSettings):
     slack_threshold_s: float = Field(60.0, ge=0, description="Eq (5) slack needed to switch")
     gripper_capacity: int = Field(1, ge=1, description="objects a robot can hold at once")
     max_queue: int = Field(10_000, ge=1, description="open tasks the queue accepts")
+    max_open_per_user: int = Field(
+        50,
+        ge=1,
+        # read as ERRAND_MAX_OPEN_PER_USER (SPEC §6): a limit on users, not a planner weight
+        validation_alias=AliasChoices("max_open_per_user", "ERRAND_MAX_OPEN_PER_USER"),
+        description="open deliveries a member may have at once (operators exempt)",
+    )
     adjustment: bool = Field(True, description="Eq (5) sequence adjustment on (off: baseline)")
     step_s: float = Field(0.064, gt=0, description="seconds per control step (estimates)")
     lease_s: float = Field(30.0, gt=0, description="how long a robot's claim lasts unrenewed")
     max_attempts: int = Field(3, ge=1, description="stuck reports before a task fails")
     max_deadline_horizon_s: float = Field(
         30 * 24 * 3600.0, gt=0, description="how far ahead a deadline may be"
+    )
+
+
+class SignInSettings(BaseSettings):
+    """Bounds on sign-in work and the failure throttle (see docs/SECURITY.md)."""
+
+    model_config = SettingsConfigDict(env_prefix="ERRAND_SIGN_IN_", extra="ignore")
+
+    hash_concurrency: int = Field(
+        2, ge=1, description="password checks running at once (each in a worker thread)"
+    )
+    max_pending: int = Field(
+        32, ge=1, description="sign-ins in progress at once, waiting ones included; more: 429"
+    )
+    max_pending_per_address: int = Field(
+        4, ge=1, description="sign-ins in progress at once from one client address; more: 429"
+    )
+    wait_s: float = Field(
+        2.0, gt=0, description="how long a sign-in waits for a password check slot; then 429"
+    )
+    free_failures: int = Field(
+        5, ge=1, description="failures per (name, address) before delays start"
+    )
+    free_failures_per_address: int = Field(
+        20, ge=1, description="failures per address, over all names, before delays start"
+    )
+    max_delay_s: float = Field(
+        300.0, gt=0, description="longest delay the doubling reaches (seconds)"
+    )
+    forget_after_s: float = Field(
+        900.0, gt=0, description="failures older than this are forgotten (seconds)"
     )
 
 
@@ -68,6 +106,19 @@ class Settings(BaseSettings):
     admin_password: SecretStr | None = Field(
         None, description="password of the operator created on first start (random if unset)"
     )
+    admin_password_file: Path = Field(
+        DEFAULT_VAR_DIR / "admin-password",
+        description="where a generated first-operator password is written (mode 0600)",
+    )
+    forwarded_allow_ips: str = Field(
+        "",
+        description="addresses whose X-Forwarded-For / -Proto are trusted, comma-separated "
+        "(a proxy in front of the service); empty: none, the peer address is the client",
+    )
+    max_streams_per_user: int = Field(
+        5, ge=1, description="live-feed connections a user may hold open at once"
+    )
+    sign_in: SignInSettings = Field(default_factory=SignInSettings)
     planner: PlannerSettings = Field(default_factory=PlannerSettings)
 
     @field_validator("database_url")

@@ -308,14 +308,16 @@ class SqlQueueUnit:
             ],
         )
 
-    async def events_for(self, delivery_id: int, *, limit: int = 1000) -> list[EventRecord]:
+    async def events_for(
+        self, delivery_id: int, *, limit: int = 1000, before: int | None = None
+    ) -> list[EventRecord]:
+        query = select(DeliveryEventRow).where(DeliveryEventRow.delivery_id == delivery_id)
+        if before is not None:
+            query = query.where(DeliveryEventRow.id < before)
         rows = await self.session.scalars(
-            select(DeliveryEventRow)
-            .where(DeliveryEventRow.delivery_id == delivery_id)
-            .order_by(DeliveryEventRow.id)
-            .limit(limit)
+            query.order_by(DeliveryEventRow.id.desc()).limit(max(0, limit))
         )
-        return [_to_event(r) for r in rows]
+        return [_to_event(r) for r in reversed(rows.all())]
 
     async def events_since(self, after_id: int, *, limit: int = 1000) -> list[EventRecord]:
         rows = await self.session.scalars(

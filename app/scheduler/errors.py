@@ -4,7 +4,8 @@ Every error names what was wrong (``field`` when one input is to blame) and why,
 words a user can act on.  The API maps them to HTTP statuses: :class:`NotFound` → 404
 (also for another member's delivery, so existence is not revealed),
 :class:`ValidationFailed` → 422, :class:`InvalidTransition` and :class:`ReportMismatch`
-→ 409, :class:`PermissionDenied` → 403, :class:`QueueFull` → 503, and
+→ 409, :class:`PermissionDenied` → 403, :class:`QueueFull` → 503,
+:class:`QuotaExceeded` → 429, and
 :class:`LeaseLost` is for robot workers (stop the module, call ``claim`` again).
 
 A service method that raises has written nothing: each call is one transaction.
@@ -55,6 +56,12 @@ class QueueFull(DomainError):
     """``max_queue`` open tasks already; try again when some are finished."""
 
     code = "queue_full"
+
+
+class QuotaExceeded(DomainError):
+    """The member already has ``max_open_per_user`` open deliveries (operators are exempt)."""
+
+    code = "quota_exceeded"
 
 
 class LeaseLost(DomainError):

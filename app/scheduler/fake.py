@@ -203,8 +203,15 @@ class InMemoryQueueUnit:
             )
             self._s.next_event_id += 1
 
-    async def events_for(self, delivery_id: int, *, limit: int = 1000) -> list[EventRecord]:
-        return [e for e in self._s.events if e.delivery_id == delivery_id][:limit]
+    async def events_for(
+        self, delivery_id: int, *, limit: int = 1000, before: int | None = None
+    ) -> list[EventRecord]:
+        mine = [
+            e
+            for e in self._s.events
+            if e.delivery_id == delivery_id and (before is None or e.id < before)
+        ]
+        return mine[-limit:] if limit > 0 else []
 
     async def events_since(self, after_id: int, *, limit: int = 1000) -> list[EventRecord]:
         return [e for e in self._s.events if e.id > after_id][:limit]

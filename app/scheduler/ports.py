@@ -93,8 +93,11 @@ class QueueUnit(Protocol):
         """Append events in order (their ids increase in that order)."""
         ...
 
-    async def events_for(self, delivery_id: int, *, limit: int = 1000) -> list[EventRecord]:
-        """A delivery's events, oldest first (the first ``limit``)."""
+    async def events_for(
+        self, delivery_id: int, *, limit: int = 1000, before: int | None = None
+    ) -> list[EventRecord]:
+        """A delivery's newest ``limit`` events with ``id < before`` (any id when None),
+        returned oldest first.  The newest page always holds the terminal event."""
         ...
 
     async def events_since(self, after_id: int, *, limit: int = 1000) -> list[EventRecord]:

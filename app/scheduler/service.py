@@ -22,6 +22,7 @@ Callers:
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, replace
 from datetime import datetime, timedelta
@@ -49,6 +50,7 @@ from app.scheduler.errors import (
     NotFound,
     PermissionDenied,
     QueueFull,
+    QuotaExceeded,
     ReportMismatch,
     ValidationFailed,
 )
@@ -267,6 +269,7 @@ class QueueService:
             entries = await unit.open_entries()
             robot_rooms = await self._robot_room_set(unit)
             open_count = len(entries)
+            open_by_user = Counter(e.user_id for e in entries)
             plans: dict[str, tuple[LibraryEntry | None, tuple[Any, ...] | None]] = {}
             for index, (actor, request) in enumerate(requests):
                 try:
@@ -275,6 +278,12 @@ class QueueService:
                         raise QueueFull(
                             f"the queue holds {open_count} open deliveries, its maximum; "
                             "try again when some are finished"
+                        )
+                    quota = self.settings.max_open_per_user
+                    if not actor.is_operator and open_by_user[actor.user_id] >= quota:
+                        raise QuotaExceeded(
+                            f"you have {open_by_user[actor.user_id]} open deliveries, the most "
+                            "one member may have; wait until some are done, or cancel one"
                         )
                     if request.command not in plans:
                         entry = await unit.latest_library(request.command)
@@ -316,6 +325,7 @@ class QueueService:
                     self._apply_plan(delivery, plan, now, planned)
                 pending.append((index, actor, request, delivery, planned))
                 open_count += 1
+                open_by_user[actor.user_id] += 1
             # One insert for the batch; events follow with the ids it assigned, in order.
             added = await unit.add_deliveries([d for _, _, _, d, _ in pending])
             events: list[NewEvent] = []
@@ -348,16 +358,25 @@ class QueueService:
                 results[index] = self._view(delivery, positions, now)
         return [r for r in results if r is not None]
 
-    async def get(self, actor: Actor, delivery_id: int) -> DeliveryView:
+    async def get(
+        self,
+        actor: Actor,
+        delivery_id: int,
+        *,
+        events_limit: int = 1000,
+        events_before: int | None = None,
+    ) -> DeliveryView:
         """One delivery with its priority breakdown, position, sequence and history.
 
+        The history is the newest ``events_limit`` events (with ids below
+        ``events_before`` when given, to page back), oldest first.
         Raises :class:`NotFound` when it does not exist or belongs to another member.
         """
         now = self.clock.now()
         async with self.store.snapshot() as unit:
             delivery = await self._visible(unit, actor, delivery_id)
             ranking = await self._ranking(unit, now)
-            events = await unit.events_for(delivery_id)
+            events = await unit.events_for(delivery_id, limit=events_limit, before=events_before)
         return self._view(delivery, ranking.positions(), now, events=events)
 
     async def list_deliveries(

@@ -63,25 +63,30 @@ async def stream(
     opened = asyncio.Event()
 
     async def reader() -> None:
-        async with (
-            httpx.AsyncClient(base_url=base_url, timeout=30) as client,
-            client.stream(
-                "GET", f"/api/events?access_token={access_token}", headers=headers
-            ) as response,
-        ):
-            assert response.status_code == 200
-            opened.set()
-            kind, ident, data = "message", None, ""
-            async for line in response.aiter_lines():
-                if line.startswith("event:"):
-                    kind = line[6:].strip()
-                elif line.startswith("id:"):
-                    ident = int(line[3:].strip())
-                elif line.startswith("data:"):
-                    data += line[5:].strip()
-                elif line == "" and data:
-                    await events.put(Event(kind, ident, json.loads(data)))
-                    kind, ident, data = "message", None, ""
+        async with httpx.AsyncClient(base_url=base_url, timeout=30) as client:
+            # as the dashboard does: a single-use ticket in the URL, never the token
+            ticket = await client.post(
+                "/api/events/ticket", headers={"Authorization": f"Bearer {access_token}"}
+            )
+            assert ticket.status_code == 200, ticket.text
+            url = f"/api/events?ticket={ticket.json()['ticket']}"
+            async with client.stream("GET", url, headers=headers) as response:
+                await read(response)
+
+    async def read(response: httpx.Response) -> None:
+        assert response.status_code == 200
+        opened.set()
+        kind, ident, data = "message", None, ""
+        async for line in response.aiter_lines():
+            if line.startswith("event:"):
+                kind = line[6:].strip()
+            elif line.startswith("id:"):
+                ident = int(line[3:].strip())
+            elif line.startswith("data:"):
+                data += line[5:].strip()
+            elif line == "" and data:
+                await events.put(Event(kind, ident, json.loads(data)))
+                kind, ident, data = "message", None, ""
 
     task = asyncio.create_task(reader())
     await asyncio.wait_for(opened.wait(), timeout=10)
@@ -182,4 +187,7 @@ async def test_notices_go_to_their_user_only_and_notes_never_travel(base_url: st
 async def test_the_stream_needs_a_token(base_url: str) -> None:
     async with httpx.AsyncClient(base_url=base_url) as client:
         assert (await client.get("/api/events")).status_code == 401
-        assert (await client.get("/api/events?access_token=nope")).status_code == 401
+        assert (await client.get("/api/events?ticket=nope")).status_code == 401
+        admin = await token(client, "admin", ADMIN_PASSWORD)
+        # a bearer token in the URL is not taken: tokens never go where logs can see them
+        assert (await client.get(f"/api/events?access_token={admin}")).status_code == 401

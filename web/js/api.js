@@ -59,6 +59,7 @@ export const api = {
   signIn: (username, password) => request("POST", "/api/auth/token", { form: { username, password } }),
   signOut: () => request("POST", "/api/auth/logout"),
   me: () => request("GET", "/api/me"),
+  eventsTicket: () => request("POST", "/api/events/ticket"),
   rooms: () => request("GET", "/api/rooms"),
   world: () => request("GET", "/api/world"),
   queue: () => request("GET", "/api/queue"),

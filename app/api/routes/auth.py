@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
-import time
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, Response, status
+from fastapi import APIRouter, Depends, HTTPException, Request, Response, status
 from fastapi.security import OAuth2PasswordRequestForm
 
+from app.accounts.passwords import HashingBusy
+from app.accounts.ratelimit import Refusal
+from app.accounts.service import name_key
 from app.api.deps import ContainerDep, CurrentUser, TokenDep
 from app.api.errors import problem, responses
 from app.api.routes.users import user_public
@@ -17,28 +19,63 @@ from app.api.schemas import TokenPublic, UserPublic
 router = APIRouter(prefix="/api", tags=["auth"])
 
 
+def client_address(request: Request) -> str:
+    """The client's address: the peer, or what a trusted proxy forwarded (the server
+    takes ``X-Forwarded-For`` only from ``ERRAND_FORWARDED_ALLOW_IPS``)."""
+    return request.client.host if request.client is not None else "unknown"
+
+
+def _too_many(wait_s: float, message: str) -> HTTPException:
+    seconds = max(1, math.ceil(wait_s))
+    exc = problem(
+        status.HTTP_429_TOO_MANY_REQUESTS,
+        message.format(seconds=seconds),
+        loc=("body", "username"),
+        type_="rate_limited",
+    )
+    exc.headers = {"Retry-After": str(seconds)}
+    return exc
+
+
 @router.post(
     "/auth/token", response_model=TokenPublic, responses=responses(400, 401, 413, 422, 429)
 )
 async def sign_in(
-    container: ContainerDep, form: Annotated[OAuth2PasswordRequestForm, Depends()]
+    request: Request,
+    response: Response,
+    container: ContainerDep,
+    form: Annotated[OAuth2PasswordRequestForm, Depends()],
 ) -> TokenPublic:
-    """Exchange a user name and password for a bearer token."""
-    limiter = container.sign_in_limiter
+    """Exchange a user name and password for a bearer token.
+
+    Throttled (docs/SECURITY.md): a bounded number of sign-ins in progress, overall and
+    per client address, and growing delays after failures per (name, address) and per
+    address; a refused attempt gets 429 with ``Retry-After``.  The name matches without
+    regard to case.
+    """
+    response.headers["Cache-Control"] = "no-store"
     name = form.username[:64]
-    wait = limiter.retry_after(name, time.monotonic())
-    if wait > 0:
-        exc = problem(
-            status.HTTP_429_TOO_MANY_REQUESTS,
-            f"too many failed sign-ins for {name!r}; try again in {math.ceil(wait)} s",
-            loc=("body", "username"),
-            type_="rate_limited",
+    now = container.clock.now().timestamp()
+    attempt = container.sign_in_throttle.begin(name_key(name), client_address(request), now)
+    if isinstance(attempt, Refusal):
+        if attempt.reason == "busy":
+            raise _too_many(
+                attempt.retry_after_s, "too many sign-ins at once; retry in {seconds} s"
+            )
+        raise _too_many(
+            attempt.retry_after_s,
+            "too many failed sign-ins for this name from this address; retry in {seconds} s",
         )
-        exc.headers = {"Retry-After": str(math.ceil(wait))}
-        raise exc
-    user = await container.accounts.authenticate(name, form.password)
+    outcome = "failed"  # also if the request is cancelled mid-check
+    try:
+        user = await container.accounts.authenticate(name, form.password)
+        outcome = "ok" if user is not None else "failed"
+    except HashingBusy:
+        outcome = "not_checked"
+        raise _too_many(1.0, "too many sign-ins at once; retry in {seconds} s") from None
+    finally:
+        attempt.finish(outcome)
     if user is None:
-        limiter.failed(name, time.monotonic())
         exc = problem(
             status.HTTP_401_UNAUTHORIZED,
             "wrong user name or password",
@@ -47,7 +84,6 @@ async def sign_in(
         )
         exc.headers = {"WWW-Authenticate": "Bearer"}
         raise exc
-    limiter.succeeded(name)
     issued = await container.accounts.issue_token(user)
     return TokenPublic(access_token=issued.token, expires_at=issued.expires_at)
 

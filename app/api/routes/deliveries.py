@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from datetime import timedelta
 from typing import Annotated
 
@@ -145,11 +146,33 @@ async def list_deliveries(
 
 @router.get("/{delivery_id}", response_model=DeliveryPublic, responses=responses(401, 404, 422))
 async def get_delivery(
-    delivery_id: DeliveryId, user: CurrentUser, container: ContainerDep
+    delivery_id: DeliveryId,
+    user: CurrentUser,
+    container: ContainerDep,
+    events_limit: Annotated[
+        int, Query(ge=1, le=1000, description="how many of the newest events to show")
+    ] = 100,
+    events_before: Annotated[
+        int | None,
+        Query(ge=1, le=2**53, description="only events older than this id (to page back)"),
+    ] = None,
 ) -> DeliveryPublic:
-    """One delivery with its priority terms, queue position, modules and history."""
-    view = await container.queue.get(actor_of(user), delivery_id)
-    return (await publish(container, user, [view]))[0]
+    """One delivery with its priority terms, queue position, modules and history.
+
+    The history is the newest ``events_limit`` events, oldest first, so the final one
+    (done, failed, cancelled) is always on the first page; ``events_older`` says how to
+    ask for the page before.
+    """
+    view = await container.queue.get(
+        actor_of(user), delivery_id, events_limit=events_limit + 1, events_before=events_before
+    )
+    older = len(view.events) > events_limit
+    if older:
+        view = replace(view, events=view.events[1:])
+    public = (await publish(container, user, [view]))[0]
+    if older:
+        public.events_older = view.events[0].id
+    return public
 
 
 @router.post(
@@ -192,6 +215,8 @@ async def supply_sequence(
 
     The answer becomes a new version of the library entry for the command.
     """
-    view = await container.queue.supply_sequence(actor_of(user), delivery_id, body.definition)
+    view = await container.queue.supply_sequence(
+        actor_of(user), delivery_id, body.definition.as_json()
+    )
     container.wake_workers()
     return (await publish(container, user, [view]))[0]

@@ -120,7 +120,7 @@ async def put_library(
 ) -> LibraryEntryPublic:
     """Store a new version of a command's sequence (operators only)."""
     entry = await container.queue.put_library(
-        actor_of(operator), command, body.definition, body.reason
+        actor_of(operator), command, body.definition.as_json(), body.reason
     )
     container.wake_workers()
     return library_public(entry)

@@ -19,13 +19,14 @@ from app.scheduler.errors import (
     InvalidTransition,
     LeaseLost,
     NotFound,
+    QuotaExceeded,
     ReportMismatch,
     ValidationFailed,
 )
 from app.scheduler.model import DeliveryStatus, FeedbackKind
 from app.scheduler.ports import QueueStore
 from app.scheduler.service import QueueService
-from app.scheduler.views import Assignment, ModuleStuck, RoomRecognised
+from app.scheduler.views import Assignment, ModuleStuck, RoomRecognised, SubmitRequest
 from tests.unit.scheduler.support import (
     MEMBER_A,
     MEMBER_B,
@@ -161,6 +162,70 @@ class QueueContract:
             MEMBER_A, command="go", from_room=None, to_room="room3", deadline=in_(clock, 60)
         )
         assert [m.module for m in view.sequence[0].modules] == ["navigate", "go_to_room"]
+
+    async def test_a_member_has_at_most_max_open_per_user_open_deliveries(
+        self, store_factory: StoreFactory, clock: ManualClock
+    ) -> None:
+        service = make_service(store_factory(), clock, max_open_per_user=3)
+        first = [
+            await service.submit(
+                MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 600)
+            )
+            for _ in range(3)
+        ]
+        with pytest.raises(QuotaExceeded, match="3 open deliveries"):
+            await service.submit(
+                MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 600)
+            )
+        # the others are not affected, operators are exempt, and a batch counts itself
+        await service.submit(MEMBER_B, from_room="room2", to_room="room1", deadline=in_(clock, 600))
+        for _ in range(4):
+            await service.submit(
+                OPERATOR, from_room="room2", to_room="room1", deadline=in_(clock, 600)
+            )
+        request = SubmitRequest(
+            from_room="room3", to_room="room1", deadline=in_(clock, 600), command="deliver"
+        )
+        batch = await service.submit_many([(MEMBER_B, request)] * 3)
+        assert [type(r).__name__ for r in batch] == [
+            "DeliveryView",
+            "DeliveryView",
+            "QuotaExceeded",
+        ]
+        # a finished (here: cancelled) delivery frees its place
+        await service.cancel(MEMBER_A, first[0].id)
+        again = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 600)
+        )
+        assert again.status is DeliveryStatus.QUEUED
+        assert len([q for q in await service.queue() if q.user_id == MEMBER_A.user_id]) == 3
+
+    async def test_history_pages_back_from_the_newest_events(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        view = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 600)
+        )
+        for _ in range(6):
+            await service.feedback(MEMBER_A, view.id, FeedbackKind.MINOR)
+        await service.cancel(MEMBER_A, view.id)
+        everything = (await service.get(MEMBER_A, view.id)).events
+        assert everything[0].kind == "submitted" and everything[-1].kind == "cancelled"
+        assert len(everything) > 8
+        newest = (await service.get(MEMBER_A, view.id, events_limit=4)).events
+        assert [e.id for e in newest] == [e.id for e in everything[-4:]]
+        assert newest[-1].kind == "cancelled"  # the terminal event is on the first page
+        pages, before = [newest], newest[0].id
+        while True:  # page back to the first event
+            page = (
+                await service.get(MEMBER_A, view.id, events_limit=4, events_before=before)
+            ).events
+            if not page:
+                break
+            assert len(page) <= 4 and page[-1].id < before
+            pages.append(page)
+            before = page[0].id
+        assert [e.id for page in reversed(pages) for e in page] == [e.id for e in everything]
 
     # ---------------------------------------------------------------- feedback and cancel
 
