@@ -71,11 +71,10 @@ def _rfc3339(value: object) -> datetime:
     fraction = (fraction or "")[:7]  # Python keeps microseconds
     offset = "+00:00" if offset in ("Z", "z") else offset
     try:
-        parsed = datetime.fromisoformat(f"{day}T{time}{fraction}{offset}")
-        parsed.astimezone(UTC)  # an instant that exists (not out of range once in UTC)
+        # in UTC, as stored (also refuses instants out of range once in UTC)
+        return datetime.fromisoformat(f"{day}T{time}{fraction}{offset}").astimezone(UTC)
     except (ValueError, OverflowError) as exc:
         raise ValueError(f"not a valid date-time: {exc}") from None
-    return parsed
 
 
 Rfc3339 = Annotated[datetime, BeforeValidator(_rfc3339)]
