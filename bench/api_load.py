@@ -137,6 +137,8 @@ async def run(clients: int, seconds: float, workdir: Path) -> dict[str, object]:
         "ERRAND_ADMIN_PASSWORD": "bench-admin-password",
         "ERRAND_SIM_SPEED": "1",
         "ERRAND_LOG_LEVEL": "WARNING",
+        # 8 members submit thousands: the per-member open limit is not what is measured
+        "ERRAND_MAX_OPEN_PER_USER": "1000000",
     }
     await asyncio.to_thread(
         subprocess.run,

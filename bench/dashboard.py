@@ -75,6 +75,8 @@ def main() -> None:
         "ERRAND_ADMIN_PASSWORD": ADMIN_PASSWORD,
         "ERRAND_RUN_WORKER": "false",
         "ERRAND_LOG_LEVEL": "WARNING",
+        # one member submits hundreds at once here; the open limit is tested elsewhere
+        "ERRAND_MAX_OPEN_PER_USER": "100000",
     }
     errand = [sys.executable, "-m", "app.cli"]
     subprocess.run([*errand, "db", "upgrade"], env=env, cwd=ROOT, check=True, capture_output=True)

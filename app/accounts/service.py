@@ -199,10 +199,12 @@ class AccountService:
         thread, a bounded number at a time; :class:`~app.accounts.passwords.HashingBusy`
         when no slot comes free soon enough.
         """
-        async with self._db.read_session() as session:
-            row = await session.scalar(
-                select(UserRow).where(func.lower(UserRow.username) == name_key(username))
-            )
+        row = None
+        if USERNAME_PATTERN.fullmatch(username):  # no other name exists (nor fits PostgreSQL)
+            async with self._db.read_session() as session:
+                row = await session.scalar(
+                    select(UserRow).where(func.lower(UserRow.username) == name_key(username))
+                )
         ok = await self._hasher.verify(row.password_hash if row else None, password)
         if row is None or not ok or not row.is_active:
             return None

@@ -87,7 +87,8 @@ class BodySizeLimit:
                 break
         body = b"".join(chunks)
         content_type = headers.get(b"content-type", b"").lower()
-        if b"json" in content_type and json_depth(body) > MAX_JSON_DEPTH:
+        # FastAPI parses a body without a content type as JSON too
+        if (not content_type or b"json" in content_type) and json_depth(body) > MAX_JSON_DEPTH:
             await self._refuse(
                 send,
                 *_answer(

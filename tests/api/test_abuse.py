@@ -11,6 +11,7 @@ import logging
 from collections.abc import AsyncIterator
 from pathlib import Path
 from typing import Any
+from urllib.parse import quote
 
 import httpx
 import pytest
@@ -159,6 +160,21 @@ async def test_deeply_nested_json_is_refused_before_parsing(api: Api, alice: Hea
     )
     assert answer.status_code == 422
     assert answer.json()["detail"][0]["type"] == "too_deep"
+    # FastAPI reads a body without a content type as JSON: refused the same way
+    bare = await api.client.post("/api/deliveries", content=b"[" * 50_000, headers=alice)
+    assert bare.status_code == 422 and bare.json()["detail"][0]["type"] == "too_deep"
+
+
+@pytest.mark.parametrize(
+    "name", ["ad\x00min", "admin\udc80", "a" * 65, "x", "Robert'); DROP TABLE users;--"]
+)
+async def test_impossible_user_names_are_401_like_any_wrong_name(api: Api, name: str) -> None:
+    answer = await api.client.post(
+        "/api/auth/token",
+        content=f"username={quote(name, errors='surrogatepass')}&password=whatever-it-is".encode(),
+        headers={"content-type": "application/x-www-form-urlencoded"},
+    )
+    assert answer.status_code in (401, 429)
 
 
 # ------------------------------------------------- row 7: bad Last-Event-ID and after

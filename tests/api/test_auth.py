@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import httpx
 from sqlalchemy import func, select
 
 from app.db.tables import TokenRow, UserRow
@@ -53,7 +54,9 @@ async def test_no_token_or_garbage_token_is_401(api: Api) -> None:
     assert (await api.client.get("/api/me", headers=garbage)).status_code == 401
 
 
-async def test_sign_in_flood_is_throttled_per_name(api: Api, alice: dict[str, str]) -> None:
+async def test_failed_sign_ins_are_delayed_per_name_and_address(
+    api: Api, alice: dict[str, str]
+) -> None:
     codes = []
     for _ in range(8):
         r = await api.client.post(
@@ -64,8 +67,15 @@ async def test_sign_in_flood_is_throttled_per_name(api: Api, alice: dict[str, st
     last = await api.client.post(
         "/api/auth/token", data={"username": "alice", "password": "alice-password"}
     )
-    assert last.status_code == 429  # even the right password waits out the window
-    assert 0 < int(last.headers["retry-after"]) <= 60
+    assert last.status_code == 429  # from this address, the right password waits briefly
+    assert int(last.headers["retry-after"]) == 1
+    # from another address, alice is never kept out
+    transport = httpx.ASGITransport(app=api.app, client=("10.1.2.3", 5000))
+    async with httpx.AsyncClient(transport=transport, base_url="http://errand") as office:
+        elsewhere = await office.post(
+            "/api/auth/token", data={"username": "alice", "password": "alice-password"}
+        )
+    assert elsewhere.status_code == 200
     # another name is not affected
     assert (
         await api.client.post(

@@ -18,7 +18,8 @@ import httpx
 import pytest
 import schemathesis
 import uvicorn
-from hypothesis import HealthCheck, settings
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from schemathesis.checks import positive_data_acceptance
 
 from app.core.config import Settings
@@ -27,6 +28,8 @@ from app.main import create_app
 from tests.api.conftest import ADMIN_PASSWORD
 
 TURNS = itertools.count()
+
+GO_SOMEWHERE = {"subtasks": [{"name": "go", "modules": [{"module": "navigate"}]}]}
 
 # Streams never end and sign-out would revoke the fuzzer's own token.
 NOT_FUZZED = ("/api/events", "/api/auth/logout")
@@ -126,7 +129,7 @@ def test_member_a_never_touches_member_bs_delivery(live_server: LiveServer) -> N
             client.post(f"/api/deliveries/{d}/feedback", json={"kind": "critical"}),
             client.post(f"/api/deliveries/{d}/feedback", json={"kind": "wait"}),
             client.post(f"/api/deliveries/{d}/cancel"),
-            client.post(f"/api/deliveries/{d}/sequence", json={"definition": {"subtasks": []}}),
+            client.post(f"/api/deliveries/{d}/sequence", json={"definition": GO_SOMEWHERE}),
             client.get("/api/deliveries"),
             client.get("/api/deliveries?mine=false"),
             client.get("/api/queue"),
@@ -147,3 +150,77 @@ def test_oversized_bodies_are_refused_cleanly(live_server: LiveServer) -> None:
         )
     assert r.status_code == 413
     assert r.json()["detail"][0]["type"] == "too_large"
+
+
+# Any JSON, nested up to 40 levels, in every place of a definition: the library and
+# sequence routes answer 4xx, never 5xx (the document's own shapes are fuzzed above).
+JSON_VALUES = st.recursive(
+    st.none()
+    | st.booleans()
+    | st.integers()
+    | st.floats(allow_nan=False, allow_infinity=False)
+    | st.text(max_size=8),
+    lambda inner: (
+        st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=6), inner, max_size=3)
+    ),
+    max_leaves=40,
+)
+DEFINITIONS = st.one_of(
+    JSON_VALUES,
+    st.fixed_dictionaries({"subtasks": JSON_VALUES}),
+    st.fixed_dictionaries(
+        {
+            "subtasks": st.lists(
+                st.fixed_dictionaries({"name": JSON_VALUES, "modules": JSON_VALUES}), max_size=3
+            )
+        }
+    ),
+    st.fixed_dictionaries(
+        {
+            "subtasks": st.lists(
+                st.fixed_dictionaries(
+                    {
+                        "name": st.just("s"),
+                        "modules": st.lists(
+                            st.fixed_dictionaries({"module": JSON_VALUES, "params": JSON_VALUES}),
+                            min_size=1,
+                            max_size=3,
+                        ),
+                    }
+                ),
+                min_size=1,
+                max_size=2,
+            )
+        }
+    ),
+)
+
+
+@given(definition=DEFINITIONS)
+@settings(
+    max_examples=60,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
+def test_nested_definitions_never_cause_a_5xx(live_server: LiveServer, definition: object) -> None:
+    member = live_server.member if next(TURNS) % 2 == 0 else live_server.other_member
+    with httpx.Client(base_url=live_server.base_url, headers=member, timeout=30) as client:
+        mine = client.post(
+            "/api/deliveries",
+            json={
+                "command": "fetch_tea",
+                "from_room": "room2",
+                "to_room": "room1",
+                "due_in_s": 900,
+            },
+        )
+        assert mine.status_code in (201, 429), mine.text
+        target = mine.json()["id"] if mine.status_code == 201 else 1
+        answers = [
+            client.post(f"/api/deliveries/{target}/sequence", json={"definition": definition}),
+            client.put("/api/library/tea", json={"definition": definition}),
+        ]
+        if mine.status_code == 201:
+            client.post(f"/api/deliveries/{target}/cancel")
+    for answer in answers:
+        assert answer.status_code < 500, answer.text

@@ -80,6 +80,8 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
         "ERRAND_DATABASE_URL": f"sqlite+aiosqlite:///{folder / 'errand.db'}",
         "ERRAND_ADMIN_PASSWORD": ADMIN_PASSWORD,
         "ERRAND_SIM_SPEED": "1",
+        # one member submits hundreds at once here; the open limit is tested elsewhere
+        "ERRAND_MAX_OPEN_PER_USER": "100000",
     }
     subprocess.run(
         [*_errand(), "db", "upgrade"], env=env, cwd=ROOT, check=True, capture_output=True
@@ -187,7 +189,11 @@ def browser() -> Iterator[Browser]:
 
 @dataclass
 class Pages:
-    """Opens pages on the dashboard and records their console errors."""
+    """Opens pages on the dashboard and records their console errors.
+
+    The dashboard's Content-Security-Policy forbids eval, so a test waits on page
+    functions (``"() => …"``), never on bare expression strings, which Playwright evals.
+    """
 
     browser: Browser
     base_url: str

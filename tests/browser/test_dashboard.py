@@ -165,7 +165,8 @@ def test_the_robot_marker_moves_on_the_map(
     submit(page, "room2", "room1", note="for the member view screenshot")
     submit(page, "room3", "room4")
     page.wait_for_function(
-        "document.getElementById('map').dataset.robotX !== undefined", timeout=ROBOT_TIMEOUT_MS
+        "() => document.getElementById('map').dataset.robotX !== undefined",
+        timeout=ROBOT_TIMEOUT_MS,
     )
     start = robot_xy(page)
 
@@ -215,10 +216,11 @@ def test_an_operator_closes_room1s_door_and_the_map_shows_it_black(
 
     for page in (operator, member):  # the member sees it through the live feed
         page.wait_for_function(
-            "document.getElementById('map').dataset.doorRoom1 === 'closed'", timeout=1_000
+            "() => document.getElementById('map').dataset.doorRoom1 === 'closed'", timeout=1_000
         )
         page.wait_for_function(
-            "window.errand.map.sampleDoor('room1').filter(p => Math.max(...p) < 40).length >= 3",
+            "() => window.errand.map.sampleDoor('room1')"
+            ".filter(p => Math.max(...p) < 40).length >= 3",
             timeout=1_000,
         )
     expect(operator.get_by_role("button", name="Open room1")).to_have_attribute(
@@ -231,7 +233,7 @@ def test_an_operator_closes_room1s_door_and_the_map_shows_it_black(
     button.focus()
     operator.keyboard.press("Enter")
     member.wait_for_function(
-        "document.getElementById('map').dataset.doorRoom1 === 'open'", timeout=1_000
+        "() => document.getElementById('map').dataset.doorRoom1 === 'open'", timeout=1_000
     )
     assert not any(is_black(p) for p in door_pixels(member, "room1"))
     expect(member.locator("#log")).to_contain_text("room1 door opened")
@@ -381,3 +383,31 @@ def test_a_queue_of_200_arrives_live_and_a_refresh_keeps_its_rows(
     assert outcome["touched"] > 0
     assert outcome["same_nodes"]  # every row updated in place: open panels and focus survive
     assert outcome["shown"] == outcome["wanted"]
+
+
+def test_a_page_whose_token_is_signed_out_elsewhere_signs_out(
+    pages: Pages, make_user: Callable[..., tuple[str, str]], api: Api
+) -> None:
+    """The live feed ends with its token; the page notices and shows the sign-in form."""
+    page = pages.signed_in(make_user())
+    token = page.evaluate("() => sessionStorage.getItem('errand.token')")
+    # the feed's URL carries a single-use ticket, never the token
+    assert token and token not in page.evaluate(
+        "() => performance.getEntriesByType('resource').map(e => e.name).join(' ')"
+    )
+    pages.allow("401")  # the refused ticket request after the sign-out
+    answer = api.client.post("/api/auth/logout", headers={"Authorization": f"Bearer {token}"})
+    assert answer.status_code == 204
+    expect(page.locator("#signin-view")).to_be_visible(timeout=10_000)
+    assert page.evaluate("() => sessionStorage.getItem('errand.token')") is None
+
+
+def test_the_api_docs_work_under_the_content_security_policy(pages: Pages) -> None:
+    """Swagger UI from the bundled files, started by our script: it lists the routes and
+    logs no policy violation (a console error would fail the test)."""
+    page = pages.open()
+    page.goto("/docs")
+    expect(page.locator(".opblock-summary-path", has_text="/api/deliveries").first).to_be_visible(
+        timeout=20_000
+    )
+    assert page.locator(".opblock").count() > 15

@@ -58,8 +58,16 @@ def test_db_upgrade_then_users_add(tmp_path: Path) -> None:
     again = run(["users", "add", "ada", "--password", "s3cret-pass"], env)
     assert again.returncode == 1
     assert again.stderr.strip() == "errand: username: 'ada' is already taken"
+    # the same rules as the API: length, strength, names unique in any case, known rooms
     short = run(["users", "add", "cy", "--password", "short"], env)
-    assert short.returncode == 1 and "password: at least 8 characters" in short.stderr
+    assert short.returncode == 1 and "password: at least 10 characters" in short.stderr
+    common = run(["users", "add", "cy", "--password", "password123"], env)
+    assert common.returncode == 1 and "password: too easy to guess" in common.stderr
+    upper = run(["users", "add", "ADA", "--password", "s3cret-pass"], env)
+    assert upper.returncode == 1 and "already taken" in upper.stderr
+    room = run(["users", "add", "cy", "--password", "s3cret-pass", "--home-room", "narnia"], env)
+    assert room.returncode == 1 and "home_room: unknown room 'narnia'" in room.stderr
+    assert all("Traceback" not in r.stderr for r in (short, common, upper, room))
 
 
 def test_serve_on_an_inherited_socket_answers_a_request_made_before_it_was_up(

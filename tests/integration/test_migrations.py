@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 
+import pytest
 from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
 from sqlalchemy import inspect, select
@@ -12,6 +13,13 @@ from sqlalchemy.ext.asyncio import create_async_engine
 
 from app.db import migrate
 from app.db.tables import Base, LibraryEntryRow
+
+# SQLite cannot reflect the lower(username) index, so there it is left out of the
+# comparison (PostgreSQL compares it); the test of case-insensitive names covers it.
+pytestmark = [
+    pytest.mark.filterwarnings("ignore:Skipped unsupported reflection of expression-based index"),
+    pytest.mark.filterwarnings("ignore:autogenerate skipping metadata-specified expression-based"),
+]
 
 EXPECTED_TABLES = {
     "alembic_version",
@@ -24,6 +32,7 @@ EXPECTED_TABLES = {
     "travel_costs",
     "door_states",
     "runtime_settings",
+    "stream_tickets",
 }
 
 

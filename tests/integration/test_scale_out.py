@@ -55,6 +55,8 @@ class Processes:
             "ERRAND_DATABASE_URL": self.url,
             "ERRAND_ADMIN_PASSWORD": ADMIN,
             "ERRAND_LOG_LEVEL": "INFO",
+            # the load tests submit thousands per member: the open limit is not under test
+            "ERRAND_MAX_OPEN_PER_USER": "1000000",
             **extra,
         }
 
@@ -132,13 +134,17 @@ async def sse(
 ) -> AsyncIterator[asyncio.Queue[dict[str, object]]]:
     events: asyncio.Queue[dict[str, object]] = asyncio.Queue()
     opened = asyncio.Event()
-    token = headers["Authorization"].removeprefix("Bearer ")
 
     async def reader() -> None:
-        async with (
-            httpx.AsyncClient(base_url=base, timeout=60) as client,
-            client.stream("GET", f"/api/events?access_token={token}") as response,
-        ):
+        async with httpx.AsyncClient(base_url=base, timeout=60) as client:
+            ticket = await client.post("/api/events/ticket", headers=headers)
+            ticket.raise_for_status()
+            url = f"/api/events?ticket={ticket.json()['ticket']}"
+            async with client.stream("GET", url) as response:
+                await read(response)
+
+    async def read(response: httpx.Response) -> None:
+        if response.status_code == 200:
             opened.set()
             kind = ""
             async for line in response.aiter_lines():
