@@ -53,7 +53,8 @@ class RedactingFilter(logging.Filter):
 
 def _clean(value: object) -> object:
     if isinstance(value, str):
-        return redact(value)
+        # an argument is data (a path, a name): its line breaks must not forge log lines
+        return redact(value).replace("\r", "\\r").replace("\n", "\\n")
     if isinstance(value, int | float) or value is None:
         return value  # kept as they are for %d and %f
     text = str(value)

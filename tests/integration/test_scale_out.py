@@ -122,10 +122,12 @@ async def add_members(base: str, names: list[str]) -> dict[str, dict[str, str]]:
     async with httpx.AsyncClient(base_url=base) as client:
         for name in names:
             r = await client.post(
-                "/api/users", json={"username": name, "password": f"{name}-password"}, headers=admin
+                "/api/users",
+                json={"username": name, "password": f"{name}-scale-out-pass"},
+                headers=admin,
             )
             r.raise_for_status()
-    return {name: await sign_in(base, name, f"{name}-password") for name in names}
+    return {name: await sign_in(base, name, f"{name}-scale-out-pass") for name in names}
 
 
 @contextlib.asynccontextmanager
