@@ -36,6 +36,8 @@ from enum import Enum
 from pathlib import Path
 from typing import Literal
 
+from app.accounts.passwords import PasswordHasher
+from app.accounts.ratelimit import SignInThrottle
 from app.accounts.service import AccountService
 from app.container import Container
 from app.core.clock import Clock, WallClock
@@ -143,7 +145,13 @@ def build(
         settings=settings,
         clock=clock,
         db=db,
-        accounts=AccountService(db, clock, settings.token_ttl_s),
+        accounts=AccountService(
+            db,
+            clock,
+            settings.token_ttl_s,
+            hasher=PasswordHasher(settings.sign_in.hash_concurrency, settings.sign_in.wait_s),
+        ),
+        sign_in_throttle=SignInThrottle(settings.sign_in),
         world=world,
         hub=hub,
         office=OfficeService(db, clock, world, hub, settings.sim_speed, on_change=wake),

@@ -12,7 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import datetime
 
-from app.accounts.ratelimit import SignInLimiter
+from app.accounts.ratelimit import SignInThrottle
 from app.accounts.service import AccountService
 from app.core.clock import Clock
 from app.core.config import Settings
@@ -51,10 +51,12 @@ class Container:
     robots: SqlRobotStore
     feed: QueueFeed
     batcher: SubmitBatcher
+    sign_in_throttle: SignInThrottle
     work_available: asyncio.Event
     wake_workers: Callable[[], None]
     """Something changed: parked workers in this process look again, the feed reads."""
-    sign_in_limiter: SignInLimiter = field(default_factory=SignInLimiter)
+    streams: dict[int, int] = field(default_factory=dict)
+    """Live-feed connections open in this process, per user id."""
 
     @property
     def room_names(self) -> tuple[str, ...]:

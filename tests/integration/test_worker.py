@@ -93,7 +93,7 @@ class Live:
 async def start_worker(db: Database) -> tuple[Live, asyncio.Task[object], asyncio.Event]:
     clock = ManualClock()
     queue = QueueService(SqlQueueStore(db), clock, rooms=WORLD.rooms)
-    user = await AccountService(db, clock).create_user("alice", "alice-password", Role.MEMBER)
+    user = await AccountService(db, clock).create_user("alice", "alice-pass-phrase-7", Role.MEMBER)
     poses: dict[int, tuple[float, float]] = {}
     paused_steps: list[int] = []
 
@@ -259,7 +259,7 @@ async def _run_with_flaky_claims(db: Database, error: Exception, times: int) -> 
     clock = ManualClock()
     queue = _FlakyQueue(SqlQueueStore(db), clock, rooms=WORLD.rooms, error=error, times=times)
     name = f"user{id(queue)}"
-    user = await AccountService(db, clock).create_user(name, "a-password", Role.MEMBER)
+    user = await AccountService(db, clock).create_user(name, "a-pass-phrase-7", Role.MEMBER)
     await queue.submit(
         Actor(user.id, user.role),
         from_room="room4",
