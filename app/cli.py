@@ -17,7 +17,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from app.core.config import Settings
+from app.core.config import PlannerMode, Settings
 from app.core.logging import configure_logging
 from app.core.roles import Role
 
@@ -233,7 +233,7 @@ def cmd_simulate(args: argparse.Namespace) -> None:
         run_scenario(
             scenario,
             seed=args.seed,
-            adjustment=not args.no_adjustment,
+            mode=PlannerMode.OFF if args.no_adjustment else PlannerMode(args.mode),
             world=world,
             step_limit=args.max_steps,
             speed=args.speed,
@@ -296,7 +296,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--speed", type=float, default=0.0, help="0 = as fast as possible (default), 1 = real time"
     )
     simulate.add_argument("--out", help="folder for summary.json, trajectory.png, timeline.png")
-    simulate.add_argument("--no-adjustment", action="store_true", help="turn Eq (5) off")
+    simulate.add_argument(
+        "--mode",
+        choices=[m.value for m in PlannerMode],
+        default=PlannerMode.OPTIMISE.value,
+        help="how the planner orders work (default optimise)",
+    )
+    simulate.add_argument(
+        "--no-adjustment", action="store_true", help="the same as --mode off (no adjustment)"
+    )
     simulate.add_argument("--max-steps", type=int, default=30_000)
     simulate.set_defaults(func=cmd_simulate)
 

@@ -7,6 +7,7 @@ reads environment variables.
 
 from __future__ import annotations
 
+from enum import StrEnum
 from pathlib import Path
 
 from pydantic import AliasChoices, Field, SecretStr, field_validator
@@ -18,6 +19,14 @@ DEFAULT_VAR_DIR = Path("var")
 def default_database_url(var_dir: Path = DEFAULT_VAR_DIR) -> str:
     """The embedded default: a SQLite file under ``./var/``."""
     return f"sqlite+aiosqlite:///{var_dir / 'errand.db'}"
+
+
+class PlannerMode(StrEnum):
+    """How the planner orders the open work (``ERRAND_PLANNER_MODE``)."""
+
+    OPTIMISE = "optimise"  #: by the planner's own travel-cost estimates, with a switch margin
+    PAPER = "paper"  #: Eq (5)'s rules as published, so the paper's experiment is reproducible
+    OFF = "off"  #: no adjustment: Eq (3)-(4) order only (the experiments' baseline)
 
 
 class PlannerSettings(BaseSettings):
@@ -43,13 +52,20 @@ class PlannerSettings(BaseSettings):
         validation_alias=AliasChoices("max_open_per_user", "ERRAND_MAX_OPEN_PER_USER"),
         description="open deliveries a member may have at once (operators exempt)",
     )
-    adjustment: bool = Field(True, description="Eq (5) sequence adjustment on (off: baseline)")
+    mode: PlannerMode = Field(
+        PlannerMode.OPTIMISE, description="optimise | paper (Eq 5 as published) | off (baseline)"
+    )
     step_s: float = Field(0.064, gt=0, description="seconds per control step (estimates)")
     lease_s: float = Field(30.0, gt=0, description="how long a robot's claim lasts unrenewed")
     max_attempts: int = Field(3, ge=1, description="stuck reports before a task fails")
     max_deadline_horizon_s: float = Field(
         30 * 24 * 3600.0, gt=0, description="how far ahead a deadline may be"
     )
+
+    @property
+    def adjustment(self) -> bool:
+        """Whether the open work's order is adjusted at all (any mode but ``off``)."""
+        return self.mode is not PlannerMode.OFF
 
 
 class SignInSettings(BaseSettings):

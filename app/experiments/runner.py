@@ -29,7 +29,7 @@ from typing import Any
 from app import bootstrap
 from app.container import Container
 from app.core.clock import ManualClock
-from app.core.config import PlannerSettings, Settings
+from app.core.config import PlannerMode, PlannerSettings, Settings
 from app.core.roles import Role
 from app.db import migrate
 from app.robot.body import RobotBody
@@ -216,7 +216,7 @@ async def run_scenario(
     scenario: Scenario,
     *,
     seed: int = 1,
-    adjustment: bool = True,
+    mode: PlannerMode = PlannerMode.OPTIMISE,
     world: World | None = None,
     step_limit: int = 30_000,
     database_url: str | None = None,
@@ -234,7 +234,7 @@ async def run_scenario(
     with tempfile.TemporaryDirectory(prefix="errand-sim-") as tmp:
         url = database_url or f"sqlite+aiosqlite:///{Path(tmp) / 'sim.db'}"
         await asyncio.to_thread(migrate.upgrade, url)
-        office = _office(url, world, seed, adjustment, planner)
+        office = _office(url, world, seed, mode, planner)
         try:
             return await _run(scenario, office, step_limit, speed, observe)
         finally:
@@ -242,7 +242,7 @@ async def run_scenario(
 
 
 def _office(
-    url: str, world: World, seed: int, adjustment: bool, planner: PlannerSettings | None
+    url: str, world: World, seed: int, mode: PlannerMode, planner: PlannerSettings | None
 ) -> Container:
     """The process of a run: the office on ``url``, time on a clock that starts at T0.
 
@@ -252,9 +252,7 @@ def _office(
         database_url=url,
         seed=seed,
         run_worker=False,
-        planner=(planner or PlannerSettings()).model_copy(
-            update={"adjustment": adjustment, "step_s": STEP_S}
-        ),
+        planner=(planner or PlannerSettings()).model_copy(update={"mode": mode, "step_s": STEP_S}),
     )
     return bootstrap.build(settings, clock=ManualClock(T0), world=world)
 
@@ -405,7 +403,7 @@ async def run_fleet_scenario(
     robots: int,
     *,
     seed: int = 1,
-    adjustment: bool = True,
+    mode: PlannerMode = PlannerMode.OPTIMISE,
     world: World | None = None,
     step_limit: int = 30_000,
 ) -> FleetResult:
@@ -416,7 +414,7 @@ async def run_fleet_scenario(
     with tempfile.TemporaryDirectory(prefix="errand-fleet-") as tmp:
         url = f"sqlite+aiosqlite:///{Path(tmp) / 'fleet.db'}"
         await asyncio.to_thread(migrate.upgrade, url)
-        office = _office(url, world, seed, adjustment, None)
+        office = _office(url, world, seed, mode, None)
         try:
             actor, ids = await _submit_tasks(scenario, office)
             clock = _manual_clock(office)

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from app.core.config import PlannerMode
 from app.experiments import figures
 from app.experiments.limit import best_order, measure_travel
 from app.experiments.reactive import run_reactive
@@ -52,8 +53,10 @@ def _write(out: Path, results: dict[str, Any], report: str) -> dict[str, Any]:
     return results
 
 
-def _run(scenario: Scenario, seed: int, adjustment: bool = True, **kw: Any) -> RunResult:
-    return asyncio.run(run_scenario(scenario, seed=seed, adjustment=adjustment, **kw))
+def _run(
+    scenario: Scenario, seed: int, mode: PlannerMode = PlannerMode.OPTIMISE, **kw: Any
+) -> RunResult:
+    return asyncio.run(run_scenario(scenario, seed=seed, mode=mode, **kw))
 
 
 def _acting_modules(result: RunResult) -> list[str]:
@@ -129,8 +132,8 @@ def _reduction(without: int, with_: int) -> float:
 def compare(scenario: Scenario, seed: int, world: World) -> tuple[RunResult, RunResult]:
     """The same scenario without and with sequence adjustment."""
     return (
-        _run(scenario, seed, adjustment=False, world=world),
-        _run(scenario, seed, adjustment=True, world=world),
+        _run(scenario, seed, mode=PlannerMode.OFF, world=world),
+        _run(scenario, seed, mode=PlannerMode.OPTIMISE, world=world),
     )
 
 

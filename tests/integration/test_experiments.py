@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from app.cli import main
+from app.core.config import PlannerMode
 from app.experiments.limit import TravelTable, best_order, order_cost
 from app.experiments.runner import Scenario, TaskSpec, run_scenario
 from app.experiments.suite import changing
@@ -41,8 +42,8 @@ def test_single_experiment_writes_results_report_and_figures(tmp_path: Path) -> 
 
 
 async def test_adjustment_chains_three_tasks_and_saves_the_empty_trips() -> None:
-    without = await run_scenario(CHAIN, seed=1, adjustment=False)
-    with_ = await run_scenario(CHAIN, seed=1, adjustment=True)
+    without = await run_scenario(CHAIN, seed=1, mode=PlannerMode.OFF)
+    with_ = await run_scenario(CHAIN, seed=1, mode=PlannerMode.OPTIMISE)
     assert without.delivered == with_.delivered == 3
     assert with_.deadlines_met == 3
     done = sorted(with_.tasks, key=lambda t: t.done_step or 0)

@@ -14,6 +14,7 @@ from collections.abc import Callable
 import pytest
 
 from app.core.clock import ManualClock
+from app.core.config import PlannerMode
 from app.scheduler.adjustment import SwitchReason
 from app.scheduler.errors import (
     InvalidTransition,
@@ -569,7 +570,7 @@ class QueueContract:
     async def test_adjustment_off_never_switches(
         self, store_factory: StoreFactory, clock: ManualClock
     ) -> None:
-        service = make_service(store_factory(), clock, adjustment=False)
+        service = make_service(store_factory(), clock, mode=PlannerMode.OFF)
         _, _, a = await self._passing_room3(service, clock, deadline_s=3600)
         directive = await service.report(
             "r1", a.delivery_id, a.lease_token, RoomRecognised("room3")
@@ -661,7 +662,7 @@ class QueueContract:
     async def test_without_adjustment_the_next_task_is_the_top_of_the_queue(
         self, store_factory: StoreFactory, clock: ManualClock
     ) -> None:
-        service = make_service(store_factory(), clock, adjustment=False)
+        service = make_service(store_factory(), clock, mode=PlannerMode.OFF)
         _, a = await self._deliver_into_room1(service, clock)
         urgent = await service.submit(
             MEMBER_A, from_room="room2", to_room="room3", deadline=in_(clock, 1800)
