@@ -21,7 +21,21 @@ from collections.abc import Collection, Mapping, Sequence
 from typing import Any
 
 from app.scheduler.errors import ValidationFailed
-from app.scheduler.model import ModuleCall, Plan, Subtask
+from app.scheduler.model import (
+    GRIP_DELTA,
+    ModuleCall,
+    Plan,
+    Subtask,
+    fits_gripper,
+    is_finished,
+    load_after,
+    next_room,
+    next_subtask,
+    peak_load,
+    safe_checkpoint,
+    skip_count,
+    subtask_room,
+)
 
 MODULE_PARAMS: Mapping[str, tuple[str, ...]] = {
     "navigate": (),
@@ -33,9 +47,6 @@ MODULE_PARAMS: Mapping[str, tuple[str, ...]] = {
 
 PLACEHOLDERS: Mapping[str, str] = {"$from": "from_room", "$to": "to_room"}
 """Placeholder → the task field it is filled from."""
-
-GRIP_DELTA: Mapping[str, int] = {"find_object": 1, "release_object": -1}
-"""How a module changes the number of objects the robot holds."""
 
 COMMAND_PATTERN = re.compile(r"^[a-z][a-z0-9_]{0,31}$")
 """A command type's name: lower case, digits and underscores, at most 32 characters."""
@@ -187,88 +198,25 @@ def expand(
     return Plan(command=command, version=version, subtasks=tuple(resolved))
 
 
-# ---------------------------------------------------------------------------------------
-# Reading a plan at a checkpoint
-
-
-def is_finished(plan: Plan, checkpoint: int) -> bool:
-    """True once the last subtask is the checkpoint."""
-    return checkpoint >= len(plan.subtasks) - 1
-
-
-def next_subtask(plan: Plan, checkpoint: int) -> Subtask | None:
-    """The subtask after the checkpoint (None when the plan is finished)."""
-    index = checkpoint + 1
-    return plan.subtasks[index] if index < len(plan.subtasks) else None
-
-
-def subtask_room(subtask: Subtask) -> str | None:
-    """Where a subtask does its work: the room of its first ``go_to_room`` (None if none)."""
-    for call in subtask.modules:
-        room = call.params.get("room")
-        if room is not None:
-            return room
-    return None
-
-
-def next_room(plan: Plan | None, checkpoint: int) -> str | None:
-    """Pos_j of Eq (5): the room of the task's next subtask (None: finished or unplanned)."""
-    if plan is None:
-        return None
-    subtask = next_subtask(plan, checkpoint)
-    return None if subtask is None else subtask_room(subtask)
-
-
-def load_after(plan: Plan, checkpoint: int, module_index: int = 0) -> int:
-    """Objects this task has in the gripper after ``checkpoint`` and ``module_index``
-    modules of the next subtask (0 or 1 for a valid plan)."""
-    load = 0
-    for s_index, subtask in enumerate(plan.subtasks):
-        if s_index <= checkpoint:
-            load += sum(GRIP_DELTA.get(m.module, 0) for m in subtask.modules)
-        elif s_index == checkpoint + 1:
-            load += sum(GRIP_DELTA.get(m.module, 0) for m in subtask.modules[:module_index])
-    return load
-
-
-def peak_load(subtask: Subtask) -> int:
-    """The most objects a subtask adds to the gripper at any moment (0 if it picks none)."""
-    running = peak = 0
-    for call in subtask.modules:
-        running += GRIP_DELTA.get(call.module, 0)
-        peak = max(peak, running)
-    return peak
-
-
-def fits_gripper(subtask: Subtask, robot_load: int, capacity: int) -> bool:
-    """True when the robot, holding ``robot_load`` objects, can run ``subtask``."""
-    return robot_load + peak_load(subtask) <= capacity
-
-
-def safe_checkpoint(plan: Plan, checkpoint: int) -> int:
-    """The latest checkpoint ≤ ``checkpoint`` at which this task holds nothing.
-
-    A robot that takes over another's task cannot have that robot's object in its
-    gripper, so the task goes back to before its pick-up.
-    """
-    for candidate in range(checkpoint, -2, -1):
-        if load_after(plan, candidate) == 0:
-            return candidate
-    return -1
-
-
-def skip_count(subtask: Subtask, robot_room: str | None) -> int:
-    """How many leading modules of a subtask the robot can skip where it is.
-
-    When the subtask's first ``go_to_room`` leads to the room the robot is in, and only
-    ``navigate`` comes before it, those modules would take the robot out of the room
-    and back: they are skipped.  Otherwise 0.
-    """
-    if robot_room is None:
-        return 0
-    for index, call in enumerate(subtask.modules):
-        if call.module == "go_to_room":
-            return index + 1 if call.params.get("room") == robot_room else 0
-        if call.module != "navigate":
-            return 0
-    return 0
+__all__ = [
+    "COMMAND_PATTERN",
+    "GRIP_DELTA",
+    "MAX_MODULES_PER_SUBTASK",
+    "MAX_NAME_LENGTH",
+    "MAX_SUBTASKS",
+    "MODULE_PARAMS",
+    "PLACEHOLDERS",
+    "expand",
+    "fits_gripper",
+    "is_finished",
+    "load_after",
+    "next_room",
+    "next_subtask",
+    "parse_definition",
+    "peak_load",
+    "required_fields",
+    "safe_checkpoint",
+    "skip_count",
+    "subtask_room",
+    "validate_command_name",
+]

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from datetime import datetime
+from datetime import datetime, timedelta
 from enum import StrEnum
 from typing import Any
 
@@ -197,6 +197,96 @@ class Plan:
         )
 
 
+GRIP_DELTA: Mapping[str, int] = {"find_object": 1, "release_object": -1}
+"""How a module changes the number of objects the robot holds."""
+
+# ---------------------------------------------------------------------------------------
+# Reading a plan at a checkpoint
+
+
+def is_finished(plan: Plan, checkpoint: int) -> bool:
+    """True once the last subtask is the checkpoint."""
+    return checkpoint >= len(plan.subtasks) - 1
+
+
+def next_subtask(plan: Plan, checkpoint: int) -> Subtask | None:
+    """The subtask after the checkpoint (None when the plan is finished)."""
+    index = checkpoint + 1
+    return plan.subtasks[index] if index < len(plan.subtasks) else None
+
+
+def subtask_room(subtask: Subtask) -> str | None:
+    """Where a subtask does its work: the room of its first ``go_to_room`` (None if none)."""
+    for call in subtask.modules:
+        room = call.params.get("room")
+        if room is not None:
+            return room
+    return None
+
+
+def next_room(plan: Plan | None, checkpoint: int) -> str | None:
+    """Pos_j of Eq (5): the room of the task's next subtask (None: finished or unplanned)."""
+    if plan is None:
+        return None
+    subtask = next_subtask(plan, checkpoint)
+    return None if subtask is None else subtask_room(subtask)
+
+
+def load_after(plan: Plan, checkpoint: int, module_index: int = 0) -> int:
+    """Objects this task has in the gripper after ``checkpoint`` and ``module_index``
+    modules of the next subtask (0 or 1 for a valid plan)."""
+    load = 0
+    for s_index, subtask in enumerate(plan.subtasks):
+        if s_index <= checkpoint:
+            load += sum(GRIP_DELTA.get(m.module, 0) for m in subtask.modules)
+        elif s_index == checkpoint + 1:
+            load += sum(GRIP_DELTA.get(m.module, 0) for m in subtask.modules[:module_index])
+    return load
+
+
+def peak_load(subtask: Subtask) -> int:
+    """The most objects a subtask adds to the gripper at any moment (0 if it picks none)."""
+    running = peak = 0
+    for call in subtask.modules:
+        running += GRIP_DELTA.get(call.module, 0)
+        peak = max(peak, running)
+    return peak
+
+
+def fits_gripper(subtask: Subtask, robot_load: int, capacity: int) -> bool:
+    """True when the robot, holding ``robot_load`` objects, can run ``subtask``."""
+    return robot_load + peak_load(subtask) <= capacity
+
+
+def safe_checkpoint(plan: Plan, checkpoint: int) -> int:
+    """The latest checkpoint ≤ ``checkpoint`` at which this task holds nothing.
+
+    A robot that takes over another's task cannot have that robot's object in its
+    gripper, so the task goes back to before its pick-up.
+    """
+    for candidate in range(checkpoint, -2, -1):
+        if load_after(plan, candidate) == 0:
+            return candidate
+    return -1
+
+
+def skip_count(subtask: Subtask, robot_room: str | None) -> int:
+    """How many leading modules of a subtask the robot can skip where it is.
+
+    When the subtask's first ``go_to_room`` leads to the room the robot is in, and only
+    ``navigate`` comes before it, those modules would take the robot out of the room
+    and back: they are skipped.  Otherwise 0.
+    """
+    if robot_room is None:
+        return 0
+    for index, call in enumerate(subtask.modules):
+        if call.module == "go_to_room":
+            return index + 1 if call.params.get("room") == robot_room else 0
+        if call.module != "navigate":
+            return 0
+    return 0
+
+
 # ---------------------------------------------------------------------------------------
 # The queue item and what is stored next to it
 
@@ -241,6 +331,433 @@ class Delivery:
     lease_expires_at: datetime | None = None
     suspended: bool = False
 
+    # -----------------------------------------------------------------------------------
+    # Transitions: each changes the delivery and returns the events that record it, in
+    # the order they are appended.  ``now`` is always the caller's clock reading.
+
+    def current_call(self) -> ModuleCall:
+        """The module the task is at (it must be planned and not finished)."""
+        assert self.sequence is not None
+        return self.sequence.subtasks[self.checkpoint + 1].modules[self.module_index]
+
+    def mark_late(self, now: datetime) -> list[NewEvent]:
+        """Record, once, that the deadline passed before the task was done."""
+        if self.late or now <= self.deadline:
+            return []
+        self.late = True
+        overdue = (now - self.deadline).total_seconds()
+        return [
+            NewEvent(
+                self.id,
+                EventKind.LATE,
+                now,
+                {"deadline": self.deadline.isoformat(), "overdue_s": round(overdue, 3)},
+                robot_id=self.robot_id,
+            )
+        ]
+
+    def _close(self, status: DeliveryStatus, now: datetime) -> None:
+        self.status = status
+        self.finished_at = now
+        self.lease_expires_at = None
+        self.suspended = False
+        self.next_room = None
+        self.updated_at = now
+
+    def finish(
+        self, status: DeliveryStatus, now: datetime, *, reason: str | None = None
+    ) -> list[NewEvent]:
+        """End the task as done or failed (with ``reason``); late first if it is."""
+        events = self.mark_late(now)
+        self._close(status, now)
+        self.failure_reason = reason
+        kind = EventKind.DONE if status is DeliveryStatus.DONE else EventKind.FAILED
+        events.append(
+            NewEvent(
+                self.id,
+                kind,
+                now,
+                {"late": self.late, "reason": reason, "robot_id": self.robot_id},
+                robot_id=self.robot_id,
+            )
+        )
+        return events
+
+    def cancel(self, now: datetime, actor_id: int) -> list[NewEvent]:
+        """Cancel the open task (its robot loses the lease at its next report)."""
+        was = self.status
+        self._close(DeliveryStatus.CANCELLED, now)
+        return [
+            NewEvent(
+                self.id,
+                EventKind.CANCELLED,
+                now,
+                {"was": was.value, "robot_id": self.robot_id},
+                actor_id=actor_id,
+            )
+        ]
+
+    def release(self, now: datetime, robot_id: str) -> list[NewEvent]:
+        """Give the task back to the queue, before a pick-up the robot would take away."""
+        if self.sequence is not None:
+            self.checkpoint = safe_checkpoint(self.sequence, self.checkpoint)
+        self.module_index = 0
+        self.next_room = next_room(self.sequence, self.checkpoint)
+        self.robot_id = None
+        self.lease_expires_at = None
+        self.suspended = False
+        if self.status is not DeliveryStatus.WAITING:
+            self.status = DeliveryStatus.QUEUED
+        self.updated_at = now
+        return [
+            NewEvent(
+                self.id,
+                EventKind.RELEASED,
+                now,
+                {"checkpoint": self.checkpoint},
+                robot_id=robot_id,
+            )
+        ]
+
+    def give_feedback(
+        self,
+        kind: FeedbackKind,
+        now: datetime,
+        *,
+        note: str | None,
+        actor_id: int,
+        hold: timedelta,
+    ) -> list[NewEvent]:
+        """Wait holds the task for ``hold``; Critical and Minor release a hold."""
+        events = [
+            NewEvent(
+                self.id,
+                EventKind.FEEDBACK,
+                now,
+                {"kind": kind.value, "note": note},
+                actor_id=actor_id,
+            )
+        ]
+        self.feedback = kind
+        self.feedback_at = now
+        if kind is FeedbackKind.WAIT:
+            self.hold_until = now + hold
+            events.append(
+                NewEvent(
+                    self.id,
+                    EventKind.HELD,
+                    now,
+                    {"until": self.hold_until.isoformat()},
+                    actor_id=actor_id,
+                )
+            )
+            if self.status is DeliveryStatus.ACTIVE:
+                events.append(
+                    NewEvent(
+                        self.id,
+                        EventKind.PAUSED,
+                        now,
+                        {"robot_id": self.robot_id},
+                        robot_id=self.robot_id,
+                    )
+                )
+            if self.status in (DeliveryStatus.QUEUED, DeliveryStatus.ACTIVE):
+                self.status = DeliveryStatus.WAITING
+        else:
+            if self.hold_until is not None:
+                events.append(
+                    NewEvent(
+                        self.id,
+                        EventKind.HOLD_RELEASED,
+                        now,
+                        {"reason": kind.value},
+                        actor_id=actor_id,
+                    )
+                )
+            self.hold_until = None
+            if self.status is DeliveryStatus.WAITING:
+                self.status = DeliveryStatus.ACTIVE if self.robot_id else DeliveryStatus.QUEUED
+        self.updated_at = now
+        return events
+
+    def end_hold(self, now: datetime) -> list[NewEvent]:
+        """The Wait hold timed out: back to queued (or active, when a robot holds it)."""
+        self.feedback = None
+        self.hold_until = None
+        self.status = DeliveryStatus.ACTIVE if self.robot_id else DeliveryStatus.QUEUED
+        self.updated_at = now
+        return [NewEvent(self.id, EventKind.HOLD_RELEASED, now, {"reason": "timeout"})]
+
+    def priority_changed(
+        self,
+        before: Mapping[str, Any] | None,
+        after: Mapping[str, Any] | None,
+        now: datetime,
+        cause: str,
+    ) -> NewEvent:
+        """The event of a discrete change of P' (components as JSON, None: not ranked)."""
+        return NewEvent(
+            self.id,
+            EventKind.PRIORITY_CHANGED,
+            now,
+            {"cause": cause, "before": before, "after": after},
+        )
+
+    def apply_plan(self, plan: Plan, now: datetime) -> list[NewEvent]:
+        """Plan the task with a library version (from the start); held tasks stay held."""
+        held = (
+            self.feedback is FeedbackKind.WAIT
+            and self.hold_until is not None
+            and now < self.hold_until
+        )
+        self.sequence = plan
+        self.library_version = plan.version
+        self.checkpoint = -1
+        self.module_index = 0
+        self.next_room = next_room(plan, -1)
+        self.status = DeliveryStatus.WAITING if held else DeliveryStatus.QUEUED
+        self.updated_at = now
+        return [
+            NewEvent(
+                self.id,
+                EventKind.PLANNED,
+                now,
+                {
+                    "library_version": plan.version,
+                    "subtasks": [s.name for s in plan.subtasks],
+                    "modules": sum(len(s.modules) for s in plan.subtasks),
+                },
+            )
+        ]
+
+    def submitted(self, now: datetime) -> list[NewEvent]:
+        """The events of a newly stored task: submitted, and needs_input when unplanned."""
+        events = [
+            NewEvent(
+                self.id,
+                EventKind.SUBMITTED,
+                now,
+                {
+                    "command": self.command,
+                    "from_room": self.from_room,
+                    "to_room": self.to_room,
+                    "deadline": self.deadline.isoformat(),
+                },
+                actor_id=self.user_id,
+            )
+        ]
+        if self.status is DeliveryStatus.NEEDS_INPUT:
+            events.append(
+                NewEvent(
+                    self.id,
+                    EventKind.NEEDS_INPUT,
+                    now,
+                    {
+                        "command": self.command,
+                        "user_id": self.user_id,
+                        "message": f"no library entry for command {self.command!r}: send the "
+                        "module sequence to use (subtasks of navigate, go_to_room, find_object, "
+                        "release_object)",
+                    },
+                )
+            )
+        return events
+
+    def renew(self, now: datetime, lease: timedelta) -> None:
+        """Extend the lease of an open task."""
+        if not self.status.is_terminal:
+            self.lease_expires_at = now + lease
+
+    def take(self, robot_id: str, now: datetime, lease: timedelta) -> list[NewEvent]:
+        """Make this the robot's current task under a new fencing token."""
+        self.robot_id = robot_id
+        self.lease_token += 1
+        self.lease_expires_at = now + lease
+        self.suspended = False
+        if self.status is DeliveryStatus.QUEUED:
+            self.status = DeliveryStatus.ACTIVE
+        self.updated_at = now
+        return self.mark_late(now)
+
+    def take_over(self, robot_id: str, now: datetime) -> NewEvent:
+        """Another robot's lease expired: go back to before its pick-up (not in our gripper)."""
+        assert self.sequence is not None
+        previous = self.robot_id
+        was = self.checkpoint
+        self.checkpoint = safe_checkpoint(self.sequence, was)
+        self.module_index = 0
+        self.next_room = next_room(self.sequence, self.checkpoint)
+        return NewEvent(
+            self.id,
+            EventKind.TAKEN_OVER,
+            now,
+            {"previous_robot": previous, "checkpoint": self.checkpoint, "was_checkpoint": was},
+            robot_id=robot_id,
+        )
+
+    def claimed(
+        self,
+        robot_id: str,
+        robot_room: str | None,
+        position: int,
+        components: Mapping[str, Any],
+        now: datetime,
+    ) -> NewEvent:
+        """The event of a claim: where the robot was, the position and P' at the time."""
+        return NewEvent(
+            self.id,
+            EventKind.CLAIMED,
+            now,
+            {
+                "robot_id": robot_id,
+                "robot_room": robot_room,
+                "position": position,
+                "components": dict(components),
+            },
+            robot_id=robot_id,
+        )
+
+    def suspend(self, now: datetime) -> None:
+        """Leave the task for another; it resumes from its checkpoint."""
+        self.suspended = True
+        self.module_index = 0
+        self.updated_at = now
+
+    def resume(self, now: datetime, robot_id: str, after: int | None) -> list[NewEvent]:
+        """Come back to a suspended task (``after``: the task left for it, if any)."""
+        self.suspended = False
+        return [
+            NewEvent(
+                self.id,
+                EventKind.RESUMED,
+                now,
+                {"checkpoint": self.checkpoint, "after": after},
+                robot_id=robot_id,
+            )
+        ]
+
+    def enter(self, robot_room: str | None, now: datetime) -> list[NewEvent]:
+        """Skip the leading moves to the room the robot is already in, subtask by subtask.
+
+        When that finishes the whole task it is done (its status says so).
+        """
+        assert self.sequence is not None
+        events: list[NewEvent] = []
+        while self.module_index == 0:
+            subtask = next_subtask(self.sequence, self.checkpoint)
+            if subtask is None:
+                break
+            skip = skip_count(subtask, robot_room)
+            if skip == 0:
+                break
+            events.append(
+                NewEvent(
+                    self.id,
+                    EventKind.MODULES_SKIPPED,
+                    now,
+                    {
+                        "subtask": self.checkpoint + 1,
+                        "modules": [m.module for m in subtask.modules[:skip]],
+                        "robot_room": robot_room,
+                    },
+                    robot_id=self.robot_id,
+                )
+            )
+            self.module_index = skip
+            if skip < len(subtask.modules):
+                break
+            events.extend(self.finish_subtask(now))
+            if self.status.is_terminal:
+                break
+        return events
+
+    def finish_subtask(self, now: datetime) -> list[NewEvent]:
+        """Move the checkpoint past the current subtask; after the last one, done."""
+        assert self.sequence is not None
+        self.checkpoint += 1
+        self.module_index = 0
+        self.attempts = 0
+        self.next_room = next_room(self.sequence, self.checkpoint)
+        events = [
+            NewEvent(
+                self.id,
+                EventKind.CHECKPOINT,
+                now,
+                {
+                    "checkpoint": self.checkpoint,
+                    "subtask": self.sequence.subtasks[self.checkpoint].name,
+                },
+                robot_id=self.robot_id,
+            )
+        ]
+        if is_finished(self.sequence, self.checkpoint):
+            events.extend(self.finish(DeliveryStatus.DONE, now))
+        return events
+
+    def module_done(self, now: datetime, steps: int, robot_room: str | None) -> list[NewEvent]:
+        """The current module reached its goal in ``steps``; a finished subtask checkpoints."""
+        assert self.sequence is not None
+        subtask = self.sequence.subtasks[self.checkpoint + 1]
+        call = subtask.modules[self.module_index]
+        events = [
+            NewEvent(
+                self.id,
+                EventKind.MODULE_DONE,
+                now,
+                {
+                    "subtask": self.checkpoint + 1,
+                    "module_index": self.module_index,
+                    "module": call.module,
+                    "params": dict(call.params),
+                    "steps": steps,
+                    "robot_room": robot_room,
+                },
+                robot_id=self.robot_id,
+            )
+        ]
+        self.module_index += 1
+        if self.module_index >= len(subtask.modules):
+            events.extend(self.finish_subtask(now))
+        return events
+
+    def module_stuck(self, now: datetime, reason: str, max_attempts: int) -> list[NewEvent]:
+        """The current module got stuck: retry it, or fail after ``max_attempts``."""
+        call = self.current_call()
+        self.attempts += 1
+        if self.attempts >= max_attempts:
+            why = (
+                f"stuck in {call.module}"
+                + (f"(room={call.params['room']})" if "room" in call.params else "")
+                + f" {self.attempts} times: {reason}"
+            )
+            return self.finish(DeliveryStatus.FAILED, now, reason=why)
+        return [
+            NewEvent(
+                self.id,
+                EventKind.RETRY,
+                now,
+                {
+                    "attempt": self.attempts,
+                    "max_attempts": max_attempts,
+                    "module": call.module,
+                    "reason": reason,
+                },
+                robot_id=self.robot_id,
+            )
+        ]
+
+    def door_changed(self, room: str, is_open: bool, now: datetime) -> list[NewEvent]:
+        """A door the robot saw opened or closed while it worked on this task."""
+        return [
+            NewEvent(
+                self.id,
+                EventKind.DOOR_CHANGED,
+                now,
+                {"room": room, "open": is_open},
+                robot_id=self.robot_id,
+            )
+        ]
+
 
 @dataclass(frozen=True, slots=True)
 class QueueEntry:
@@ -273,6 +790,17 @@ class NewEvent:
     actor_id: int | None = None
 
 
+def decision_event(
+    kind: EventKind,
+    delivery_id: int,
+    why: Mapping[str, Any],
+    now: datetime,
+    robot_id: str,
+) -> NewEvent:
+    """A dispatch decision (switched out or in, declined) recorded on one task."""
+    return NewEvent(delivery_id, kind, now, why, robot_id=robot_id)
+
+
 @dataclass(frozen=True, slots=True)
 class EventRecord:
     """A stored event; ``id`` orders all events (and is the SSE event id)."""
@@ -296,6 +824,16 @@ class LibraryEntry:
     created_at: datetime
     created_by: int | None
     reason: str | None
+
+    def stored_event(self, delivery_id: int | None, actor_id: int) -> NewEvent:
+        """The event of storing this version (for a delivery's request, or none)."""
+        return NewEvent(
+            delivery_id,
+            EventKind.LIBRARY_UPDATED,
+            self.created_at,
+            {"command": self.command, "version": self.version, "reason": self.reason},
+            actor_id=actor_id,
+        )
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,0 +1,437 @@
+"""The dispatch decision: which module a robot runs next, inside one unit of work.
+
+A :class:`Dispatch` is made for one robot at one instant (a claim, a report, a
+failure).  It decides, in this order (the rules of ``QueueService.report``):
+
+1. a current task that Wait holds pauses where it is: nothing else is decided;
+2. Eq (5) at a check event: switch to a task found where the robot is (``evaluate``);
+3. at a boundary with nothing current, Eq (5)'s natural next (a task starting here);
+4. at a boundary, resume a suspended task (unless the current one's next subtask is
+   where the robot is, or a ready Critical task waits);
+5. continue the current task (skipping moves to the room the robot is in);
+6. claim the best ready task that fits the gripper, in Eq (3)-(4) order.
+
+The open queue is ranked once for the decision; it is ranked again only when a task
+the decision saved changed the fields ranking reads (e.g. it finished on the spot).
+Every delivery the decision changes is saved; its events are appended to ``events``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Collection, Mapping, Sequence
+from dataclasses import dataclass
+from datetime import datetime, timedelta
+
+from app.core.config import PlannerSettings
+from app.scheduler import library as lib
+from app.scheduler.adjustment import (
+    Candidate,
+    HeldTask,
+    SwitchDecision,
+    decide_next,
+    decide_switch,
+    pick_resume,
+    robot_load,
+)
+from app.scheduler.estimates import TravelCosts
+from app.scheduler.model import (
+    Delivery,
+    DeliveryStatus,
+    EventKind,
+    FeedbackKind,
+    NewEvent,
+    QueueEntry,
+    decision_event,
+)
+from app.scheduler.ports import QueueUnit
+from app.scheduler.priority import DispatchClass, PriorityComponents, PriorityWeights
+from app.scheduler.ranking import Ranking, entry_of
+from app.scheduler.views import Assignment
+
+
+def held_task(d: Delivery, *, current: bool) -> HeldTask:
+    """The adjustment's view of a task the robot holds (or considers)."""
+    assert d.sequence is not None
+    return HeldTask(
+        id=d.id,
+        deadline=d.deadline,
+        plan=d.sequence,
+        checkpoint=d.checkpoint,
+        module_index=d.module_index,
+        current=current,
+        critical=d.feedback is FeedbackKind.CRITICAL,
+    )
+
+
+def candidates(found: Sequence[Delivery], priorities: Mapping[int, float]) -> list[Candidate]:
+    """Planned tasks found where the robot is, with their P'."""
+    return [
+        Candidate(
+            d.id,
+            d.sequence,
+            d.checkpoint,
+            priorities.get(d.id, 0.0),
+            critical=d.feedback is FeedbackKind.CRITICAL,
+        )
+        for d in found
+        if d.sequence is not None
+    ]
+
+
+def assignment_of(d: Delivery, reason: str) -> Assignment:
+    """The assignment for the module ``d`` is at (it must be held by a robot)."""
+    assert d.sequence is not None and d.robot_id is not None
+    assert d.lease_expires_at is not None
+    subtask_index = d.checkpoint + 1
+    subtask = d.sequence.subtasks[subtask_index]
+    call = subtask.modules[d.module_index]
+    return Assignment(
+        delivery_id=d.id,
+        robot_id=d.robot_id,
+        lease_token=d.lease_token,
+        lease_expires_at=d.lease_expires_at,
+        subtask_index=subtask_index,
+        subtask_name=subtask.name,
+        module_index=d.module_index,
+        module=call.module,
+        params=dict(call.params),
+        paused=d.status is DeliveryStatus.WAITING,
+        carrying=lib.load_after(d.sequence, d.checkpoint, d.module_index) > 0,
+        reason=reason,
+        from_room=d.from_room,
+        to_room=d.to_room,
+        deadline=d.deadline,
+    )
+
+
+@dataclass(slots=True)
+class Dispatch:
+    """One robot's dispatch decision in one unit of work (see the module docstring)."""
+
+    unit: QueueUnit
+    settings: PlannerSettings
+    weights: PriorityWeights
+    robot_id: str
+    robot_room: str | None
+    now: datetime
+    lease: timedelta
+    events: list[NewEvent]
+    _ranking: Ranking | None = None
+    _positions: dict[int, tuple[int, PriorityComponents, DispatchClass]] | None = None
+    _ranked: dict[int, QueueEntry] | None = None
+
+    # -----------------------------------------------------------------------------------
+    # The ranking, computed once
+
+    async def ranking(self) -> Ranking:
+        """The open queue ranked for this robot (its own room only)."""
+        if self._ranking is None:
+            rooms = {self.robot_room} if self.robot_room else set()
+            self._ranking = Ranking.compute(
+                await self.unit.open_entries(), self.now, rooms, self.weights
+            )
+            self._positions = None
+            self._ranked = {e.id: e for e in self._ranking.entries}
+        return self._ranking
+
+    async def positions(self) -> dict[int, tuple[int, PriorityComponents, DispatchClass]]:
+        """Delivery id → (position, components, class) of :meth:`ranking`."""
+        ranking = await self.ranking()
+        if self._positions is None:
+            self._positions = ranking.positions()
+        return self._positions
+
+    async def save(self, deliveries: Sequence[Delivery]) -> None:
+        """Save, and forget the ranking if a saved task changed what it was ranked by."""
+        for d in deliveries:
+            await self.unit.save_delivery(d)
+            if self._ranked is None:
+                continue
+            ranked = self._ranked.get(d.id)
+            now_open = not d.status.is_terminal
+            if (ranked is None and now_open) or (
+                ranked is not None and (not now_open or ranked != entry_of(d))
+            ):
+                self._ranking = self._positions = self._ranked = None
+
+    # -----------------------------------------------------------------------------------
+    # The decision
+
+    async def next_work(
+        self,
+        held: list[Delivery],
+        current: Delivery | None,
+        *,
+        at_boundary: bool = True,
+        evaluate: bool = False,
+        continue_reason: str = "continued",
+    ) -> tuple[SwitchDecision | None, Assignment | None]:
+        """Decide the robot's next module: switch (Eq 5), resume, continue or claim.
+
+        ``held`` are the robot's open tasks (``current`` among them unless None).
+        """
+        decision: SwitchDecision | None = None
+        if current is not None and current.status is DeliveryStatus.WAITING:
+            # A held task pauses where it is; nothing else is decided until it resumes.
+            return None, assignment_of(current, "continued")
+        if evaluate and current is not None:
+            decision = await self._evaluate_switch(held)
+            if decision.switch and decision.to_task is not None:
+                target = await self.unit.claim_candidate(decision.to_task, self.now)
+                if target is not None:
+                    why = decision.to_json()
+                    current.suspend(self.now)
+                    self.events.append(
+                        decision_event(
+                            EventKind.SWITCHED_OUT, current.id, why, self.now, self.robot_id
+                        )
+                    )
+                    self.events.append(
+                        decision_event(
+                            EventKind.SWITCHED_IN, target.id, why, self.now, self.robot_id
+                        )
+                    )
+                    assignment = self.take(target, "switched")
+                    self.renew(held)
+                    await self.save([*held, target])
+                    return decision, assignment
+            elif decision.declined:
+                self.events.append(
+                    decision_event(
+                        EventKind.SWITCH_DECLINED,
+                        current.id,
+                        decision.to_json(),
+                        self.now,
+                        self.robot_id,
+                    )
+                )
+        if evaluate and current is None and self.settings.adjustment:
+            # A boundary (the robot finished here): Eq (5)'s natural next.  A bare claim
+            # keeps Eq (3)-(4)'s order.
+            chained = await self._natural_next(held)
+            if chained is not None:
+                if chained[1] is not None:
+                    return chained
+                decision = chained[0]
+        # A suspended task that Wait holds stays where it is until its hold ends.
+        suspended = self._suspended(held, current)
+        room = self.robot_room
+        if current is not None and room is not None and current.next_room == room:
+            # Work here first: the current task is not left where its next subtask is.
+            suspended = []
+        if at_boundary and suspended:
+            choice = await self._resume_choice(held, current)
+            if choice is not None:
+                resumed = next(d for d in suspended if d.id == choice.id)
+                if current is not None:
+                    current.suspend(self.now)
+                self.events.extend(
+                    resumed.resume(self.now, self.robot_id, None if current is None else current.id)
+                )
+                assignment = self.take(resumed, "resumed")
+                self.renew(held)
+                await self.save(held)
+                if assignment is None:
+                    rest = [d for d in held if not d.status.is_terminal]
+                    current_rest = next((d for d in rest if not d.suspended), None)
+                    return await self.next_work(rest, current_rest)
+                return decision, assignment
+        if current is not None:
+            assignment = self.enter(current, continue_reason)
+            await self.save([current])
+            if assignment is None:
+                # Skipping modules finished the task (the robot already was there).
+                return await self.next_work([d for d in held if d is not current], None)
+            return decision, assignment
+        return decision, await self.claim_fresh(held)
+
+    def take(self, d: Delivery, reason: str) -> Assignment | None:
+        """Make ``d`` the robot's current task under a new fencing token, and enter it."""
+        self.events.extend(d.take(self.robot_id, self.now, self.lease))
+        return self.enter(d, reason)
+
+    def enter(self, d: Delivery, reason: str) -> Assignment | None:
+        """The assignment for ``d``'s next module, skipping what the robot need not do.
+
+        None when skipping finished the whole task (``d`` is done).
+        """
+        self.events.extend(d.enter(self.robot_room, self.now))
+        if d.status.is_terminal:
+            return None
+        return assignment_of(d, reason)
+
+    def renew(self, held: Sequence[Delivery]) -> None:
+        """Renew the lease of every open task the robot holds."""
+        for d in held:
+            d.renew(self.now, self.lease)
+
+    async def claim_fresh(
+        self,
+        held: list[Delivery],
+        *,
+        only: Collection[int] | None = None,
+        reason: str = "claimed",
+        before: NewEvent | None = None,
+    ) -> Assignment | None:
+        """Claim the best ready task for this robot that fits its gripper.
+
+        ``only`` limits the choice to those ids; ``reason`` is the assignment's (a
+        take-over says ``taken_over``); ``before`` is an event recorded just before the
+        claim's own (the Eq (5) decision that chose the task).
+        """
+        ranking = await self.ranking()
+        positions = await self.positions()
+        load = robot_load([held_task(d, current=False) for d in held])
+        for delivery_id in ranking.ready():
+            if only is not None and delivery_id not in only:
+                continue
+            candidate = await self.unit.claim_candidate(delivery_id, self.now)
+            if candidate is None or candidate.sequence is None:
+                continue
+            previous = candidate.robot_id
+            taken_over = previous is not None and previous != self.robot_id
+            takeover_event = candidate.take_over(self.robot_id, self.now) if taken_over else None
+            subtask = lib.next_subtask(candidate.sequence, candidate.checkpoint)
+            if subtask is None or not lib.fits_gripper(
+                subtask, load, self.settings.gripper_capacity
+            ):
+                continue
+            if takeover_event is not None:
+                self.events.append(takeover_event)
+            position, components, _ = positions[candidate.id]
+            candidate.priority = components.total
+            candidate.suspended = False
+            if before is not None:
+                self.events.append(before)
+            self.events.append(
+                candidate.claimed(
+                    self.robot_id, self.robot_room, position, components.to_json(), self.now
+                )
+            )
+            why = "taken_over" if taken_over else reason
+            assignment = self.take(candidate, why)
+            await self.save([candidate])
+            if assignment is not None:
+                return assignment
+        return None
+
+    # -----------------------------------------------------------------------------------
+    # Eq (5) and resuming
+
+    @staticmethod
+    def _suspended(held: Sequence[Delivery], current: Delivery | None) -> list[Delivery]:
+        return [
+            d
+            for d in held
+            if d.suspended and d is not current and d.status is DeliveryStatus.ACTIVE
+        ]
+
+    async def _priorities(self) -> dict[int, float]:
+        return {i: c.total for i, (_, c, _) in (await self.positions()).items()}
+
+    async def _evaluate_switch(self, held: list[Delivery]) -> SwitchDecision:
+        room = self.robot_room
+        found = [] if room is None else await self.unit.queued_at(room)
+        priorities = await self._priorities() if found else {}
+        costs = TravelCosts(await self.unit.travel_costs()) if found else TravelCosts()
+        return decide_switch(
+            robot_room=room,
+            held=[held_task(d, current=not d.suspended) for d in held],
+            candidates=candidates(found, priorities),
+            now=self.now,
+            costs=costs,
+            step_s=self.settings.step_s,
+            threshold_s=self.settings.slack_threshold_s,
+            capacity=self.settings.gripper_capacity,
+            enabled=self.settings.adjustment,
+        )
+
+    async def _resume_choice(
+        self, held: list[Delivery], current: Delivery | None
+    ) -> HeldTask | None:
+        """The suspended task to resume now, if any (None: claim or continue instead).
+
+        The highest-P' suspended task that fits the gripper, unless a ready Critical task
+        is waiting and the suspended one is not: Critical beats everything.
+        """
+        suspended = self._suspended(held, current)
+        if not suspended:
+            return None
+        load = robot_load([held_task(d, current=d is current) for d in held])
+        choice = pick_resume(
+            [held_task(d, current=False) for d in suspended],
+            {d.id: d.priority for d in suspended},
+            load,
+            self.settings.gripper_capacity,
+        )
+        if choice is None or choice.critical:
+            return choice
+        ranking = await self.ranking()
+        for delivery_id in ranking.ready():
+            _, components, _ = (await self.positions())[delivery_id]
+            if components.feedback > 0:
+                return None  # a Critical task waits in the queue: claim it first
+            break
+        return choice
+
+    async def _next_up(self, held: list[Delivery]) -> HeldTask | None:
+        """What Eq (3)-(4) would run next with no current task: resume, else claim."""
+        resume = await self._resume_choice(held, None)
+        if resume is not None:
+            return resume
+        load = robot_load([held_task(d, current=False) for d in held])
+        for delivery_id in (await self.ranking()).ready():
+            d = await self.unit.get_delivery(delivery_id)
+            if d is None or d.sequence is None:
+                continue
+            subtask = lib.next_subtask(d.sequence, d.checkpoint)
+            if subtask is not None and lib.fits_gripper(
+                subtask, load, self.settings.gripper_capacity
+            ):
+                return held_task(d, current=False)
+        return None
+
+    async def _natural_next(
+        self, held: list[Delivery]
+    ) -> tuple[SwitchDecision, Assignment | None] | None:
+        """Eq (5) at a boundary: claim a task that starts where the robot is, or not.
+
+        None when there is no candidate in the robot's room (nothing to decide);
+        otherwise the decision and, when it switched, the chained task's assignment.
+        """
+        room = self.robot_room
+        found = [] if room is None else await self.unit.queued_at(room)
+        if not found:
+            return None
+        priorities = await self._priorities()
+        next_up = await self._next_up(held)
+        decision = decide_next(
+            robot_room=room,
+            held=[held_task(d, current=False) for d in held],
+            next_up=next_up,
+            candidates=candidates(found, priorities),
+            now=self.now,
+            costs=TravelCosts(await self.unit.travel_costs()),
+            step_s=self.settings.step_s,
+            threshold_s=self.settings.slack_threshold_s,
+            capacity=self.settings.gripper_capacity,
+            enabled=self.settings.adjustment,
+        )
+        why = decision.to_json()
+        if decision.switch and decision.to_task is not None:
+            switched_in = decision_event(
+                EventKind.SWITCHED_IN, decision.to_task, why, self.now, self.robot_id
+            )
+            assignment = await self.claim_fresh(
+                held, only=(decision.to_task,), reason="chained", before=switched_in
+            )
+            if assignment is not None:
+                return decision, assignment
+        for task, _ in decision.declined:
+            self.events.append(
+                decision_event(EventKind.SWITCH_DECLINED, task, why, self.now, self.robot_id)
+            )
+        return decision, None
+
+
+__all__ = ["Dispatch", "assignment_of", "candidates", "held_task"]
