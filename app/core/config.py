@@ -41,7 +41,15 @@ class PlannerSettings(BaseSettings):
     minor_penalty: float = Field(
         -2.0, description="Eq (4) f(Minor): below all normal work (P + location <= 1.8)"
     )
-    hold_timeout_s: float = Field(600.0, gt=0, description="how long Wait holds a task")
+    hold_timeout_s: float = Field(
+        600.0, gt=0, description="how long Wait holds a task no robot carries"
+    )
+    wait_active_s: float = Field(
+        60.0, gt=0, description="the longest Wait holds a robot that carries the task's parcel"
+    )
+    wait_max_s: float = Field(
+        900.0, gt=0, description="repeated Wait never holds a task longer after the first"
+    )
     slack_threshold_s: float = Field(60.0, ge=0, description="Eq (5) slack needed to switch")
     gripper_capacity: int = Field(1, ge=1, description="objects a robot can hold at once")
     max_queue: int = Field(10_000, ge=1, description="open tasks the queue accepts")

@@ -90,6 +90,7 @@ def _to_delivery(row: DeliveryRow) -> Delivery:
         feedback=row.feedback,
         feedback_at=row.feedback_at,
         hold_until=row.hold_until,
+        hold_started_at=row.hold_started_at,
         checkpoint=row.checkpoint,
         module_index=row.module_index,
         sequence=None if row.sequence is None else Plan.from_json(row.sequence),
@@ -103,6 +104,8 @@ def _to_delivery(row: DeliveryRow) -> Delivery:
         lease_token=row.lease_token,
         lease_expires_at=row.lease_expires_at,
         suspended=row.suspended,
+        eta_pickup_at=row.eta_pickup_at,
+        eta_delivered_at=row.eta_delivered_at,
     )
 
 
@@ -114,6 +117,7 @@ def _management_fields(d: Delivery) -> dict[str, Any]:
         "feedback": d.feedback,
         "feedback_at": d.feedback_at,
         "hold_until": d.hold_until,
+        "hold_started_at": d.hold_started_at,
         "checkpoint": d.checkpoint,
         "module_index": d.module_index,
         "sequence": None if d.sequence is None else d.sequence.to_json(),
@@ -127,6 +131,8 @@ def _management_fields(d: Delivery) -> dict[str, Any]:
         "lease_token": d.lease_token,
         "lease_expires_at": d.lease_expires_at,
         "suspended": d.suspended,
+        "eta_pickup_at": d.eta_pickup_at,
+        "eta_delivered_at": d.eta_delivered_at,
         "updated_at": d.updated_at,
     }
 

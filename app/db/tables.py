@@ -152,6 +152,8 @@ class DeliveryRow(Base):
     feedback: Mapped[FeedbackKind | None] = mapped_column(_enum(FeedbackKind, "feedback_kind"))
     feedback_at: Mapped[datetime | None]
     hold_until: Mapped[datetime | None]
+    # when the current hold began: repeated Wait never extends it past wait_max_s after it
+    hold_started_at: Mapped[datetime | None]
     checkpoint: Mapped[int] = mapped_column(Integer, default=-1)
     # the module of subtask checkpoint+1 the robot is at
     module_index: Mapped[int] = mapped_column(Integer, default=0)
@@ -169,6 +171,9 @@ class DeliveryRow(Base):
     robot_id: Mapped[str | None] = mapped_column(ForeignKey("robots.id"))
     lease_token: Mapped[int] = mapped_column(BigInteger, default=0)
     lease_expires_at: Mapped[datetime | None]
+    # the optimiser's estimates (None: unknown)
+    eta_pickup_at: Mapped[datetime | None]
+    eta_delivered_at: Mapped[datetime | None]
     updated_at: Mapped[datetime]
 
 

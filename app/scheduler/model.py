@@ -291,6 +291,24 @@ def skip_count(subtask: Subtask, robot_room: str | None) -> int:
 # The queue item and what is stored next to it
 
 
+@dataclass(frozen=True, slots=True)
+class HoldLimits:
+    """How long Wait holds a task (``ERRAND_PLANNER_…``; see docs/PLANNER.md).
+
+    * a task no robot carries (queued, or claimed but its parcel not yet picked up)
+      waits ``queued``, off the robot: a claimed one goes back to the queue as waiting
+      and its robot is free for other work at once;
+    * a task whose parcel a robot carries holds that robot at most ``carried``, then
+      the robot goes on with it;
+    * Wait again during a hold restarts that time, but never past ``longest`` after the
+      Wait that began the hold.
+    """
+
+    queued: timedelta
+    carried: timedelta
+    longest: timedelta
+
+
 @dataclass(slots=True)
 class Delivery:
     """A queue item q_i: the user's fields and the planner's management fields.
@@ -330,6 +348,9 @@ class Delivery:
     lease_token: int = 0
     lease_expires_at: datetime | None = None
     suspended: bool = False
+    hold_started_at: datetime | None = None
+    eta_pickup_at: datetime | None = None
+    eta_delivered_at: datetime | None = None
 
     # -----------------------------------------------------------------------------------
     # Transitions: each changes the delivery and returns the events that record it, in
@@ -397,8 +418,17 @@ class Delivery:
             )
         ]
 
-    def release(self, now: datetime, robot_id: str) -> list[NewEvent]:
-        """Give the task back to the queue, before a pick-up the robot would take away."""
+    def carrying(self) -> bool:
+        """True when a robot holds this task with its parcel in the gripper."""
+        return (
+            self.robot_id is not None
+            and self.sequence is not None
+            and not self.status.is_terminal
+            and load_after(self.sequence, self.checkpoint, self.module_index) > 0
+        )
+
+    def _unassign(self, now: datetime) -> None:
+        """Back to the queue without a robot, before a pick-up it would take away."""
         if self.sequence is not None:
             self.checkpoint = safe_checkpoint(self.sequence, self.checkpoint)
         self.module_index = 0
@@ -409,15 +439,20 @@ class Delivery:
         if self.status is not DeliveryStatus.WAITING:
             self.status = DeliveryStatus.QUEUED
         self.updated_at = now
-        return [
-            NewEvent(
-                self.id,
-                EventKind.RELEASED,
-                now,
-                {"checkpoint": self.checkpoint},
-                robot_id=robot_id,
-            )
-        ]
+
+    def _released(self, now: datetime, robot_id: str | None, **why: Any) -> NewEvent:
+        return NewEvent(
+            self.id,
+            EventKind.RELEASED,
+            now,
+            {"checkpoint": self.checkpoint, **why},
+            robot_id=robot_id,
+        )
+
+    def release(self, now: datetime, robot_id: str) -> list[NewEvent]:
+        """Give the task back to the queue, before a pick-up the robot would take away."""
+        self._unassign(now)
+        return [self._released(now, robot_id)]
 
     def give_feedback(
         self,
@@ -426,9 +461,13 @@ class Delivery:
         *,
         note: str | None,
         actor_id: int,
-        hold: timedelta,
+        hold: HoldLimits,
     ) -> list[NewEvent]:
-        """Wait holds the task for ``hold``; Critical and Minor release a hold."""
+        """Apply Wait, Critical or Minor (the last feedback counts).
+
+        Wait holds the task; what that does to its robot is :class:`HoldLimits`'
+        rule.  Critical and Minor release a hold (and set f of Eq 4).
+        """
         events = [
             NewEvent(
                 self.id,
@@ -441,28 +480,7 @@ class Delivery:
         self.feedback = kind
         self.feedback_at = now
         if kind is FeedbackKind.WAIT:
-            self.hold_until = now + hold
-            events.append(
-                NewEvent(
-                    self.id,
-                    EventKind.HELD,
-                    now,
-                    {"until": self.hold_until.isoformat()},
-                    actor_id=actor_id,
-                )
-            )
-            if self.status is DeliveryStatus.ACTIVE:
-                events.append(
-                    NewEvent(
-                        self.id,
-                        EventKind.PAUSED,
-                        now,
-                        {"robot_id": self.robot_id},
-                        robot_id=self.robot_id,
-                    )
-                )
-            if self.status in (DeliveryStatus.QUEUED, DeliveryStatus.ACTIVE):
-                self.status = DeliveryStatus.WAITING
+            events.extend(self._hold(now, hold, actor_id))
         else:
             if self.hold_until is not None:
                 events.append(
@@ -475,15 +493,55 @@ class Delivery:
                     )
                 )
             self.hold_until = None
+            self.hold_started_at = None
             if self.status is DeliveryStatus.WAITING:
                 self.status = DeliveryStatus.ACTIVE if self.robot_id else DeliveryStatus.QUEUED
         self.updated_at = now
+        return events
+
+    def _hold(self, now: datetime, limits: HoldLimits, actor_id: int) -> list[NewEvent]:
+        started = now
+        if self.hold_until is not None and now < self.hold_until and self.hold_started_at:
+            started = self.hold_started_at
+        carried = self.carrying()
+        duration = limits.carried if carried else limits.queued
+        self.hold_until = min(now + duration, started + limits.longest)
+        self.hold_started_at = started
+        events = [
+            NewEvent(
+                self.id,
+                EventKind.HELD,
+                now,
+                {"until": self.hold_until.isoformat(), "carrying": carried},
+                actor_id=actor_id,
+            )
+        ]
+        robot = self.robot_id
+        if robot is not None and not carried and not self.status.is_terminal:
+            # Nothing in the gripper: the robot is freed at once for other work.
+            self.status = DeliveryStatus.WAITING
+            self._unassign(now)
+            events.append(self._released(now, robot, reason="wait"))
+            return events
+        if self.status is DeliveryStatus.ACTIVE:
+            events.append(
+                NewEvent(
+                    self.id,
+                    EventKind.PAUSED,
+                    now,
+                    {"robot_id": robot, "until": self.hold_until.isoformat()},
+                    robot_id=robot,
+                )
+            )
+        if self.status in (DeliveryStatus.QUEUED, DeliveryStatus.ACTIVE):
+            self.status = DeliveryStatus.WAITING
         return events
 
     def end_hold(self, now: datetime) -> list[NewEvent]:
         """The Wait hold timed out: back to queued (or active, when a robot holds it)."""
         self.feedback = None
         self.hold_until = None
+        self.hold_started_at = None
         self.status = DeliveryStatus.ACTIVE if self.robot_id else DeliveryStatus.QUEUED
         self.updated_at = now
         return [NewEvent(self.id, EventKind.HOLD_RELEASED, now, {"reason": "timeout"})]

@@ -51,6 +51,7 @@ from app.scheduler.model import (
     DeliveryStatus,
     EventRecord,
     FeedbackKind,
+    HoldLimits,
     LibraryEntry,
     NewEvent,
     QueueEntry,
@@ -277,10 +278,13 @@ class QueueService:
     ) -> DeliveryView:
         """Apply Wait, Critical or Minor to an open delivery (the last feedback counts).
 
-        Wait holds the task for ``hold_timeout_s`` (an active task pauses: its robot
-        keeps it and stops at a safe point); Critical and Minor release a hold and set
-        f of Eq (4).  Raises :class:`NotFound`, :class:`InvalidTransition` (finished
-        task) or :class:`ValidationFailed` (note too long).
+        Wait holds the task (:class:`~app.scheduler.model.HoldLimits`): ``hold_timeout_s``
+        off the robot when no parcel is carried (a claimed task goes back to the queue and
+        its robot is free at once), at most ``wait_active_s`` of the robot's time when its
+        parcel is carried, and never past ``wait_max_s`` after the Wait that began the
+        hold.  Critical and Minor release a hold and set f of Eq (4).  Raises
+        :class:`NotFound`, :class:`InvalidTransition` (finished task) or
+        :class:`ValidationFailed` (note too long).
         """
         self._check_note(note)
         now = self.clock.now()
@@ -300,7 +304,11 @@ class QueueService:
                 now,
                 note=note,
                 actor_id=actor.user_id,
-                hold=timedelta(seconds=self.settings.hold_timeout_s),
+                hold=HoldLimits(
+                    queued=timedelta(seconds=self.settings.hold_timeout_s),
+                    carried=timedelta(seconds=self.settings.wait_active_s),
+                    longest=timedelta(seconds=self.settings.wait_max_s),
+                ),
             )
             after_entries = [entry_of(delivery) if e.id == delivery.id else e for e in entries]
             after = self._components_of(after_entries, delivery.id, now, rooms)

@@ -128,7 +128,42 @@ async def wait_for(condition: Callable[[], bool], *, steps: int = 20_000) -> Non
 
 
 @pytest.mark.parametrize("backend", ["sqlite"], indirect=True)
-async def test_wait_stops_the_robot_within_a_few_steps_and_critical_resumes(db: Database) -> None:
+async def test_wait_before_the_pick_up_frees_the_robot_for_other_work(db: Database) -> None:
+    live, task, stop = await start_worker(db)
+    try:
+        deadline = live.clock.now() + timedelta(minutes=30)
+        view = await live.queue.submit(
+            live.actor, from_room="room2", to_room="room1", deadline=deadline
+        )
+        other = await live.queue.submit(
+            live.actor, from_room="room3", to_room="room4", deadline=deadline
+        )
+        live.worker.wake.set()
+        await wait_for(lambda: live.worker.sim is not None and live.worker.sim.step_count >= 150)
+        assert live.worker.assignment is not None
+        assert live.worker.assignment.delivery_id == view.id
+        assert not live.worker.assignment.carrying
+        await live.queue.feedback(live.actor, view.id, FeedbackKind.WAIT)
+        live.worker.wake.set()
+        asked_at = live.worker.sim.step_count if live.worker.sim else 0
+        await wait_for(
+            lambda: (
+                live.worker.assignment is not None
+                and live.worker.assignment.delivery_id == other.id
+            )
+        )
+        assert live.worker.sim is not None
+        assert live.worker.sim.step_count - asked_at <= 20
+        held = await live.queue.get(live.actor, view.id)
+        assert held.status is DeliveryStatus.WAITING and held.robot_id is None
+    finally:
+        stop.set()
+        await asyncio.wait_for(task, timeout=30)
+
+
+async def test_wait_with_the_parcel_aboard_stops_the_robot_and_critical_resumes(
+    db: Database,
+) -> None:
     live, task, stop = await start_worker(db)
     try:
         view = await live.queue.submit(
@@ -138,7 +173,9 @@ async def test_wait_stops_the_robot_within_a_few_steps_and_critical_resumes(db: 
             deadline=live.clock.now() + timedelta(minutes=30),
         )
         live.worker.wake.set()
-        await wait_for(lambda: live.worker.sim is not None and live.worker.sim.step_count >= 150)
+        await wait_for(
+            lambda: live.worker.assignment is not None and live.worker.assignment.carrying
+        )
         await live.queue.feedback(live.actor, view.id, FeedbackKind.WAIT)
         live.worker.wake.set()
         asked_at = live.worker.sim.step_count if live.worker.sim else 0

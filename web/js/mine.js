@@ -5,7 +5,14 @@ import { fmtDue, fmtTime, h, KeyedList, route } from "./util.js";
 
 const OPEN = new Set(["queued", "waiting", "needs_input", "active"]);
 const FEEDBACK = [
-  ["wait", "Wait", "Hold it: not dispatched until you send Critical or Minor"],
+  [
+    "wait",
+    "Wait",
+    "Hold it until you send Critical or Minor. Not picked up yet: back on the queue as waiting, " +
+      "and the robot is free for other work at once (the hold ends after 10 min). Its parcel " +
+      "aboard: the robot waits at most 60 s, then goes on with it. Wait again never holds it " +
+      "past 15 min after the first Wait.",
+  ],
   ["critical", "Critical", "Raise it above all normal work"],
   ["minor", "Minor", "Lower it below normal work"],
 ];

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 from collections.abc import Callable
+from datetime import timedelta
 
 import pytest
 
@@ -418,21 +419,98 @@ class QueueContract:
         assert failed.failure_reason == "stuck in navigate 3 times: no progress"
         assert [e.kind for e in failed.events].count("retry") == 2
 
-    async def test_wait_pauses_the_active_task_and_critical_resumes_it(
+    async def test_wait_before_the_pick_up_frees_the_robot_at_once(
         self, service: QueueService, clock: ManualClock
     ) -> None:
         view = await service.submit(
             MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 600)
         )
+        other = await service.submit(
+            MEMBER_B, from_room="room3", to_room="room4", deadline=in_(clock, 900)
+        )
         a = await service.claim("r1", "corridor")
-        assert a is not None
-        await service.feedback(MEMBER_A, view.id, FeedbackKind.WAIT)
-        status = await service.heartbeat("r1", a.delivery_id, a.lease_token)
-        assert status.paused and status.status is DeliveryStatus.WAITING
+        assert a is not None and a.delivery_id == view.id
+        a, room = await run_module(service, a, "corridor")  # navigate: nothing picked up yet
+        assert a is not None and not a.carrying
+        held = await service.feedback(MEMBER_A, view.id, FeedbackKind.WAIT)
+        # back on the queue as waiting, no robot: the robot's claim is gone at once
+        assert held.status is DeliveryStatus.WAITING and held.robot_id is None
+        assert held.hold_until == clock.now() + timedelta(seconds=600)
+        with pytest.raises(LeaseLost):
+            await service.heartbeat("r1", a.delivery_id, a.lease_token)
+        b = await service.claim("r1", room)
+        assert b is not None and b.delivery_id == other.id
+        history = await kinds(service, view.id)
+        assert history[-3:] == ["held", "released", "priority_changed"]
         await service.feedback(MEMBER_A, view.id, FeedbackKind.CRITICAL)
+        assert (await service.get(OPERATOR, view.id)).status is DeliveryStatus.QUEUED
+
+    async def _carrying(
+        self, service: QueueService, clock: ManualClock
+    ) -> tuple[int, Assignment, str | None]:
+        """r1 has picked up room2→room1's parcel (its second subtask is next)."""
+        view = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 3600)
+        )
+        a = await service.claim("r1", "corridor")
+        room: str | None = "corridor"
+        assert a is not None
+        while a is not None and not a.carrying:
+            a, room = await run_module(service, a, room)
+        assert a is not None and a.delivery_id == view.id
+        return view.id, a, room
+
+    async def test_wait_with_the_parcel_aboard_holds_the_robot_at_most_a_minute(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        delivery_id, a, _ = await self._carrying(service, clock)
+        held = await service.feedback(MEMBER_A, delivery_id, FeedbackKind.WAIT)
+        assert held.status is DeliveryStatus.WAITING and held.robot_id == "r1"
+        assert held.hold_until == clock.now() + timedelta(seconds=60)
+        status = await service.heartbeat("r1", a.delivery_id, a.lease_token)
+        assert status.paused
+        for _ in range(3):  # 59 s pass; heartbeats keep the lease
+            clock.advance(59 / 3)
+            assert (await service.heartbeat("r1", a.delivery_id, a.lease_token)).paused
+        clock.advance(2)
         status = await service.heartbeat("r1", a.delivery_id, a.lease_token)
         assert not status.paused and status.status is DeliveryStatus.ACTIVE
-        assert "paused" in await kinds(service, view.id)
+        assert "paused" in await kinds(service, delivery_id)
+
+    async def test_repeated_wait_never_holds_past_the_cap_after_the_first(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        delivery_id, a, _ = await self._carrying(service, clock)
+        first = clock.now()
+        ends = []
+        for _ in range(20):  # a Wait every 50 s, for 1,000 s
+            view = await service.feedback(MEMBER_A, delivery_id, FeedbackKind.WAIT)
+            assert view.hold_until is not None
+            ends.append(view.hold_until)
+            for _ in range(2):
+                clock.advance(25)
+                status = await service.heartbeat("r1", a.delivery_id, a.lease_token)
+            if not status.paused:
+                break
+        assert max(ends) == first + timedelta(seconds=900)
+        assert clock.now() - first <= timedelta(seconds=950)
+        status = await service.heartbeat("r1", a.delivery_id, a.lease_token)
+        assert not status.paused
+
+    async def test_repeated_wait_on_a_queued_task_is_capped_too(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        view = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 7200)
+        )
+        first = clock.now()
+        await service.feedback(MEMBER_A, view.id, FeedbackKind.WAIT)
+        clock.advance(500)
+        again = await service.feedback(MEMBER_A, view.id, FeedbackKind.WAIT)
+        assert again.hold_until == first + timedelta(seconds=900)
+        clock.advance(401)
+        claimed = await service.claim("r1", "corridor")
+        assert claimed is not None and claimed.delivery_id == view.id
 
     async def test_overdue_delivery_is_flagged_late_and_still_delivered(
         self, service: QueueService, clock: ManualClock
