@@ -4,7 +4,12 @@ Every process of Errand is put together here, from its settings, with overrides 
 the process differs from the service:
 
 * ``errand serve`` — :func:`build`, then :func:`build_workers` (``create_app``'s lifespan);
-* ``errand worker`` — :func:`build`, then :func:`build_worker` for its robot;
+* ``errand worker`` — :func:`build`, then :func:`running_worker` for its robot (with
+  ``ERRAND_WORLD_URL`` its robot is a :class:`~app.world.remote.RemoteBody` of that
+  world process; without it, the worker's own embedded office);
+* ``errand world`` — :func:`build`, then :func:`build_world` (the office of every robot);
+* ``errand serve`` with ``ERRAND_WORLD_URL`` runs no robot: :func:`build_observer`
+  shows the world's robots on its dashboard instead;
 * ``errand simulate`` and the experiments (:mod:`app.experiments.runner`) — :func:`build`
   with a simulated clock, their world and a temporary database, then :func:`build_worker`
   with their pacing hooks (or one robot of a shared office as ``sim``);
@@ -48,6 +53,7 @@ from app.db.engine import Database
 from app.db.outage import is_outage
 from app.db.queue_repository import SqlQueueStore
 from app.db.robot_repository import SqlRobotStore
+from app.db.world_repository import SqlWorldStore
 from app.events import ROBOT, EventHub, LiveEvent, QueueFeed
 from app.office.service import OfficeService
 from app.robot.body import RobotBody
@@ -59,6 +65,8 @@ from app.scheduler.batcher import SubmitBatcher
 from app.scheduler.model import EventRecord
 from app.scheduler.ports import QueueStore, QueueUnit
 from app.scheduler.service import QueueService
+from app.world.remote import RemoteBody, WorldObserver, robot_telemetry
+from app.world.server import DEFAULT_WORLD_URL, WorldConfig, WorldServer
 
 
 class _Default(Enum):
@@ -190,16 +198,26 @@ def build_worker(
     """
     settings = container.settings
     hub = container.hub
+    remote = sim is None and settings.world_url is not None
+    robot_id = config.robot_id if config is not None else robot_id or settings.robot_id
+    if remote:
+        assert settings.world_url is not None
+        sim = RemoteBody(settings.world_url, robot_id, container.world)
+        speed = 0.0  # the world paces its ticks; the worker answers as fast as it can
+    body = sim
 
     def publish(telemetry: RobotTelemetry) -> None:
-        hub.publish(LiveEvent(ROBOT, telemetry.to_json()))
+        data = telemetry.to_json()
+        hub.publish(LiveEvent(ROBOT, data))
+        if isinstance(body, RemoteBody):
+            body.send_telemetry(data)  # the world hands it to every API process
 
     return RobotWorker(
         container.world,
         container.robot_queue,
         container.robots,
         container.clock,
-        config=config or WorkerConfig(robot_id=robot_id or settings.robot_id),
+        config=config or WorkerConfig(robot_id=robot_id),
         seed=settings.seed,
         start=start,
         speed=container.office.speed if speed is PROCESS else speed,
@@ -213,13 +231,81 @@ def build_worker(
     )
 
 
+@asynccontextmanager
+async def running_worker(
+    container: Container, robot_id: str | None = None
+) -> AsyncIterator[RobotWorker]:
+    """``errand worker``'s worker (:func:`build_worker`), its robot ready to drive.
+
+    A remote robot is connected first (waiting, retrying, until its world is up) and
+    disconnected at the end.
+    """
+    worker = build_worker(container, robot_id)
+    body = worker.sim
+    if isinstance(body, RemoteBody):
+        await body.start()
+    try:
+        yield worker
+    finally:
+        if isinstance(body, RemoteBody):
+            await body.close()
+
+
+async def build_world(container: Container, *, url: str | None = None) -> WorldServer:
+    """``errand world``: the office of every robot of the world file, resumed from its
+    newest checkpoint, listening at ``url`` (default ``ERRAND_WORLD_URL``, else
+    ``ws://127.0.0.1:8765``) and paced by the operators' speed factor."""
+    settings = container.settings
+    world = container.world
+    store = SqlWorldStore(container.db, container.clock)
+    state = await store.load(world.name)
+    fleet = (
+        Fleet.restore(world, state["fleet"])
+        if state is not None
+        else Fleet(world, seed=settings.seed)
+    )
+    return WorldServer(
+        fleet,
+        url=url or settings.world_url or DEFAULT_WORLD_URL,
+        checkpoints=store,
+        speed=container.office.speed,
+        config=WorldConfig(
+            tick_deadline_s=settings.world_tick_deadline_s,
+            checkpoint_every=settings.world_checkpoint_every,
+        ),
+        min_distance=None if state is None else state.get("min_distance"),
+    )
+
+
+def build_observer(container: Container) -> WorldObserver | None:
+    """With ``ERRAND_WORLD_URL``: what shows the world's robots on this process's
+    dashboard (each observation becomes live ``robot`` events); else None."""
+    url = container.settings.world_url
+    if url is None:
+        return None
+    last: dict[str, tuple[int, str | None, object]] = {}
+
+    def publish(observation: dict[str, object]) -> None:
+        for telemetry in robot_telemetry(observation, container.clock.now()):
+            key = (telemetry.step, telemetry.module, telemetry.status)
+            if last.get(telemetry.robot_id) == key:
+                continue  # nothing moved
+            last[telemetry.robot_id] = key
+            container.hub.publish(LiveEvent(ROBOT, telemetry.to_json()))
+
+    return WorldObserver(url, publish)
+
+
 async def build_workers(container: Container) -> list[RobotWorker]:
-    """The workers of ``errand serve``: one, or one per robot of the world's shared office.
+    """The workers of ``errand serve``: one, or one per robot of the world's shared office;
+    none with ``ERRAND_WORLD_URL`` (the world's own workers drive its robots).
 
     A shared office is restored from the newest fleet snapshot any of its robots saved
     (each saves the whole office), so a restart resumes every robot where it was.
     """
     world = container.world
+    if container.settings.world_url is not None:
+        return []
     if len(world.robots) <= 1:
         return [build_worker(container)]
     states = {s.id: s for s in await container.robots.all()}

@@ -1,4 +1,4 @@
-"""The ``errand`` command: serve, worker, users, db, simulate and experiment.
+"""The ``errand`` command: serve, worker, world, users, db, simulate and experiment.
 
 Every failure a user can cause (a bad setting, an unreachable database, a taken user
 name) ends in one line on stderr and a non-zero exit code, never a traceback.
@@ -186,24 +186,67 @@ async def _run_worker(settings: Settings, robot_id: str | None) -> None:
 
     from app import bootstrap
     from app.db.notify import listen
+    from app.world.remote import WorldRefused
 
     container = bootstrap.build(settings)
-    worker = bootstrap.build_worker(container, robot_id)
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, stop.set)
-    # other processes' submissions, feedback and door changes wake this worker at once
-    listener = asyncio.create_task(
-        listen(settings.database_url, lambda _t: worker.wake.set(), stop)
-    )
-    print(f"robot {worker.robot_id} working (Ctrl-C stops it)", flush=True)
     try:
-        await worker.run(stop)
+        async with bootstrap.running_worker(container, robot_id) as worker:
+            # other processes' submissions, feedback and door changes wake it at once
+            listener = asyncio.create_task(
+                listen(settings.database_url, lambda _t: worker.wake.set(), stop)
+            )
+            where = f" in world {settings.world_url}" if settings.world_url else ""
+            print(f"robot {worker.robot_id} working{where} (Ctrl-C stops it)", flush=True)
+            try:
+                await worker.run(stop)
+            finally:
+                stop.set()
+                await listener
+    except WorldRefused as exc:
+        raise CliError(f"errand: {exc}", EXIT_USAGE) from None
     finally:
-        stop.set()
-        await listener
         await container.close()
+
+
+async def _run_world(settings: Settings) -> None:
+    import signal
+
+    from app import bootstrap
+
+    container = bootstrap.build(settings)
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop.set)
+    try:
+        server = await bootstrap.build_world(container)
+        task = asyncio.create_task(server.run(stop))
+        ready = asyncio.ensure_future(server.ready.wait())
+        await asyncio.wait({task, ready}, return_when="FIRST_COMPLETED")
+        ready.cancel()
+        if server.ready.is_set():
+            host = server.url.split("://", 1)[1].rsplit(":", 1)[0]
+            print(
+                f"world {server.fleet.world.name} at ws://{host}:{server.port}/ "
+                f"(robots {', '.join(server.fleet.robot_ids)}; Ctrl-C stops it)",
+                flush=True,
+            )
+        await task
+    except OSError as exc:
+        raise CliError(f"errand: world: cannot listen ({exc})", EXIT_UNAVAILABLE) from None
+    finally:
+        await container.close()
+
+
+def cmd_world(args: argparse.Namespace) -> None:
+    settings = load_settings()
+    configure_logging(settings.log_level)
+    asyncio.run(_require_database(settings))
+    asyncio.run(_run_world(settings))
 
 
 def cmd_worker(args: argparse.Namespace) -> None:
@@ -286,6 +329,12 @@ def build_parser() -> argparse.ArgumentParser:
     worker = sub.add_parser("worker", help="run one robot worker as its own process")
     worker.add_argument("--robot", help="robot id (ERRAND_ROBOT_ID, default r1)")
     worker.set_defaults(func=cmd_worker)
+
+    world = sub.add_parser(
+        "world",
+        help="run the simulated office of ERRAND_WORLD for remote workers (ERRAND_WORLD_URL)",
+    )
+    world.set_defaults(func=cmd_world)
 
     simulate = sub.add_parser(
         "simulate", help="run a task file headless through planner, queue, worker and simulator"

@@ -53,7 +53,10 @@ def create_app(settings: Settings | None = None, clock: Clock | None = None) -> 
                 name="change-listener",
             )
         )
-        if settings.run_worker:
+        observer = bootstrap.build_observer(container)
+        if observer is not None:  # the robots live in a world process: show its robots
+            tasks.append(asyncio.create_task(observer.run(stop), name="world-observer"))
+        elif settings.run_worker:
             for worker in await bootstrap.build_workers(container):
                 tasks.append(asyncio.create_task(worker.run(stop), name=f"robot-{worker.robot_id}"))
         try:

@@ -101,6 +101,18 @@ class Settings(BaseSettings):
     run_worker: bool = Field(True, description="run one robot worker inside `errand serve`")
     world: str = Field("office", description="world name (app/robot/worlds) or a file path")
     seed: int = 1
+    world_url: str | None = Field(
+        None,
+        description="ws://host:port of the `errand world` process: workers drive their robot "
+        "there and `errand serve` shows its robots; unset: each process simulates its own office "
+        "(`errand world` itself listens on ws://127.0.0.1:8765 when unset)",
+    )
+    world_tick_deadline_s: float = Field(
+        0.25, gt=0, description="`errand world`: longest a tick waits for a robot's command"
+    )
+    world_checkpoint_every: int = Field(
+        250, ge=1, description="`errand world`: ticks between checkpoints to the database"
+    )
     token_ttl_s: int = Field(12 * 3600, gt=0, description="bearer token lifetime")
     log_level: str = "INFO"
     admin_password: SecretStr | None = Field(
@@ -129,6 +141,15 @@ class Settings(BaseSettings):
                 "must start with sqlite+aiosqlite:// or postgresql+asyncpg:// "
                 f"(got {value.split('://', 1)[0]!r})"
             )
+        return value
+
+    @field_validator("world_url")
+    @classmethod
+    def _world_url(cls, value: str | None) -> str | None:
+        if value is None or not value.strip():
+            return None
+        if not value.startswith(("ws://", "wss://")):
+            raise ValueError(f"must start with ws:// or wss:// (got {value.split('://', 1)[0]!r})")
         return value
 
     @property

@@ -235,3 +235,14 @@ class RuntimeSettingRow(Base):
     key: Mapped[str] = mapped_column(String(64), primary_key=True)
     value: Mapped[dict[str, Any]]
     updated_at: Mapped[datetime]
+
+
+class WorldCheckpointRow(Base):
+    """The latest checkpoint of a world process's office (one row per world name)."""
+
+    __tablename__ = "world_checkpoints"
+
+    world: Mapped[str] = mapped_column(String(64), primary_key=True)
+    step: Mapped[int] = mapped_column(BigInteger)
+    state: Mapped[dict[str, Any]]
+    updated_at: Mapped[datetime]
