@@ -9,7 +9,7 @@ from fastapi import APIRouter
 from app.api.deps import ContainerDep, CurrentUser
 from app.api.errors import responses
 from app.api.schemas import PosePublic, RobotPublic, RobotsPublic
-from app.core.robot_state import RobotStatus
+from app.core.robot_state import RobotState, RobotStatus
 from app.core.telemetry import RobotTelemetry
 
 router = APIRouter(prefix="/api", tags=["robots"])
@@ -22,7 +22,15 @@ async def list_robots(user: CurrentUser, container: ContainerDep) -> RobotsPubli
     """Every robot: its last state, refreshed by live telemetry when this process has it."""
     now = container.clock.now()
     data = []
-    for state in await container.robots.all():
+    states = await container.robots.all()
+    # a robot of a world process that no worker has written about yet is still shown
+    known_ids = {s.id for s in states}
+    states += [
+        RobotState(id=rid, status=RobotStatus.OFFLINE, step=0, updated_at=now)
+        for rid in sorted(container.hub.last_robot)
+        if rid not in known_ids
+    ]
+    for state in states:
         last = container.hub.last_robot.get(state.id)
         live = RobotTelemetry.from_json(last) if last else None
         stale = state.updated_at is None or now - state.updated_at > OFFLINE_AFTER
