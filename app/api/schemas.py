@@ -346,6 +346,13 @@ class DeliveryPublic(BaseModel):
     attempts: int
     failure_reason: str | None
     finished_at: datetime | None
+    picked_up_at: datetime | None = Field(
+        None, description="when the robot had the object (first subtask finished)"
+    )
+    delivered_at: datetime | None = Field(None, description="when it was delivered (done only)")
+    lateness_s: float | None = Field(
+        None, description="seconds delivered after the deadline; negative: early"
+    )
     robot_id: str | None
     checkpoint: int = Field(description="index of the last finished subtask (-1: none)")
     module_index: int
@@ -366,6 +373,9 @@ class DeliveryPublic(BaseModel):
 class DeliveriesPublic(BaseModel):
     data: list[DeliveryPublic]
     count: int
+    next_cursor: int | None = Field(
+        None, description="more match: pass this as cursor for the next (older) page"
+    )
 
 
 class QueueItemPublic(BaseModel):

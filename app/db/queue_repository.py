@@ -10,7 +10,7 @@ them.  On SQLite, write transactions begin with ``BEGIN IMMEDIATE`` (see
 
 from __future__ import annotations
 
-from collections.abc import AsyncIterator, Mapping, Sequence
+from collections.abc import AsyncIterator, Collection, Mapping, Sequence
 from contextlib import asynccontextmanager
 from dataclasses import replace
 from datetime import datetime
@@ -31,10 +31,12 @@ from app.db.tables import (
     TravelCostRow,
 )
 from app.scheduler.errors import InvalidTransition
+from app.scheduler.history import ascii_lower
 from app.scheduler.model import (
     OPEN_STATUSES,
     Delivery,
     DeliveryStatus,
+    EventKind,
     EventRecord,
     LibraryEntry,
     NewEvent,
@@ -217,6 +219,12 @@ class SqlQueueUnit:
         user_id: int | None = None,
         status: DeliveryStatus | None = None,
         command: str | None = None,
+        from_room: str | None = None,
+        to_room: str | None = None,
+        since: datetime | None = None,
+        until: datetime | None = None,
+        note_contains: str | None = None,
+        before_id: int | None = None,
         limit: int = 100,
         offset: int = 0,
     ) -> list[Delivery]:
@@ -227,8 +235,37 @@ class SqlQueueUnit:
             statement = statement.where(DeliveryRow.status == status)
         if command is not None:
             statement = statement.where(DeliveryRow.command == command)
+        if from_room is not None:
+            statement = statement.where(DeliveryRow.from_room == from_room)
+        if to_room is not None:
+            statement = statement.where(DeliveryRow.to_room == to_room)
+        if since is not None:
+            statement = statement.where(DeliveryRow.created_at >= since)
+        if until is not None:
+            statement = statement.where(DeliveryRow.created_at < until)
+        if note_contains is not None:
+            # lower() folds ASCII letters on both databases (PostgreSQL also others)
+            statement = statement.where(
+                func.lower(DeliveryRow.note).contains(ascii_lower(note_contains), autoescape=True)
+            )
+        if before_id is not None:
+            statement = statement.where(DeliveryRow.id < before_id)
         statement = statement.order_by(DeliveryRow.id.desc()).limit(limit).offset(offset)
         return [_to_delivery(r) for r in await self._rows(statement)]
+
+    async def pickup_times(self, delivery_ids: Collection[int]) -> dict[int, datetime]:
+        ids = sorted(set(delivery_ids))
+        if not ids:
+            return {}
+        result = await self.session.execute(
+            select(DeliveryEventRow.delivery_id, func.min(DeliveryEventRow.at))
+            .where(
+                DeliveryEventRow.kind == EventKind.CHECKPOINT.value,
+                DeliveryEventRow.delivery_id.in_(ids),
+            )
+            .group_by(DeliveryEventRow.delivery_id)
+        )
+        return {int(i): at for i, at in result if i is not None and at is not None}
 
     async def open_entries(self) -> list[QueueEntry]:
         # Only the ordering columns, selected from the table rather than the entity (no

@@ -8,17 +8,19 @@ everything is lost with the process.
 from __future__ import annotations
 
 import asyncio
-from collections.abc import AsyncIterator, Mapping, Sequence
+from collections.abc import AsyncIterator, Collection, Mapping, Sequence
 from contextlib import asynccontextmanager
 from dataclasses import dataclass, field, replace
 from datetime import datetime
 from typing import Any
 
 from app.scheduler.estimates import observe
+from app.scheduler.history import ascii_lower
 from app.scheduler.model import (
     OPEN_STATUSES,
     Delivery,
     DeliveryStatus,
+    EventKind,
     EventRecord,
     LibraryEntry,
     NewEvent,
@@ -119,17 +121,38 @@ class InMemoryQueueUnit:
         user_id: int | None = None,
         status: DeliveryStatus | None = None,
         command: str | None = None,
+        from_room: str | None = None,
+        to_room: str | None = None,
+        since: datetime | None = None,
+        until: datetime | None = None,
+        note_contains: str | None = None,
+        before_id: int | None = None,
         limit: int = 100,
         offset: int = 0,
     ) -> list[Delivery]:
+        needle = None if note_contains is None else ascii_lower(note_contains)
         found = [
             replace(d)
             for d in sorted(self._s.deliveries.values(), key=lambda d: -d.id)
             if (user_id is None or d.user_id == user_id)
             and (status is None or d.status is status)
             and (command is None or d.command == command)
+            and (from_room is None or d.from_room == from_room)
+            and (to_room is None or d.to_room == to_room)
+            and (since is None or d.created_at >= since)
+            and (until is None or d.created_at < until)
+            and (needle is None or (d.note is not None and needle in ascii_lower(d.note)))
+            and (before_id is None or d.id < before_id)
         ]
         return found[offset : offset + limit]
+
+    async def pickup_times(self, delivery_ids: Collection[int]) -> dict[int, datetime]:
+        wanted = set(delivery_ids)
+        first: dict[int, datetime] = {}
+        for e in self._s.events:
+            if e.kind == EventKind.CHECKPOINT and e.delivery_id in wanted:
+                first.setdefault(e.delivery_id, e.at)
+        return first
 
     async def open_entries(self) -> list[QueueEntry]:
         return [

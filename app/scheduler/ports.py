@@ -18,7 +18,7 @@ Deliveries are returned as detached copies: changing one changes nothing until
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from contextlib import AbstractAsyncContextManager
 from datetime import datetime
 from typing import Any, Protocol
@@ -59,10 +59,27 @@ class QueueUnit(Protocol):
         user_id: int | None = None,
         status: DeliveryStatus | None = None,
         command: str | None = None,
+        from_room: str | None = None,
+        to_room: str | None = None,
+        since: datetime | None = None,
+        until: datetime | None = None,
+        note_contains: str | None = None,
+        before_id: int | None = None,
         limit: int = 100,
         offset: int = 0,
     ) -> list[Delivery]:
-        """Deliveries matching every given filter, newest (highest id) first."""
+        """Deliveries matching every given filter, newest (highest id) first.
+
+        ``since`` ≤ ``created_at`` < ``until``; ``note_contains`` is a substring of the
+        note, ASCII letters matched in any case (``%`` and ``_`` are plain characters);
+        ``before_id`` keeps only ids below it (the history's cursor).
+        """
+        ...
+
+    async def pickup_times(self, delivery_ids: Collection[int]) -> dict[int, datetime]:
+        """When each of these deliveries first finished a subtask (its first checkpoint
+        event), for those that have; for a ``deliver`` that is when the object was picked up.
+        """
         ...
 
     async def open_entries(self) -> list[QueueEntry]:

@@ -55,6 +55,7 @@ from app.scheduler.errors import (
     ValidationFailed,
 )
 from app.scheduler.estimates import TravelCosts, cost_key
+from app.scheduler.history import HistoryFilter
 from app.scheduler.model import (
     Actor,
     Delivery,
@@ -377,7 +378,11 @@ class QueueService:
             delivery = await self._visible(unit, actor, delivery_id)
             ranking = await self._ranking(unit, now)
             events = await unit.events_for(delivery_id, limit=events_limit, before=events_before)
-        return self._view(delivery, ranking.positions(), now, events=events)
+            pickup = (await unit.pickup_times([delivery_id] if delivery.from_room else [])).get(
+                delivery_id
+            )
+        view = self._view(delivery, ranking.positions(), now, events=events)
+        return replace(view, picked_up_at=pickup)
 
     async def list_deliveries(
         self,
@@ -387,24 +392,33 @@ class QueueService:
         status: DeliveryStatus | None = None,
         limit: int = 100,
         offset: int = 0,
+        filters: HistoryFilter | None = None,
     ) -> list[DeliveryView]:
-        """Deliveries newest first, without histories.
+        """Deliveries newest first, without histories, narrowed by ``filters``.
 
         Members only ever see their own (``mine`` is implied); operators see all unless
-        ``mine``.  ``limit`` is clamped to 1..1000.
+        ``mine`` (or a text search, ``filters.q``: notes are searched in one's own).
+        ``limit`` is clamped to 1..1000.  A bad filter raises :class:`ValidationFailed`.
         """
         now = self.clock.now()
-        user_id = actor.user_id if mine or not actor.is_operator else None
+        filters = filters or HistoryFilter()
+        filters.check(self.rooms)
+        own = mine or not actor.is_operator or filters.q is not None
         async with self.store.snapshot() as unit:
             deliveries = await unit.list_deliveries(
-                user_id=user_id,
+                user_id=actor.user_id if own else None,
                 status=status,
                 limit=max(1, min(limit, 1000)),
                 offset=max(0, offset),
+                **filters.store_kwargs(),
             )
+            pickups = await unit.pickup_times([d.id for d in deliveries if d.from_room])
             ranking = await self._ranking(unit, now)
         positions = ranking.positions()
-        return [self._view(d, positions, now) for d in deliveries]
+        return [
+            replace(self._view(d, positions, now), picked_up_at=pickups.get(d.id))
+            for d in deliveries
+        ]
 
     async def feedback(
         self, actor: Actor, delivery_id: int, kind: FeedbackKind, note: str | None = None

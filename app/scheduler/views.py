@@ -12,6 +12,7 @@ from datetime import datetime
 from enum import StrEnum
 
 from app.scheduler.adjustment import SwitchDecision
+from app.scheduler.history import lateness_s
 from app.scheduler.model import DeliveryStatus, EventRecord, FeedbackKind
 from app.scheduler.priority import DispatchClass, PriorityComponents
 
@@ -98,6 +99,19 @@ class DeliveryView:
     position: int | None
     dispatch: DispatchClass | None
     events: tuple[EventRecord, ...] = ()
+    picked_up_at: datetime | None = None
+    """When the robot finished the first subtask of a delivery with a departure room
+    (it holds the object from then on); None before that, and for ``go``."""
+
+    @property
+    def delivered_at(self) -> datetime | None:
+        """When it was delivered (``finished_at`` of a done task), else None."""
+        return self.finished_at if self.status is DeliveryStatus.DONE else None
+
+    @property
+    def lateness_s(self) -> float | None:
+        """Seconds after the deadline it arrived (negative: early); None if not delivered."""
+        return lateness_s(self.deadline, self.delivered_at)
 
 
 @dataclass(frozen=True, slots=True)

@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-from datetime import timedelta
+from dataclasses import dataclass, replace
+from datetime import datetime, timedelta
 from typing import Annotated
 
-from fastapi import APIRouter, Path, Query, status
+from fastapi import APIRouter, Depends, Path, Query, Response, status
 
 from app.accounts.service import User
 from app.api.deps import ContainerDep, CurrentUser
 from app.api.errors import responses
+from app.api.export import MAX_EXPORT_ROWS, deliveries_csv
 from app.api.schemas import (
     DeliveriesPublic,
     DeliveryCreate,
@@ -23,6 +24,8 @@ from app.api.schemas import (
     SubtaskPublic,
 )
 from app.container import Container
+from app.core.limits import MAX_NOTE_LENGTH
+from app.scheduler.history import HistoryFilter
 from app.scheduler.model import Actor, DeliveryStatus, EventRecord
 from app.scheduler.priority import PriorityComponents
 from app.scheduler.views import DeliveryView
@@ -72,6 +75,9 @@ def delivery_public(view: DeliveryView, owner: str) -> DeliveryPublic:
         attempts=view.attempts,
         failure_reason=view.failure_reason,
         finished_at=view.finished_at,
+        picked_up_at=view.picked_up_at,
+        delivered_at=view.delivered_at,
+        lateness_s=view.lateness_s,
         robot_id=view.robot_id,
         checkpoint=view.checkpoint,
         module_index=view.module_index,
@@ -127,21 +133,98 @@ async def submit(
     return (await publish(container, user, [view]))[0]
 
 
+@dataclass(frozen=True, slots=True)
+class HistoryQuery:
+    """The filters of ``GET /api/deliveries`` and of its CSV export (one definition)."""
+
+    mine: bool
+    status: DeliveryStatus | None
+    filters: HistoryFilter
+
+
+def history_query(
+    mine: Annotated[bool, Query(description="only my own (operators see everyone's)")] = False,
+    status_: Annotated[DeliveryStatus | None, Query(alias="status")] = None,
+    from_room: Annotated[str | None, Query(max_length=64)] = None,
+    to_room: Annotated[str | None, Query(max_length=64)] = None,
+    since: Annotated[datetime | None, Query(description="created at or after (RFC 3339)")] = None,
+    until: Annotated[datetime | None, Query(description="created before (RFC 3339)")] = None,
+    q: Annotated[
+        str | None,
+        Query(max_length=MAX_NOTE_LENGTH, description="text in the notes of my own deliveries"),
+    ] = None,
+    cursor: Annotated[
+        int | None, Query(ge=1, le=2**53, description="next_cursor of the previous page")
+    ] = None,
+) -> HistoryQuery:
+    return HistoryQuery(
+        mine=mine,
+        status=status_,
+        filters=HistoryFilter(
+            from_room=from_room, to_room=to_room, since=since, until=until, q=q, before=cursor
+        ),
+    )
+
+
+HistoryDep = Annotated[HistoryQuery, Depends(history_query)]
+
+
 @router.get("", response_model=DeliveriesPublic, responses=responses(401, 422))
 async def list_deliveries(
     user: CurrentUser,
     container: ContainerDep,
-    mine: bool = False,
-    status_: Annotated[DeliveryStatus | None, Query(alias="status")] = None,
+    query: HistoryDep,
     limit: Annotated[int, Query(ge=1, le=500)] = 100,
     offset: Annotated[int, Query(ge=0, le=1_000_000)] = 0,
 ) -> DeliveriesPublic:
-    """Deliveries, newest first: members see their own, operators everyone's (or ``mine``)."""
+    """Deliveries, newest first: members see their own, operators everyone's (or ``mine``).
+
+    Filters combine (all must hold); ``next_cursor`` is set when more match: pass it
+    as ``cursor`` for the next, older page.
+    """
     views = await container.queue.list_deliveries(
-        actor_of(user), mine=mine, status=status_, limit=limit, offset=offset
+        actor_of(user),
+        mine=query.mine,
+        status=query.status,
+        limit=limit + 1,
+        offset=offset,
+        filters=query.filters,
     )
-    data = await publish(container, user, views)
-    return DeliveriesPublic(data=data, count=len(data))
+    more = len(views) > limit
+    data = await publish(container, user, views[:limit])
+    return DeliveriesPublic(
+        data=data, count=len(data), next_cursor=data[-1].id if more and data else None
+    )
+
+
+@router.get(
+    ".csv",
+    response_class=Response,
+    responses={
+        **responses(401, 422),
+        200: {"content": {"text/csv": {}}, "description": "the filtered history as CSV"},
+    },
+)
+async def export_deliveries(
+    user: CurrentUser, container: ContainerDep, query: HistoryDep
+) -> Response:
+    """What the same filters list, as CSV (every page, newest first, at most 10,000 rows)."""
+    views: list[DeliveryView] = []
+    filters = query.filters
+    while len(views) < MAX_EXPORT_ROWS:
+        page = await container.queue.list_deliveries(
+            actor_of(user), mine=query.mine, status=query.status, limit=500, filters=filters
+        )
+        views.extend(page)
+        if len(page) < 500:
+            break
+        filters = replace(filters, before=page[-1].id)
+    rows = await publish(container, user, views[:MAX_EXPORT_ROWS])
+    return Response(
+        content=deliveries_csv(rows),
+        media_type="text/csv; charset=utf-8",
+        headers={"Content-Disposition": 'attachment; filename="deliveries.csv"'},
+    )
 
 
 @router.get("/{delivery_id}", response_model=DeliveryPublic, responses=responses(401, 404, 422))

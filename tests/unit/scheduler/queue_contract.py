@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 from collections.abc import Callable
+from datetime import UTC, datetime, timedelta
 
 import pytest
 
@@ -23,10 +24,17 @@ from app.scheduler.errors import (
     ReportMismatch,
     ValidationFailed,
 )
+from app.scheduler.history import HistoryFilter
 from app.scheduler.model import DeliveryStatus, FeedbackKind
 from app.scheduler.ports import QueueStore
 from app.scheduler.service import QueueService
-from app.scheduler.views import Assignment, ModuleStuck, RoomRecognised, SubmitRequest
+from app.scheduler.views import (
+    Assignment,
+    DeliveryView,
+    ModuleStuck,
+    RoomRecognised,
+    SubmitRequest,
+)
 from tests.unit.scheduler.support import (
     MEMBER_A,
     MEMBER_B,
@@ -226,6 +234,116 @@ class QueueContract:
             pages.append(page)
             before = page[0].id
         assert [e.id for page in reversed(pages) for e in page] == [e.id for e in everything]
+
+    # ---------------------------------------------------------------- history
+
+    async def test_history_filters_combine_and_page_by_cursor_newest_first(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        start = clock.now()
+        ids = []
+        for i, (origin, target, who, note) in enumerate(
+            [
+                ("room1", "room2", MEMBER_A, "Keys for Ana"),
+                ("room2", "room3", MEMBER_A, "100% cotton"),
+                ("room1", "room3", MEMBER_B, "keys, spare"),
+                ("room1", "room2", MEMBER_A, None),
+                ("room4", "room2", MEMBER_A, "parcel"),
+            ]
+        ):
+            view = await service.submit(
+                who, from_room=origin, to_room=target, deadline=in_(clock, 3600), note=note
+            )
+            ids.append(view.id)
+            clock.advance(60 if i < 4 else 0)
+
+        def listed(views: list[DeliveryView]) -> list[int]:
+            return [v.id for v in views]
+
+        a1, a2, b3, a4, a5 = ids
+        assert listed(await service.list_deliveries(MEMBER_A)) == [a5, a4, a2, a1]
+        by_room = HistoryFilter(from_room="room1", to_room="room2")
+        assert listed(await service.list_deliveries(MEMBER_A, filters=by_room)) == [a4, a1]
+        assert listed(await service.list_deliveries(OPERATOR, filters=by_room)) == [a4, a1]
+        to3 = HistoryFilter(to_room="room3")
+        assert listed(await service.list_deliveries(OPERATOR, filters=to3)) == [b3, a2]
+        # since ≤ created_at < until: the 2nd and 3rd submissions, one minute apart
+        window = HistoryFilter(
+            since=start + timedelta(seconds=60), until=start + timedelta(seconds=180)
+        )
+        assert listed(await service.list_deliveries(OPERATOR, filters=window)) == [b3, a2]
+        # text in one's own notes, any case; % is a plain character
+        keys = HistoryFilter(q="KEYS")
+        assert listed(await service.list_deliveries(MEMBER_A, filters=keys)) == [a1]
+        assert listed(await service.list_deliveries(MEMBER_B, filters=keys)) == [b3]
+        assert listed(await service.list_deliveries(OPERATOR, filters=keys)) == []
+        percent = HistoryFilter(q="0%")
+        assert listed(await service.list_deliveries(MEMBER_A, filters=percent)) == [a2]
+        assert listed(await service.list_deliveries(MEMBER_A, filters=HistoryFilter(q="%"))) == [a2]
+        # the cursor: pages of two, below the last id seen, until none is left
+        pages, cursor = [], None
+        while True:
+            page = await service.list_deliveries(
+                OPERATOR, limit=2, filters=HistoryFilter(before=cursor)
+            )
+            if not page:
+                break
+            pages.append(listed(page))
+            cursor = page[-1].id
+        assert pages == [[a5, a4], [b3, a2], [a1]]
+
+    @pytest.mark.parametrize(
+        ("filters", "field"),
+        [
+            (HistoryFilter(from_room="narnia"), "from_room"),
+            (HistoryFilter(to_room="attic"), "to_room"),
+            (HistoryFilter(q=""), "q"),
+            (HistoryFilter(since=datetime(2026, 1, 1)), "since"),
+            (
+                HistoryFilter(
+                    since=datetime(2026, 1, 2, tzinfo=UTC), until=datetime(2026, 1, 1, tzinfo=UTC)
+                ),
+                "until",
+            ),
+        ],
+    )
+    async def test_bad_history_filter_names_its_field(
+        self, service: QueueService, filters: HistoryFilter, field: str
+    ) -> None:
+        with pytest.raises(ValidationFailed) as refused:
+            await service.list_deliveries(MEMBER_A, filters=filters)
+        assert refused.value.field == field
+
+    async def test_delivered_history_has_pickup_and_delivery_times_and_lateness(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        submitted = clock.now()
+        view = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 100)
+        )
+        assert view.picked_up_at is None and view.delivered_at is None
+        assert view.lateness_s is None
+        a = await service.claim("r1", "corridor")
+        room: str | None = "corridor"
+        while a is not None:
+            clock.advance(10)  # six modules, 10 s each: picked up at 30 s, delivered at 60 s
+            a, room = await run_module(service, a, room, steps=100)
+        (listed,) = await service.list_deliveries(MEMBER_A)
+        detail = await service.get(MEMBER_A, view.id)
+        for done in (listed, detail):
+            assert done.picked_up_at == submitted + timedelta(seconds=30)
+            assert done.delivered_at == submitted + timedelta(seconds=60)
+            assert done.lateness_s == -40.0  # 40 s early
+        late = await service.submit(
+            MEMBER_A, command="go", from_room=None, to_room="room3", deadline=in_(clock, 5)
+        )
+        a = await service.claim("r1", "room1")
+        while a is not None:
+            clock.advance(5)
+            a, room = await run_module(service, a, room, steps=50)
+        gone = await service.get(MEMBER_A, late.id)
+        assert gone.picked_up_at is None  # nothing is carried on a go
+        assert gone.lateness_s is not None and gone.lateness_s > 0
 
     # ---------------------------------------------------------------- feedback and cancel
 
