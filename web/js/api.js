@@ -25,8 +25,8 @@ export function whenUnauthorised(callback) {
   onUnauthorised = callback;
 }
 
-async function request(method, path, { json, form } = {}) {
-  const headers = { Accept: "application/json" };
+async function request(method, path, { json, form, text = false } = {}) {
+  const headers = { Accept: text ? "text/csv" : "application/json" };
   const current = token.get();
   if (current) headers.Authorization = `Bearer ${current}`;
   let body;
@@ -43,6 +43,7 @@ async function request(method, path, { json, form } = {}) {
     throw new ApiError(0, [{ loc: [], msg: "the service cannot be reached", type: "network" }]);
   }
   if (response.status === 204) return null;
+  if (text && response.ok) return response.text();
   const data = await response.json().catch(() => null);
   if (!response.ok) {
     const detail = Array.isArray(data?.detail)
@@ -73,6 +74,9 @@ export const api = {
   },
   myDeliveries: () => request("GET", "/api/deliveries?mine=true&limit=50"),
   delivery: (id) => request("GET", `/api/deliveries/${id}`),
+  /** The history: `filters` are GET /api/deliveries' query parameters. */
+  history: (filters) => request("GET", `/api/deliveries?${new URLSearchParams(filters)}`),
+  historyCsv: (filters) => request("GET", `/api/deliveries.csv?${new URLSearchParams(filters)}`, { text: true }),
   submit: (body) => request("POST", "/api/deliveries", { json: body }),
   feedback: (id, kind) => request("POST", `/api/deliveries/${id}/feedback`, { json: { kind } }),
   cancel: (id) => request("POST", `/api/deliveries/${id}/cancel`),

@@ -1,10 +1,11 @@
 // The dashboard: builds the page's state and views, then sets up its parts, each in its
 // own module — session (sign in/out), feed (live events), queue-panel (refreshes and the
 // active route), submit (new deliveries, my actions, needs_input), operator (doors,
-// speed, users, library) and log. The parts call each other only through `page`.
+// speed, users, library), history (filters, CSV) and log. The parts call each other only through `page`.
 
 import { api } from "./api.js";
 import { setupFeed } from "./feed.js";
+import { setupHistory } from "./history.js";
 import { setupLog } from "./log.js";
 import { OfficeMap } from "./map.js";
 import { MineView } from "./mine.js";
@@ -49,7 +50,7 @@ page.mineView = new MineView(page.$("mine-list"), {
   onSequence: (item) => page.openSequenceDialog(item),
 });
 
-for (const setup of [setupLog, setupQueuePanel, setupSubmit, setupOperator, setupFeed, setupSession]) {
+for (const setup of [setupLog, setupQueuePanel, setupSubmit, setupOperator, setupHistory, setupFeed, setupSession]) {
   Object.assign(page, setup(page));
 }
 

@@ -1,5 +1,6 @@
 // "My deliveries": the signed-in user's own deliveries, with feedback and cancel.
 
+import { latenessBadge } from "./history.js";
 import { statusBadges } from "./queue.js";
 import { fmtDue, fmtTime, h, KeyedList, route } from "./util.js";
 
@@ -20,7 +21,7 @@ export class MineView {
     this.items = new Map();
     this.rows = new KeyedList(list, {
       key: (d) => String(d.id),
-      signature: (d) => JSON.stringify([d.status, d.position, d.feedback, d.late, d.deadline, d.dispatch, d.note, d.busy]),
+      signature: (d) => JSON.stringify([d.status, d.position, d.feedback, d.late, d.deadline, d.dispatch, d.note, d.busy, d.delivered_at]),
       render: (d, el) => this.#render(d, el),
     });
   }
@@ -88,7 +89,11 @@ export class MineView {
       { class: "mine-meta small" },
       open && d.position ? h("strong", { class: "mine-pos" }, `position ${d.position}`) : null,
       open && d.position ? " · " : "",
-      `due ${fmtTime(d.deadline)} (${fmtDue(d.deadline)})`,
+      d.delivered_at
+        ? [`delivered ${fmtTime(d.delivered_at)} · `, latenessBadge(d)]
+        : open
+          ? `due ${fmtTime(d.deadline)} (${fmtDue(d.deadline)})`
+          : `${d.status} ${fmtTime(d.finished_at ?? d.updated_at)} · was due ${fmtTime(d.deadline)}`,
       d.failure_reason ? ` · ${d.failure_reason}` : "",
     );
     const note = d.note ? h("p", { class: "mine-note small" }, h("span", { class: "sr-only" }, "Note: "), d.note) : null;

@@ -85,6 +85,7 @@ export function setupSession(page) {
     page.map.setWorld(world);
     page.setRooms(rooms.data);
     page.fillRoomSelects(rooms.data);
+    page.fillHistoryRooms(rooms.data);
     page.fillCommands();
     for (const r of robots.data) page.onRobot({ ...r, robot_id: r.id });
 
@@ -98,7 +99,7 @@ export function setupSession(page) {
       page.showSpeed(state.speed);
       page.fillLibraryEditor();
     }
-    await Promise.all([page.refreshQueue.now(), page.refreshMine.now()]);
+    await Promise.all([page.refreshQueue.now(), page.refreshMine.now(), page.refreshHistory()]);
     page.feed.start();
   }
 

@@ -1,0 +1,87 @@
+"""Everyday use in a real browser: the history, notices, accounts, rooms and statistics."""
+
+from __future__ import annotations
+
+import csv
+import re
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+from playwright.sync_api import expect
+
+from tests.browser.conftest import ADMIN, Api, Pages, screenshot
+from tests.browser.test_dashboard import empty_queue
+
+pytestmark = pytest.mark.browser
+__all__ = ["empty_queue"]  # the autouse fixture: each test leaves an empty queue
+
+DONE_TIMEOUT_S = 40.0
+
+
+def wait_finished(api: Api, user: tuple[str, str], delivery_id: int) -> str:
+    """The delivery's final status, polled within a bounded time."""
+    deadline = time.monotonic() + DONE_TIMEOUT_S
+    while time.monotonic() < deadline:
+        status = str(api.call("GET", f"/api/deliveries/{delivery_id}", user).json()["status"])
+        if status in ("done", "failed", "cancelled"):
+            return status
+        time.sleep(0.2)
+    pytest.fail(f"delivery {delivery_id} did not finish in {DONE_TIMEOUT_S} s")
+
+
+def test_history_filters_show_arrival_and_download_as_csv(
+    pages: Pages, make_user: Callable[..., tuple[str, str]], api: Api, tmp_path: Path
+) -> None:
+    member = make_user()
+    other = make_user()
+
+    def post(user: tuple[str, str], **body: object) -> int:
+        answer = api.call("POST", "/api/deliveries", user, json={"due_in_s": 1800, **body})
+        return int(answer.json()["id"])
+
+    api.call("PUT", "/api/world/speed", ADMIN, json={"speed": 0})
+    done_id = 0
+    for attempt in range(2):  # the mapless robot may fail one; see test_a_delivery_reaches_done
+        done_id = post(member, command="go", to_room="room3", note=f"errand {attempt}")
+        if wait_finished(api, member, done_id) == "done":
+            break
+    else:
+        pytest.fail("the robot finished no go to room3")
+    api.call("PUT", "/api/world/speed", ADMIN, json={"speed": 1})
+    folder = post(member, from_room="room2", to_room="room1", note="the blue folder")
+    pen = post(member, from_room="room4", to_room="room1", note="red pen")
+    api.call("POST", f"/api/deliveries/{pen}/cancel", member)
+    post(other, from_room="room2", to_room="room1", note="the blue folder too")
+
+    page = pages.signed_in(member)
+    history = page.locator("#history-rows")
+    expect(history.locator(f"tr[data-id='{done_id}']")).to_contain_text(re.compile("on time by"))
+    expect(history.locator(f"tr[data-id='{done_id}'] .h-delivered")).not_to_have_text("—")
+
+    form = page.locator("#history-form")
+    form.get_by_label("To", exact=True).select_option("room1")
+    form.get_by_role("button", name="Show").click()
+    expect(history.locator("tr")).to_have_count(2)  # never the other member's
+    form.get_by_label("Text in my notes").fill("FOLDER")
+    form.get_by_role("button", name="Show").click()
+    expect(history.locator("tr")).to_have_count(1)
+    expect(history.locator("tr").first).to_have_attribute("data-id", str(folder))
+    form.get_by_label("Text in my notes").fill("")
+    form.get_by_label("Status").select_option("cancelled")
+    form.get_by_role("button", name="Show").click()
+    expect(history.locator("tr")).to_have_count(1)
+    expect(history.locator("tr").first).to_have_attribute("data-id", str(pen))
+
+    form.get_by_label("Status").select_option("")
+    form.get_by_role("button", name="Show").click()
+    expect(history.locator("tr")).to_have_count(2)
+    with page.expect_download() as download:
+        form.get_by_role("button", name="Download CSV").click()
+    saved = tmp_path / "history.csv"
+    download.value.save_as(saved)
+    rows = list(csv.DictReader(saved.read_text(encoding="utf-8").splitlines()))
+    assert sorted(int(r["id"]) for r in rows) == sorted([folder, pen])
+    assert {r["to_room"] for r in rows} == {"room1"}
+    screenshot(page, "history-view")
