@@ -23,6 +23,7 @@ from app.core.roles import Role
 
 EXIT_USAGE = 2
 EXIT_UNAVAILABLE = 3
+EXIT_NOT_FOUND = 4
 
 
 class CliError(Exception):
@@ -167,10 +168,9 @@ async def _add_user(settings: Settings, args: argparse.Namespace, password: str)
     return f"created {user.role.value} {user.username!r} (id {user.id})"
 
 
-def cmd_users_add(args: argparse.Namespace) -> None:
-    settings = load_settings()
-    asyncio.run(_require_database(settings))
-    password = args.password
+def _read_password(args: argparse.Namespace) -> str:
+    """``--password``, else one line of stdin when it is not a terminal, else prompted twice."""
+    password: str | None = args.password
     if password is None:
         if not sys.stdin.isatty():
             password = sys.stdin.readline().rstrip("\n")
@@ -178,7 +178,72 @@ def cmd_users_add(args: argparse.Namespace) -> None:
             password = getpass.getpass(f"password for {args.name}: ")
             if getpass.getpass("again: ") != password:
                 raise CliError("errand: the passwords differ", EXIT_USAGE)
+    return password
+
+
+def cmd_users_add(args: argparse.Namespace) -> None:
+    settings = load_settings()
+    asyncio.run(_require_database(settings))
+    password = _read_password(args)
     print(asyncio.run(_add_user(settings, args, password)))
+
+
+async def _list_users(settings: Settings) -> str:
+    from app import bootstrap
+
+    container = bootstrap.build(settings)
+    try:
+        users = await container.accounts.list_users()
+    finally:
+        await container.close()
+    width = max([len(u.username) for u in users] + [4])
+    lines = [f"{'name':<{width}}  role      state     home room  created"]
+    for u in users:
+        state = "active" if u.active else "disabled"
+        created = u.created_at.strftime("%Y-%m-%d %H:%M")
+        lines.append(
+            f"{u.username:<{width}}  {u.role.value:<8}  {state:<8}  {u.home_room or '-':<9}  "
+            f"{created}"
+        )
+    return "\n".join(lines)
+
+
+async def _update_user(settings: Settings, name: str, **change: Any) -> str:
+    from app import bootstrap
+    from app.accounts.service import AccountError, UnknownUser
+
+    container = bootstrap.build(settings)
+    try:
+        user, revoked = await container.accounts.update_user(name, **change)
+    except UnknownUser as exc:
+        raise CliError(f"errand: {exc}", EXIT_NOT_FOUND) from None
+    except AccountError as exc:
+        raise CliError(f"errand: {exc}", 1) from None
+    finally:
+        await container.close()
+    state = "enabled" if user.active else "disabled"
+    what = "password reset" if "password" in change else state
+    ended = f"; {revoked} session{'s' if revoked != 1 else ''} signed out" if revoked else ""
+    return f"{user.username}: {what}{ended}"
+
+
+def cmd_users_list(args: argparse.Namespace) -> None:
+    settings = load_settings()
+    asyncio.run(_require_database(settings))
+    print(asyncio.run(_list_users(settings)))
+
+
+def cmd_users_passwd(args: argparse.Namespace) -> None:
+    settings = load_settings()
+    asyncio.run(_require_database(settings))
+    password = _read_password(args)
+    print(asyncio.run(_update_user(settings, args.name, password=password)))
+
+
+def cmd_users_enable(args: argparse.Namespace) -> None:
+    settings = load_settings()
+    asyncio.run(_require_database(settings))
+    print(asyncio.run(_update_user(settings, args.name, active=args.users_command == "enable")))
 
 
 async def _run_worker(settings: Settings, robot_id: str | None) -> None:
@@ -322,6 +387,20 @@ def build_parser() -> argparse.ArgumentParser:
     add.add_argument("--password", help="prompted (or read from stdin) when absent")
     add.add_argument("--home-room", dest="home_room")
     add.set_defaults(func=cmd_users_add)
+    users_sub.add_parser("list", help="every account, its role and state").set_defaults(
+        func=cmd_users_list
+    )
+    passwd = users_sub.add_parser("passwd", help="set a new password (signs the user out)")
+    passwd.add_argument("name")
+    passwd.add_argument("--password", help="prompted (or read from stdin) when absent")
+    passwd.set_defaults(func=cmd_users_passwd)
+    for action, explain in (
+        ("disable", "refuse sign-in and end every session of the user"),
+        ("enable", "allow the user to sign in again"),
+    ):
+        toggle = users_sub.add_parser(action, help=explain)
+        toggle.add_argument("name")
+        toggle.set_defaults(func=cmd_users_enable)
     return parser
 
 

@@ -49,6 +49,18 @@ class UsernameTaken(AccountError):
     """The user name is already in use."""
 
 
+class UnknownUser(AccountError):
+    """No account has this name."""
+
+
+class LastOperator(AccountError):
+    """The change would leave no active operator (nobody could manage accounts)."""
+
+
+class WrongPassword(AccountError):
+    """The current password given to change it is not the account's."""
+
+
 @dataclass(frozen=True, slots=True)
 class User:
     """An account as the rest of the service sees it (never the password hash)."""
@@ -58,6 +70,8 @@ class User:
     role: Role
     home_room: str | None
     created_at: datetime
+    active: bool = True
+    """False once disabled: the account cannot sign in and its tokens are refused."""
 
     @property
     def is_operator(self) -> bool:
@@ -83,7 +97,7 @@ class _Resolved:
 
 
 def _user(row: UserRow) -> User:
-    return User(row.id, row.username, row.role, row.home_room, row.created_at)
+    return User(row.id, row.username, row.role, row.home_room, row.created_at, row.is_active)
 
 
 def validate_new_user(username: str, password: str) -> None:
@@ -170,6 +184,118 @@ class AccountService:
         async with self._db.read_session() as session:
             rows = (await session.scalars(select(UserRow).order_by(UserRow.id))).all()
             return [_user(r) for r in rows]
+
+    async def change_password(
+        self, user: User, current: str, new: str, *, keep_token: str | None = None
+    ) -> int:
+        """Set ``user``'s password to ``new`` after checking ``current``.
+
+        The password rules are those of a new account.  Every other token of the user
+        is revoked (a stolen session ends with the change); the one in use stays.
+        ``keep_token`` is the token in use (it stays).  Returns how many tokens were
+        revoked.  :class:`WrongPassword` (field
+        ``current``) or :class:`AccountError` (field ``new``) when refused.
+        """
+        async with self._db.read_session() as session:
+            row = await session.get(UserRow, user.id)
+        if row is None or not row.is_active:
+            raise UnknownUser("current", "this account no longer exists or is disabled")
+        if not await self._hasher.verify(row.password_hash, current):
+            raise WrongPassword("current", "this is not your current password")
+        problem = password_problem(new, user.username)
+        if problem is not None:
+            raise AccountError("new", problem)
+        if new == current:
+            raise AccountError("new", "must differ from the current password")
+        keep = None if keep_token is None else token_digest(keep_token)
+        return await self._store_password(user.id, new, keep=keep)
+
+    async def update_user(
+        self,
+        username: str,
+        *,
+        active: bool | None = None,
+        role: Role | None = None,
+        password: str | None = None,
+    ) -> tuple[User, int]:
+        """An operator's change to an account: enable or disable it, change its role,
+        or reset its password.  Returns the account and how many tokens were revoked.
+
+        Disabling or resetting the password revokes every token of the account at once
+        (a disabled user's open pages and live feeds end); a role change takes effect at
+        the next request.  :class:`UnknownUser`, :class:`LastOperator` (no active
+        operator would be left) or :class:`AccountError` (field ``password``).
+        """
+        if password is not None:
+            problem = password_problem(password, username)
+            if problem is not None:
+                raise AccountError("password", problem)
+        async with self._db.session.begin() as session:
+            row = await session.scalar(
+                select(UserRow).where(func.lower(UserRow.username) == name_key(username))
+            )
+            if row is None:
+                raise UnknownUser("username", f"no user {username!r}")
+            stays_operator = (role or row.role) is Role.OPERATOR and (
+                row.is_active if active is None else active
+            )
+            if row.role is Role.OPERATOR and row.is_active and not stays_operator:
+                others = await session.scalar(
+                    select(func.count())
+                    .select_from(UserRow)
+                    .where(
+                        UserRow.role == Role.OPERATOR,
+                        UserRow.is_active.is_(True),
+                        UserRow.id != row.id,
+                    )
+                )
+                if not others:
+                    field = "active" if active is False else "role"
+                    raise LastOperator(field, "the last active operator must stay one")
+            if active is not None:
+                row.is_active = active
+            if role is not None:
+                row.role = role
+            user_id = row.id
+        revoked = 0
+        if password is not None:
+            revoked = await self._store_password(user_id, password, keep=None)
+        elif active is False:
+            revoked = await self._revoke_all(user_id, keep=None)
+        self._forget_user(user_id)
+        async with self._db.read_session() as session:
+            fresh = await session.get(UserRow, user_id)
+            assert fresh is not None
+            return _user(fresh), revoked
+
+    async def _store_password(self, user_id: int, password: str, *, keep: str | None) -> int:
+        password_hash = await self._hasher.hash(password)
+        async with self._db.session.begin() as session:
+            await session.execute(
+                update(UserRow).where(UserRow.id == user_id).values(password_hash=password_hash)
+            )
+        return await self._revoke_all(user_id, keep=keep)
+
+    async def _revoke_all(self, user_id: int, *, keep: str | None) -> int:
+        """Revoke every live token of the user but ``keep`` (a digest); how many."""
+        async with self._db.session.begin() as session:
+            statement = (
+                update(TokenRow)
+                .where(TokenRow.user_id == user_id, TokenRow.revoked_at.is_(None))
+                .values(revoked_at=self._clock.now())
+            )
+            if keep is not None:
+                statement = statement.where(TokenRow.token_hash != keep)
+            result = await session.execute(statement)
+        self._forget_user(user_id)
+        return int(getattr(result, "rowcount", 0) or 0)
+
+    def _forget_user(self, user_id: int) -> None:
+        """Drop every remembered token of the user: the next request asks the database."""
+        self._revocations += 1
+        for digest in [d for d, r in self._resolved.items() if r.user.id == user_id]:
+            del self._resolved[digest]
+        self._lookups.clear()
 
     async def ensure_operator(
         self, username: str = "admin", password: str | None = None

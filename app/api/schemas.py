@@ -120,6 +120,42 @@ class UserCreate(BaseModel):
     home_room: Name | None = Field(None, max_length=32)
 
 
+class UserUpdate(BaseModel):
+    """``PATCH /api/users/{name}`` (operators only): any of the three, at least one."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    active: StrictBool | None = Field(
+        None, description="false disables the account: its tokens and live feeds end at once"
+    )
+    role: Role | None = None
+    password: Text | None = Field(
+        None,
+        min_length=10,
+        max_length=256,
+        description="a new password (a reset): every token of the account is revoked",
+    )
+
+    @model_validator(mode="after")
+    def _something(self) -> UserUpdate:
+        if self.active is None and self.role is None and self.password is None:
+            raise ValueError("give at least one of active, role, password")
+        return self
+
+
+class PasswordChange(BaseModel):
+    """``PUT /api/me/password``: one's own password, knowing the current one."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    current: Text = Field(min_length=1, max_length=256)
+    new: Text = Field(
+        min_length=10,
+        max_length=256,
+        description="the rules of a new account's password; other sessions are signed out",
+    )
+
+
 class UserPublic(BaseModel):
     """An account as others may see it."""
 
@@ -128,6 +164,7 @@ class UserPublic(BaseModel):
     role: Role
     home_room: str | None
     created_at: datetime
+    active: bool = True
 
 
 class UsersPublic(BaseModel):

@@ -12,11 +12,22 @@ from pathlib import Path
 from pydantic import AliasChoices, Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-DEFAULT_VAR_DIR = Path("var")
+
+def _checkout_var_dir() -> Path:
+    """``var/`` of the checkout this code runs from, wherever the command is started;
+    ``./var`` when the package is installed elsewhere (e.g. into an image)."""
+    root = Path(__file__).resolve().parents[2]
+    if (root / "pyproject.toml").is_file() and (root / "migrations").is_dir():
+        return root / "var"
+    return Path("var")
+
+
+DEFAULT_VAR_DIR = _checkout_var_dir()
+"""Where the default database and the first operator's password file live."""
 
 
 def default_database_url(var_dir: Path = DEFAULT_VAR_DIR) -> str:
-    """The embedded default: a SQLite file under ``./var/``."""
+    """The embedded default: ``errand.db`` in the checkout's ``var/`` (see above)."""
     return f"sqlite+aiosqlite:///{var_dir / 'errand.db'}"
 
 

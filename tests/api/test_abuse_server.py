@@ -216,6 +216,20 @@ async def test_the_feed_ends_when_its_user_is_deactivated(serve: Serve) -> None:
         assert (await c.get("/api/me", headers=headers)).status_code == 401
 
 
+async def test_the_feed_ends_at_once_when_an_operator_disables_its_user(serve: Serve) -> None:
+    password = await add_member(serve.base_url, "fay")
+    async with client(serve.base_url, "127.0.0.5") as c:
+        admin = await bearer(c, "admin", ADMIN_PASSWORD)
+        headers = await bearer(c, "fay", password)
+        async with feed(serve.base_url, headers) as response:
+            assert response.status_code == 200
+            r = await c.patch("/api/users/fay", json={"active": False}, headers=admin)
+            assert r.status_code == 200 and r.json()["active"] is False
+            # the same process forgets the user's tokens: the next recheck (1 s) ends it
+            await ends_within(response, 3)
+        assert (await c.get("/api/me", headers=headers)).status_code == 401
+
+
 @pytest.mark.parametrize("backend", ["sqlite"], indirect=True)
 async def test_the_feed_ends_when_its_token_expires(database_url: str) -> None:
     settings = Settings(

@@ -85,3 +85,43 @@ def test_history_filters_show_arrival_and_download_as_csv(
     assert sorted(int(r["id"]) for r in rows) == sorted([folder, pen])
     assert {r["to_room"] for r in rows} == {"room1"}
     screenshot(page, "history-view")
+
+
+def test_a_member_changes_their_password(
+    pages: Pages, make_user: Callable[..., tuple[str, str]], api: Api
+) -> None:
+    name, password = make_user()
+    page = pages.signed_in((name, password))
+    page.get_by_role("button", name="Password").click()
+    dialog = page.locator("#password-dialog")
+    pages.allow("422")  # the refused first try, on purpose
+    dialog.get_by_label("Current password").fill("not my password")
+    dialog.get_by_label("New password").fill("amber-window-river-7")
+    dialog.get_by_role("button", name="Change password").click()
+    expect(dialog.locator("[data-error-for=current]")).to_contain_text("not your current")
+    dialog.get_by_label("Current password").fill(password)
+    dialog.get_by_role("button", name="Change password").click()
+    expect(dialog).to_be_hidden()
+    expect(page.locator("#log")).to_contain_text("password changed")
+    old = api.client.post("/api/auth/token", data={"username": name, "password": password})
+    assert old.status_code == 401
+    new = {"username": name, "password": "amber-window-river-7"}
+    assert api.client.post("/api/auth/token", data=new).status_code == 200
+    expect(page.locator("#whoami-name")).to_have_text(name)  # this page stays signed in
+
+
+def test_an_operator_disables_a_user_whose_open_page_signs_out(
+    pages: Pages, make_user: Callable[..., tuple[str, str]]
+) -> None:
+    member = make_user()
+    member_page = pages.signed_in(member)
+    operator = pages.signed_in(make_user("operator"))
+    row = operator.locator(f"#users-rows tr[data-user='{member[0]}']")
+    expect(row).to_have_attribute("data-active", "true")
+    pages.allow("401")  # the member page's refused requests once it is disabled
+    row.get_by_role("button", name="Disable").click()
+    expect(row).to_have_attribute("data-active", "false")
+    expect(member_page.locator("#signin-view")).to_be_visible(timeout=10_000)
+    screenshot(operator, "operator-users")
+    row.get_by_role("button", name="Enable").click()
+    expect(row).to_have_attribute("data-active", "true")

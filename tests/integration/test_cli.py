@@ -70,6 +70,39 @@ def test_db_upgrade_then_users_add(tmp_path: Path) -> None:
     assert all("Traceback" not in r.stderr for r in (short, common, upper, room))
 
 
+def test_users_list_passwd_disable_enable(tmp_path: Path) -> None:
+    env = {"ERRAND_DATABASE_URL": f"sqlite+aiosqlite:///{tmp_path / 'e.db'}"}
+    assert run(["db", "upgrade"], env).returncode == 0
+    for name, role in (("ada", "operator"), ("bo", "member")):
+        added = run(["users", "add", name, "--role", role, "--password", "s3cret-pass"], env)
+        assert added.returncode == 0, added.stderr
+
+    def states() -> dict[str, tuple[str, str]]:
+        listed = run(["users", "list"], env)
+        assert listed.returncode == 0, listed.stderr
+        rows = [line.split() for line in listed.stdout.strip().splitlines()[1:]]
+        return {r[0]: (r[1], r[2]) for r in rows}
+
+    assert states() == {"ada": ("operator", "active"), "bo": ("member", "active")}
+    disabled = run(["users", "disable", "BO"], env)
+    assert disabled.returncode == 0 and disabled.stdout.strip() == "bo: disabled"
+    assert states()["bo"] == ("member", "disabled")
+    enabled = run(["users", "enable", "bo"], env)
+    assert enabled.returncode == 0 and states()["bo"] == ("member", "active")
+    # the password rules of the API; a prompt reads stdin when it is not a terminal
+    weak = run(["users", "passwd", "bo"], env, stdin="password123\n")
+    assert weak.returncode == 1 and "password: too easy to guess" in weak.stderr
+    reset = run(["users", "passwd", "bo"], env, stdin="another-pass\n")
+    assert reset.returncode == 0 and reset.stdout.strip() == "bo: password reset"
+    unknown = run(["users", "disable", "nobody"], env)
+    assert (
+        unknown.returncode == 4 and unknown.stderr.strip() == "errand: username: no user 'nobody'"
+    )
+    last = run(["users", "disable", "ada"], env)
+    assert last.returncode == 1 and "last active operator" in last.stderr
+    assert all("Traceback" not in r.stderr for r in (weak, unknown, last))
+
+
 def test_serve_on_an_inherited_socket_answers_a_request_made_before_it_was_up(
     tmp_path: Path,
 ) -> None:

@@ -86,6 +86,9 @@ export const api = {
   speed: () => request("GET", "/api/world/speed"),
   setSpeed: (speed) => request("PUT", "/api/world/speed", { json: { speed } }),
   addUser: (body) => request("POST", "/api/users", { json: body }),
+  users: () => request("GET", "/api/users"),
+  updateUser: (name, change) => request("PATCH", `/api/users/${encodeURIComponent(name)}`, { json: change }),
+  changePassword: (current, next) => request("PUT", "/api/me/password", { json: { current, new: next } }),
   putLibrary: (command, definition, reason) =>
     request("PUT", `/api/library/${encodeURIComponent(command)}`, { json: { definition, reason } }),
 };

@@ -1,8 +1,9 @@
 // The dashboard: builds the page's state and views, then sets up its parts, each in its
 // own module — session (sign in/out), feed (live events), queue-panel (refreshes and the
 // active route), submit (new deliveries, my actions, needs_input), operator (doors,
-// speed, users, library), history (filters, CSV) and log. The parts call each other only through `page`.
+// speed, users, library), history (filters, CSV), account (password, users) and log. The parts call each other only through `page`.
 
+import { setupAccount } from "./account.js";
 import { api } from "./api.js";
 import { setupFeed } from "./feed.js";
 import { setupHistory } from "./history.js";
@@ -50,7 +51,7 @@ page.mineView = new MineView(page.$("mine-list"), {
   onSequence: (item) => page.openSequenceDialog(item),
 });
 
-for (const setup of [setupLog, setupQueuePanel, setupSubmit, setupOperator, setupHistory, setupFeed, setupSession]) {
+for (const setup of [setupLog, setupQueuePanel, setupSubmit, setupOperator, setupHistory, setupAccount, setupFeed, setupSession]) {
   Object.assign(page, setup(page));
 }
 

@@ -93,6 +93,7 @@ export function setupOperator(page) {
       const user = await api.addUser(body);
       form.reset();
       $("user-ok").textContent = `Added ${user.username} (${user.role}).`;
+      page.refreshUsers();
     });
   });
 

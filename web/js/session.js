@@ -98,6 +98,7 @@ export function setupSession(page) {
     if (operator) {
       page.showSpeed(state.speed);
       page.fillLibraryEditor();
+      page.refreshUsers();
     }
     await Promise.all([page.refreshQueue.now(), page.refreshMine.now(), page.refreshHistory()]);
     page.feed.start();

@@ -10,11 +10,11 @@ from fastapi.security import OAuth2PasswordRequestForm
 
 from app.accounts.passwords import HashingBusy
 from app.accounts.ratelimit import Refusal
-from app.accounts.service import name_key
+from app.accounts.service import AccountError, WrongPassword, name_key
 from app.api.deps import ContainerDep, CurrentUser, TokenDep
 from app.api.errors import problem, responses
 from app.api.routes.users import user_public
-from app.api.schemas import TokenPublic, UserPublic
+from app.api.schemas import PasswordChange, TokenPublic, UserPublic
 
 router = APIRouter(prefix="/api", tags=["auth"])
 
@@ -102,3 +102,48 @@ async def sign_out(user: CurrentUser, container: ContainerDep, token: TokenDep) 
 async def me(user: CurrentUser) -> UserPublic:
     """The signed-in user."""
     return user_public(user)
+
+
+@router.put(
+    "/me/password",
+    status_code=status.HTTP_204_NO_CONTENT,
+    responses=responses(400, 401, 413, 422, 429),
+)
+async def change_password(
+    request: Request,
+    body: PasswordChange,
+    user: CurrentUser,
+    container: ContainerDep,
+    token: TokenDep,
+) -> Response:
+    """Change one's own password, giving the current one.
+
+    The new one follows the rules of a new account's; every other session of the
+    account is signed out (this one stays).  A wrong current password is 422 on
+    ``current`` (not 401: the session itself is fine), counted like a failed sign-in
+    of the account from this address (the same throttle).
+    """
+    now = container.clock.now().timestamp()
+    attempt = container.sign_in_throttle.begin(
+        name_key(user.username), client_address(request), now
+    )
+    if isinstance(attempt, Refusal):
+        raise _too_many(
+            attempt.retry_after_s,
+            "too many wrong passwords from this address; retry in {seconds} s",
+        )
+    outcome = "not_checked"
+    try:
+        await container.accounts.change_password(user, body.current, body.new, keep_token=token)
+        outcome = "ok"
+    except HashingBusy:
+        raise _too_many(1.0, "too many password checks at once; retry in {seconds} s") from None
+    except WrongPassword as exc:
+        outcome = "failed"
+        raise problem(422, exc.message, loc=("body", exc.field), type_="value_error") from exc
+    except AccountError as exc:
+        outcome = "ok"  # the current password was right
+        raise problem(422, exc.message, loc=("body", exc.field), type_="value_error") from exc
+    finally:
+        attempt.finish(outcome)
+    return Response(status_code=status.HTTP_204_NO_CONTENT)

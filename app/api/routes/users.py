@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, status
+from typing import Annotated
 
-from app.accounts.service import AccountError, User, UsernameTaken
+from fastapi import APIRouter, Path, status
+
+from app.accounts.service import AccountError, LastOperator, UnknownUser, User, UsernameTaken
 from app.api.deps import ContainerDep, OperatorUser
 from app.api.errors import problem, responses
-from app.api.schemas import UserCreate, UserPublic, UsersPublic
+from app.api.schemas import UserCreate, UserPublic, UsersPublic, UserUpdate
 
 router = APIRouter(prefix="/api/users", tags=["users"])
 
@@ -19,6 +21,7 @@ def user_public(user: User) -> UserPublic:
         role=user.role,
         home_room=user.home_room,
         created_at=user.created_at,
+        active=user.active,
     )
 
 
@@ -55,3 +58,31 @@ async def list_users(operator: OperatorUser, container: ContainerDep) -> UsersPu
     """Every account (operators only)."""
     users = await container.accounts.list_users()
     return UsersPublic(data=[user_public(u) for u in users], count=len(users))
+
+
+Username = Annotated[str, Path(min_length=2, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")]
+
+
+@router.patch(
+    "/{username}", response_model=UserPublic, responses=responses(400, 401, 403, 404, 409, 413, 422)
+)
+async def update_user(
+    username: Username, body: UserUpdate, operator: OperatorUser, container: ContainerDep
+) -> UserPublic:
+    """Enable or disable an account, change its role, or reset its password (operators).
+
+    Disabling or a reset revokes every token of the account at once: its open pages
+    sign out and its live feeds end.  The last active operator cannot be disabled or
+    made a member (409).
+    """
+    try:
+        user, _revoked = await container.accounts.update_user(
+            username, active=body.active, role=body.role, password=body.password
+        )
+    except UnknownUser as exc:
+        raise problem(404, exc.message, loc=("path", "username"), type_="not_found") from exc
+    except LastOperator as exc:
+        raise problem(409, exc.message, loc=("body", exc.field), type_="conflict") from exc
+    except AccountError as exc:
+        raise problem(422, exc.message, loc=("body", exc.field), type_="value_error") from exc
+    return user_public(user)

@@ -2,17 +2,26 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 from pydantic import ValidationError
 
 from app.core.config import Settings
 
+ROOT = Path(__file__).resolve().parents[3]
 
-def test_defaults_are_the_embedded_database_and_loopback(monkeypatch: pytest.MonkeyPatch) -> None:
+
+def test_defaults_are_the_embedded_database_and_loopback(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
     for name in ("ERRAND_DATABASE_URL", "ERRAND_HOST", "ERRAND_PORT", "ERRAND_SIM_SPEED"):
         monkeypatch.delenv(name, raising=False)
+    # the same file wherever a command is started: the checkout's var/, not the cwd's
+    monkeypatch.chdir(tmp_path)
     settings = Settings()
-    assert settings.database_url == "sqlite+aiosqlite:///var/errand.db"
+    assert settings.database_url == f"sqlite+aiosqlite:///{ROOT / 'var' / 'errand.db'}"
+    assert settings.admin_password_file == ROOT / "var" / "admin-password"
     assert (settings.host, settings.port, settings.sim_speed) == ("127.0.0.1", 8000, 1.0)
     assert settings.is_sqlite
 
