@@ -19,7 +19,7 @@ from typing import Any
 
 from app.core.config import PlannerMode
 from app.experiments import figures
-from app.experiments.limit import best_order, measure_travel
+from app.experiments.limit import best_order, cached_travel, limit_beaten
 from app.experiments.reactive import run_reactive
 from app.experiments.runner import (
     DoorEvent,
@@ -159,9 +159,10 @@ def seven(
     figures.trajectory_png(with_, out / "trajectory_with.png")
     figures.task_steps_png(without, with_, out / "task_steps.png")
     start = scenario.start if isinstance(scenario.start, str) else "corridor"
-    table = measure_travel(world, seed)
+    table = cached_travel(world, seed)
     best, best_on_time, tried = best_order(scenario.tasks, table, start)
     limit = best_on_time or best
+    real = [(r.total_steps, r.deadlines_met == len(scenario.tasks)) for r in (without, with_)]
     results: dict[str, Any] = {
         "seed": seed,
         "tasks_file": str(path),
@@ -169,6 +170,7 @@ def seven(
         "with": _side(with_),
         "reduction_pct": _reduction(without.total_steps, with_.total_steps),
         "limit_steps": limit.steps,
+        "limit_beaten": limit_beaten(best, best_on_time, real),
         "limit": {
             "best": best.to_json(),
             "best_meeting_deadlines": best_on_time.to_json() if best_on_time else None,
@@ -214,7 +216,13 @@ def _seven_report(r: dict[str, Any]) -> str:
         "",
         f"Limit (exhaustive search over {r['limit']['orders_tried']} orders, measured legs): "
         f"**{r['limit_steps']} steps**, order {r['limit']['best']['order']}; "
-        f"ours/limit = {r['limit']['ours_over_limit']}.\n",
+        f"ours/limit = {r['limit']['ours_over_limit']}"
+        + (
+            " — a real run beat it: the measured legs are not a bound here"
+            if r["limit_beaten"]
+            else ""
+        )
+        + ".\n",
         "| order | from | to | deadline | steps without | steps with |",
         "|---|---|---|---|---|---|",
     ]

@@ -9,7 +9,13 @@ import pytest
 
 from app.cli import main
 from app.core.config import PlannerMode
-from app.experiments.limit import TravelTable, best_order, order_cost
+from app.experiments.limit import (
+    TravelTable,
+    best_order,
+    cached_travel,
+    measure_travel,
+    order_cost,
+)
 from app.experiments.runner import Scenario, TaskSpec, run_scenario
 from app.experiments.suite import changing
 from app.robot.world import load_world
@@ -96,3 +102,24 @@ def test_seven_tasks_adjustment_cuts_steps_near_the_limit(tmp_path: Path) -> Non
     # The limit is a bound (legs measured from every release spot), within noise of ours.
     assert 0.99 <= r["limit"]["ours_over_limit"] < 1.05
     assert all(s["reduction_pct"] > -3.0 for s in r["other_sets"])
+
+
+@pytest.mark.slow
+def test_more_noise_samples_only_lower_the_measured_legs() -> None:
+    world = load_world()
+    one = cached_travel(world, 3, samples=1)
+    two = measure_travel(world, 3, samples=2)
+    assert not one.failed and not two.failed
+    pairs = [
+        (one.empty, two.empty),
+        (one.loaded, two.loaded),
+        (one.chained, two.chained),
+    ]
+    lowered = 0
+    for a, b in pairs:
+        assert set(a) == set(b)
+        for leg in a:
+            assert b[leg] <= a[leg], leg  # the first sample of every leg is the same run
+            lowered += b[leg] < a[leg]
+    assert lowered >= 5  # a second noise stream finds cheaper runs of many legs
+    assert cached_travel(world, 3, samples=1) is one  # measured once per seed
