@@ -259,7 +259,9 @@ def cmd_experiment(args: argparse.Namespace) -> None:
     tasks = Path(args.tasks) if args.tasks else None
     started = time.perf_counter()
     try:
-        run_experiment(args.name, out, seed=args.seed, tasks=tasks)
+        run_experiment(
+            args.name, out, seed=args.seed, tasks=tasks, estimates=args.estimates, sets=args.sets
+        )
     except TaskFileError as exc:
         raise CliError(f"errand: {exc}", EXIT_USAGE) from None
     elapsed = time.perf_counter() - started
@@ -311,10 +313,22 @@ def build_parser() -> argparse.ArgumentParser:
     experiment = sub.add_parser(
         "experiment", help="reproduce the paper's experiments (results.json, report.md, PNGs)"
     )
-    experiment.add_argument("name", choices=["single", "seven", "changing", "random", "all"])
+    experiment.add_argument(
+        "name", choices=["single", "seven", "changing", "random", "all", "generalise"]
+    )
     experiment.add_argument("--seed", type=int, default=1)
     experiment.add_argument("--tasks", help="task file replacing the seven tasks (JSON)")
     experiment.add_argument("--out", help="output folder (default var/experiments/NAME)")
+    experiment.add_argument(
+        "--estimates",
+        choices=["warm", "cold"],
+        default="warm",
+        help="seven, generalise: travel costs learned from 30 earlier random deliveries "
+        "(warm, default) or the map prior only (cold)",
+    )
+    experiment.add_argument(
+        "--sets", type=int, default=20, help="generalise: how many task sets (default 20)"
+    )
     experiment.set_defaults(func=cmd_experiment)
 
     db = sub.add_parser("db", help="migrate the database (ERRAND_DATABASE_URL)")

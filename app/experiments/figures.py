@@ -129,6 +129,27 @@ def speed_png(
     return path
 
 
+def over_limit_png(ours: Sequence[float], paper: Sequence[float], path: Path) -> Path:
+    """Generalisation: ours/limit per task set, optimise and paper mode (1 = the limit)."""
+    xs = range(1, len(ours) + 1)
+    fig, ax = plt.subplots(figsize=(9, 3.6))
+    ax.plot(xs, ours, "o-", lw=1, color="#3b6ea8", label="optimise")
+    ax.plot(xs, paper, "s--", lw=1, color="#c2553a", label="paper")
+    ax.axhline(1.0, color="black", lw=0.8)
+    ax.axhline(1.05, color="grey", lw=0.8, ls=":")
+    ax.set_xticks(list(xs))
+    ax.set_xlabel("task set")
+    ax.set_ylabel("steps / limit")
+    ax.set_title("total steps over the exhaustive-order limit, per generated task set")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def trajectory_png(result: RunResult, path: Path) -> Path:
     """Fig. 9: the office with the robot's whole trail."""
     return render_png(result.sim, path, trail=result.trail)

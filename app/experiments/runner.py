@@ -7,6 +7,11 @@ migrated like production and the process :mod:`app.bootstrap` builds on it — t
 with a :class:`~app.core.clock.ManualClock` advanced by one control step (64 ms) per
 step, so deadlines given in steps mean the same thing they do in the paper.
 
+Every run gets its own database file, a copy of a template that is migrated, and given
+the operator who submits the tasks (through the accounts service), once per process.
+A run can instead start on a copy of another database — :func:`warm_database`'s, which
+has learned travel costs from earlier deliveries (``--estimates warm``).
+
 Task files are JSON::
 
     {"start": {"room": "corridor"} | {"x": mm, "y": mm, "heading": rad},
@@ -17,12 +22,15 @@ Task files are JSON::
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import json
+import shutil
 import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime, timedelta
+from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +41,7 @@ from app.core.config import PlannerMode, PlannerSettings, Settings
 from app.core.roles import Role
 from app.db import migrate
 from app.robot.body import RobotBody
+from app.robot.driver import random_task
 from app.robot.fleet import Fleet
 from app.robot.sim import Pose, Simulator
 from app.robot.worker import TaskStats, WorkerConfig, WorkerStats
@@ -159,6 +168,7 @@ class TaskResult:
     steps: int
     done_step: int | None
     failure_reason: str | None = None
+    delivery_id: int | None = None
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -212,6 +222,108 @@ class RunResult:
         }
 
 
+class Estimates(StrEnum):
+    """How a run's travel-cost estimates start."""
+
+    COLD = "cold"
+    """A fresh database: the map prior only."""
+    WARM = "warm"
+    """A copy of :func:`warm_database`: learned from earlier random deliveries."""
+
+
+OPERATOR = "simulator"
+OPERATOR_PASSWORD = "simulator-password"
+"""The operator who submits a run's tasks (in the run's own temporary database only)."""
+
+WARM_UP_DELIVERIES = 30
+"""Random deliveries a warm database has learned from."""
+WARM_UP_SEED_OFFSET = 1000
+"""A warm-up for seed ``s`` runs on seed ``s + 1000``: another seed than the runs it warms."""
+WARM_UP_TASK_SEED = 100_000
+"""Its room pairs are ``random_task`` seeds from here (the random experiment uses 0 …)."""
+
+_files: tempfile.TemporaryDirectory[str] | None = None
+_template: Path | None = None
+_warm: dict[tuple[int, int, int], tuple[World, Path]] = {}
+
+
+def _scratch() -> Path:
+    """A folder for this process's template and warm databases (removed at exit)."""
+    global _files
+    if _files is None:
+        _files = tempfile.TemporaryDirectory(prefix="errand-runs-")
+    return Path(_files.name)
+
+
+def copy_database(source: Path, target: Path) -> None:
+    """Copy an SQLite database that no connection has open (with its WAL, if any)."""
+    shutil.copyfile(source, target)
+    for suffix in ("-wal",):
+        extra = source.with_name(source.name + suffix)
+        if extra.exists():
+            shutil.copyfile(extra, target.with_name(target.name + suffix))
+
+
+def _sqlite_url(path: Path) -> str:
+    return f"sqlite+aiosqlite:///{path}"
+
+
+async def template_database() -> Path:
+    """A database migrated to head with the run's operator, made once per process."""
+    global _template
+    if _template is None:
+        path = _scratch() / "template.db"
+        url = _sqlite_url(path)
+        await asyncio.to_thread(migrate.upgrade, url)
+        office = _office(url, load_world(), 1, PlannerMode.OFF, None)
+        try:
+            await office.accounts.create_user(OPERATOR, OPERATOR_PASSWORD, Role.OPERATOR)
+        finally:
+            await office.close()
+        _template = path
+    return _template
+
+
+async def warm_database(world: World, seed: int, deliveries: int = WARM_UP_DELIVERIES) -> Path:
+    """A database that learned travel costs from ``deliveries`` random deliveries.
+
+    They run once per world and seed in a process, on seed ``seed + 1000``, from the
+    corridor, without sequence adjustment, each between a random pair of rooms; they
+    all end (done, failed or cancelled), so a run started on a copy of this database
+    has none of them open.  The robot is left without a believed room, as a fresh
+    database's robot is.  Copy the file (:func:`copy_database`); never run on it.
+    """
+    key = (id(world), seed, deliveries)
+    hit = _warm.get(key)
+    if hit is not None and hit[0] is world:
+        return hit[1]
+    path = _scratch() / f"warm-{seed}-{deliveries}-{len(_warm)}.db"
+    copy_database(await template_database(), path)
+    pairs = [random_task(world, WARM_UP_TASK_SEED + 30 * seed + i)[1:] for i in range(deliveries)]
+    scenario = Scenario(
+        "corridor",
+        tuple(TaskSpec(i + 1, a, b, 1_000_000) for i, (a, b) in enumerate(pairs)),
+        description=f"warm-up of seed {seed}",
+    )
+    office = _office(_sqlite_url(path), world, seed + WARM_UP_SEED_OFFSET, PlannerMode.OFF, None)
+    try:
+        result = await _run(scenario, office, step_limit=2000 * max(deliveries, 1))
+        actor = await _operator(office)
+        for task in result.tasks:
+            if task.status not in TERMINAL and task.delivery_id is not None:
+                await office.queue.cancel(actor, task.delivery_id)
+        for state in await office.robots.all():
+            forgotten = dataclasses.replace(state, believed_room=None, true_room=None)
+            await office.robots.save(forgotten, office.clock.now())
+    finally:
+        await office.close()
+    _warm[key] = (world, path)
+    return path
+
+
+TERMINAL = frozenset({"done", "failed", "cancelled"})
+
+
 async def run_scenario(
     scenario: Scenario,
     *,
@@ -220,20 +332,29 @@ async def run_scenario(
     world: World | None = None,
     step_limit: int = 30_000,
     database_url: str | None = None,
+    start_from: Path | None = None,
     planner: PlannerSettings | None = None,
     speed: float = 0.0,
     observe: Callable[[Simulator, int], None] | None = None,
 ) -> RunResult:
     """Run every task of ``scenario`` to a terminal state (or ``step_limit``).
 
-    ``speed`` 0 runs as fast as possible; 1 paces the robot at real time.  ``observe``
-    is called after every step with the simulator and the step number (for metrics;
-    it must not change the simulation).
+    The run has its own temporary database: a copy of ``start_from`` (an SQLite file at
+    the schema's head, e.g. :func:`warm_database`), by default of a fresh one; or, given
+    ``database_url``, that database (migrated first).  ``speed`` 0 runs as fast as
+    possible; 1 paces the robot at real time.  ``observe`` is called after every step
+    with the simulator and the step number (for metrics; it must not change the
+    simulation).
     """
     world = world or load_world()
     with tempfile.TemporaryDirectory(prefix="errand-sim-") as tmp:
-        url = database_url or f"sqlite+aiosqlite:///{Path(tmp) / 'sim.db'}"
-        await asyncio.to_thread(migrate.upgrade, url)
+        if database_url is not None:
+            url = database_url
+            await asyncio.to_thread(migrate.upgrade, url)
+        else:
+            path = Path(tmp) / "sim.db"
+            copy_database(start_from or await template_database(), path)
+            url = _sqlite_url(path)
         office = _office(url, world, seed, mode, planner)
         try:
             return await _run(scenario, office, step_limit, speed, observe)
@@ -332,10 +453,18 @@ async def _run(
     )
 
 
+async def _operator(office: Container) -> Actor:
+    """The operator named simulator: the template's, or made now in another database."""
+    for user in await office.accounts.list_users():
+        if user.username == OPERATOR:
+            return Actor(user.id, user.role)
+    user = await office.accounts.create_user(OPERATOR, OPERATOR_PASSWORD, Role.OPERATOR)
+    return Actor(user.id, user.role)
+
+
 async def _submit_tasks(scenario: Scenario, office: Container) -> tuple[Actor, dict[int, TaskSpec]]:
-    """Every task of ``scenario`` submitted at step 0, by an operator named simulator."""
-    user = await office.accounts.create_user("simulator", "simulator-password", Role.OPERATOR)
-    actor = Actor(user.id, user.role)
+    """Every task of ``scenario`` submitted at step 0, by the operator named simulator."""
+    actor = await _operator(office)
     ids: dict[int, TaskSpec] = {}
     for task in scenario.tasks:
         view = await office.queue.submit(
@@ -372,6 +501,7 @@ async def _task_results(
                 steps=tstats.steps if tstats else 0,
                 done_step=tstats.done_step if tstats else None,
                 failure_reason=view.failure_reason,
+                delivery_id=delivery_id,
             )
         )
     return results
@@ -412,8 +542,9 @@ async def run_fleet_scenario(
         raise ValueError(f"robots must be 1..{len(FLEET_STARTS)}")
     world = world or load_world()
     with tempfile.TemporaryDirectory(prefix="errand-fleet-") as tmp:
-        url = f"sqlite+aiosqlite:///{Path(tmp) / 'fleet.db'}"
-        await asyncio.to_thread(migrate.upgrade, url)
+        path = Path(tmp) / "fleet.db"
+        copy_database(await template_database(), path)
+        url = _sqlite_url(path)
         office = _office(url, world, seed, mode, None)
         try:
             actor, ids = await _submit_tasks(scenario, office)

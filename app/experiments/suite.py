@@ -19,15 +19,18 @@ from typing import Any
 
 from app.core.config import PlannerMode
 from app.experiments import figures
+from app.experiments.generalise import generalise
 from app.experiments.limit import best_order, cached_travel, limit_beaten
 from app.experiments.reactive import run_reactive
 from app.experiments.runner import (
     DoorEvent,
+    Estimates,
     RunResult,
     Scenario,
     TaskSpec,
     load_scenario,
     run_scenario,
+    warm_database,
 )
 from app.robot.driver import random_task
 from app.robot.render import render_png
@@ -129,12 +132,22 @@ def _reduction(without: int, with_: int) -> float:
     return round(100.0 * (without - with_) / without, 2)
 
 
-def compare(scenario: Scenario, seed: int, world: World) -> tuple[RunResult, RunResult]:
-    """The same scenario without and with sequence adjustment."""
-    return (
-        _run(scenario, seed, mode=PlannerMode.OFF, world=world),
-        _run(scenario, seed, mode=PlannerMode.OPTIMISE, world=world),
-    )
+def start_database(world: World, seed: int, estimates: Estimates | str) -> Path | None:
+    """The database measured runs start on: warm's copy source, or None (a fresh one)."""
+    if Estimates(estimates) is Estimates.WARM:
+        return asyncio.run(warm_database(world, seed))
+    return None
+
+
+def compare(
+    scenario: Scenario,
+    seed: int,
+    world: World,
+    start_from: Path | None = None,
+    modes: Sequence[PlannerMode] = (PlannerMode.OFF, PlannerMode.OPTIMISE),
+) -> list[RunResult]:
+    """The same scenario in each of ``modes`` (default: without and with adjustment)."""
+    return [_run(scenario, seed, mode=m, world=world, start_from=start_from) for m in modes]
 
 
 def seven(
@@ -144,12 +157,17 @@ def seven(
     tasks: Path | None = None,
     world: World | None = None,
     others: Sequence[str] = OTHER_SETS,
+    estimates: Estimates | str = Estimates.WARM,
 ) -> dict[str, Any]:
-    """Fig 11: the seven tasks with and without Eq (5), the limit, and other task sets."""
+    """Fig 11: the seven tasks without adjustment, with it (the default mode, optimise)
+    and in paper mode (Eq 5), the limit, and other task sets."""
     world = world or load_world()
     path = tasks or SEVEN_FILE
     scenario = load_scenario(path, world)
-    without, with_ = compare(scenario, seed, world)
+    begin = start_database(world, seed, estimates)
+    without, with_, paper = compare(
+        scenario, seed, world, begin, (PlannerMode.OFF, PlannerMode.OPTIMISE, PlannerMode.PAPER)
+    )
     figures.locations_png(
         [("without adjustment", without), ("with adjustment", with_)],
         out / "locations.png",
@@ -162,13 +180,18 @@ def seven(
     table = cached_travel(world, seed)
     best, best_on_time, tried = best_order(scenario.tasks, table, start)
     limit = best_on_time or best
-    real = [(r.total_steps, r.deadlines_met == len(scenario.tasks)) for r in (without, with_)]
+    real = [
+        (r.total_steps, r.deadlines_met == len(scenario.tasks)) for r in (without, with_, paper)
+    ]
     results: dict[str, Any] = {
         "seed": seed,
         "tasks_file": str(path),
+        "estimates": Estimates(estimates).value,
         "without": _side(without),
         "with": _side(with_),
+        "paper": _side(paper),
         "reduction_pct": _reduction(without.total_steps, with_.total_steps),
+        "paper_reduction_pct": _reduction(without.total_steps, paper.total_steps),
         "limit_steps": limit.steps,
         "limit_beaten": limit_beaten(best, best_on_time, real),
         "limit": {
@@ -176,14 +199,15 @@ def seven(
             "best_meeting_deadlines": best_on_time.to_json() if best_on_time else None,
             "orders_tried": tried,
             "ours_over_limit": round(with_.total_steps / limit.steps, 4),
+            "paper_over_limit": round(paper.total_steps / limit.steps, 4),
             "travel_steps": table.to_json(),
         },
-        "paper": PAPER["seven"],
+        "published": PAPER["seven"],
         "other_sets": [],
     }
     for name in others:
         other = load_scenario(TASKS_DIR / f"{name}.json", world)
-        a, b = compare(other, seed, world)
+        a, b = compare(other, seed, world, begin)
         results["other_sets"].append(
             {
                 "name": name,
@@ -203,20 +227,25 @@ def seven(
 
 
 def _seven_report(r: dict[str, Any]) -> str:
-    w, a = r["without"], r["with"]
+    w, a, q = r["without"], r["with"], r["paper"]
     lines = [
         "# Seven tasks with and without sequence adjustment (Fig. 11)\n",
-        "| | paper | without (ours) | with (ours) |",
-        "|---|---|---|---|",
-        f"| total steps | 3956 → 3264 | {w['total_steps']} | {a['total_steps']} |",
-        f"| reduction | 17.4% | | {r['reduction_pct']}% |",
-        f"| delivered | 7 | {w['delivered']} | {a['delivered']} |",
-        f"| deadlines met | – | {w['deadlines_met']} | {a['deadlines_met']} |",
-        f"| order done | – | {w['order_done']} | {a['order_done']} |",
+        f"Estimates: {r['estimates']}. With = the default planner mode (optimise); "
+        "paper = Eq (5)'s rules as published.\n",
+        "| | paper (published) | without (ours) | with (ours) | paper mode (ours) |",
+        "|---|---|---|---|---|",
+        f"| total steps | 3956 → 3264 | {w['total_steps']} | {a['total_steps']} | "
+        f"{q['total_steps']} |",
+        f"| reduction | 17.4% | | {r['reduction_pct']}% | {r['paper_reduction_pct']}% |",
+        f"| delivered | 7 | {w['delivered']} | {a['delivered']} | {q['delivered']} |",
+        f"| deadlines met | – | {w['deadlines_met']} | {a['deadlines_met']} | "
+        f"{q['deadlines_met']} |",
+        f"| order done | – | {w['order_done']} | {a['order_done']} | {q['order_done']} |",
         "",
         f"Limit (exhaustive search over {r['limit']['orders_tried']} orders, measured legs): "
         f"**{r['limit_steps']} steps**, order {r['limit']['best']['order']}; "
-        f"ours/limit = {r['limit']['ours_over_limit']}"
+        f"ours/limit = {r['limit']['ours_over_limit']} "
+        f"(paper mode {r['limit']['paper_over_limit']})"
         + (
             " — a real run beat it: the measured legs are not a bound here"
             if r["limit_beaten"]
@@ -468,12 +497,27 @@ EXPERIMENTS: dict[str, Callable[..., dict[str, Any]]] = {
 
 
 def run_experiment(
-    name: str, out: Path, *, seed: int = 1, tasks: Path | None = None
+    name: str,
+    out: Path,
+    *,
+    seed: int = 1,
+    tasks: Path | None = None,
+    estimates: Estimates | str = Estimates.WARM,
+    sets: int = 20,
 ) -> dict[str, Any]:
-    """Run experiment ``name`` (or ``all``, one sub-folder each) into ``out``."""
+    """Run experiment ``name`` (or ``all``: the paper's four, one sub-folder each) into ``out``.
+
+    ``generalise`` (``sets`` generated task sets, :mod:`app.experiments.generalise`) is
+    not part of ``all``.
+    """
     world = load_world()
     if name == "all":
-        return {n: run_experiment(n, out / n, seed=seed, tasks=tasks) for n in EXPERIMENTS}
+        return {
+            n: run_experiment(n, out / n, seed=seed, tasks=tasks, estimates=estimates)
+            for n in EXPERIMENTS
+        }
     if name == "seven":
-        return seven(out, seed=seed, tasks=tasks, world=world)
+        return seven(out, seed=seed, tasks=tasks, world=world, estimates=estimates)
+    if name == "generalise":
+        return generalise(out, sets=sets, seed=seed, estimates=estimates, world=world)
     return EXPERIMENTS[name](out, seed=seed, world=world)

@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import pytest
+from sqlalchemy import create_engine, text
 
 from app.cli import main
 from app.core.config import PlannerMode
@@ -16,7 +17,7 @@ from app.experiments.limit import (
     measure_travel,
     order_cost,
 )
-from app.experiments.runner import Scenario, TaskSpec, run_scenario
+from app.experiments.runner import Scenario, TaskSpec, run_scenario, warm_database
 from app.experiments.suite import changing
 from app.robot.world import load_world
 
@@ -99,6 +100,9 @@ def test_seven_tasks_adjustment_cuts_steps_near_the_limit(tmp_path: Path) -> Non
     assert r["without"]["delivered"] == r["with"]["delivered"] == 7
     assert r["with"]["deadlines_met"] >= r["without"]["deadlines_met"]
     assert r["reduction_pct"] >= 17.4  # the paper's figure
+    assert r["estimates"] == "warm" and r["paper"]["delivered"] == 7
+    assert r["paper_reduction_pct"] >= 17.4  # Eq (5) as published
+    assert r["limit_beaten"] is False
     # The limit is a bound (legs measured from every release spot), within noise of ours.
     assert 0.99 <= r["limit"]["ours_over_limit"] < 1.05
     assert all(s["reduction_pct"] > -3.0 for s in r["other_sets"])
@@ -123,3 +127,54 @@ def test_more_noise_samples_only_lower_the_measured_legs() -> None:
             lowered += b[leg] < a[leg]
     assert lowered >= 5  # a second noise stream finds cheaper runs of many legs
     assert cached_travel(world, 3, samples=1) is one  # measured once per seed
+
+
+@pytest.mark.slow
+def test_generalise_runs_two_sets_in_three_modes_against_their_limit(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code = main(["experiment", "generalise", "--sets", "2", "--seed", "3", "--out", str(tmp_path)])
+    assert code == 0
+    r = json.loads((tmp_path / "results.json").read_text())
+    assert r["estimates"] == "warm" and r["seed"] == 3 and len(r["sets"]) == 2
+    for s in r["sets"]:
+        assert len(s["tasks"]) == 7 and len({(t["from"], t["to"]) for t in s["tasks"]}) == 7
+        assert s["delivered"] == {"off": 7, "paper": 7, "optimise": 7}
+        # the limit is a bound: no real run beat it, and every run is within reach of it
+        assert not s["limit_beaten"]
+        for steps in (s["without_steps"], s["paper_steps"], s["optimise_steps"]):
+            assert s["limit_steps"] <= steps < 1.6 * s["limit_steps"]
+        assert s["reduction_pct"] == round(
+            100 * (s["without_steps"] - s["optimise_steps"]) / s["without_steps"], 2
+        )
+    assert r["worst_reduction_pct"] == min(s["reduction_pct"] for s in r["sets"])
+    assert r["max_ours_over_limit"] == max(s["ours_over_limit"] for s in r["sets"])
+    assert (tmp_path / "over_limit.png").stat().st_size > 5000
+    assert "over_limit.png" in (tmp_path / "report.md").read_text()
+    progress = [line for line in capsys.readouterr().err.splitlines() if line.startswith("set ")]
+    assert [line.split(":")[0] for line in progress] == ["set 1/2", "set 2/2"]
+
+
+async def test_a_warm_database_has_learned_travel_costs_and_nothing_open(tmp_path: Path) -> None:
+    world = load_world()
+    warm = await warm_database(world, 2, deliveries=3)
+    assert await warm_database(world, 2, deliveries=3) == warm  # once per seed
+    engine = create_engine(f"sqlite:///{warm}")
+    with engine.connect() as conn:
+        statuses = [r[0] for r in conn.execute(text("SELECT status FROM deliveries"))]
+        samples = conn.execute(text("SELECT sum(samples), count(*) FROM travel_costs")).one()
+        rooms = list(conn.execute(text("SELECT believed_room, true_room FROM robots")))
+    engine.dispose()
+    assert len(statuses) == 3 and set(statuses) <= {"done", "failed", "cancelled"}
+    # three deliveries: at least six modules each, learned under their places
+    assert samples[0] >= 18 and samples[1] >= 6
+    assert rooms == [(None, None)]  # the robot is nowhere, as in a fresh database
+    # a run on a copy starts with what was learned, and lists only its own tasks
+    result = await run_scenario(
+        Scenario("corridor", (TaskSpec(1, "room4", "room3", 3000),)), seed=2, start_from=warm
+    )
+    assert result.delivered == 1 and [t.order for t in result.tasks] == [1]
+    engine = create_engine(f"sqlite:///{warm}")
+    with engine.connect() as conn:
+        assert conn.execute(text("SELECT count(*) FROM deliveries")).scalar() == 3  # unchanged
+    engine.dispose()
