@@ -33,6 +33,7 @@ QUICK: dict[str, list[str]] = {
     "fleet": ["--random", "4"],
     "fleet_sim": ["--steps", "300", "--rounds", "2"],
     "planner": ["--repeat", "5"],
+    "run_setup": ["--rounds", "3"],
     "sign_in_flood": ["--rounds", "1"],
     "simulator": ["--steps", "500", "--rounds", "2"],
     "worker": ["--rounds", "1"],

@@ -41,13 +41,13 @@ def timeline_png(result: RunResult, path: Path, *, title: str = "") -> Path:
     behaviours = [(s, f"{m}.{b}" if b else f"{m}.(stop)") for s, m, b in result.stats.modules]
     fig, axes = plt.subplots(2, 1, figsize=(11, 7), sharex=True, height_ratios=(1, 2.4))
     for ax, changes, label in ((axes[0], modules, "module"), (axes[1], behaviours, "behaviour")):
-        runs = _segments(changes, end)
-        names = sorted({name for _, _, name in runs if name is not None})
-        index = {name: i for i, name in enumerate(names)}
-        for start, stop, name in runs:
-            if name is None:
-                continue
-            ax.broken_barh([(start, stop - start)], (index[name] - 0.4, 0.8), color="#3b6ea8")
+        bars: dict[str, list[tuple[int, int]]] = {}
+        for start, stop, name in _segments(changes, end):
+            if name is not None:
+                bars.setdefault(name, []).append((start, stop - start))
+        names = sorted(bars)
+        for i, name in enumerate(names):  # one artist a row, however often it ran
+            ax.broken_barh(bars[name], (i - 0.4, 0.8), color="#3b6ea8")
         ax.set_yticks(range(len(names)), names, fontsize=8)
         ax.set_ylabel(label)
         ax.grid(axis="x", alpha=0.3)
@@ -66,10 +66,12 @@ def locations_png(
     """Fig. 11b: the room the robot believes it is in, over steps, for one or more runs."""
     fig, axes = plt.subplots(len(runs), 1, figsize=(11, 2.4 * len(runs)), squeeze=False)
     for ax, (label, result) in zip(axes[:, 0], runs, strict=True):
+        bars: dict[str, list[tuple[int, int]]] = {}
         for start, stop, place in _segments(result.stats.locations, result.total_steps):
             if place in PLACES:
-                y = PLACES.index(place)
-                ax.broken_barh([(start, stop - start)], (y - 0.4, 0.8), color="#c2553a")
+                bars.setdefault(place, []).append((start, stop - start))
+        for place, spans in bars.items():
+            ax.broken_barh(spans, (PLACES.index(place) - 0.4, 0.8), color="#c2553a")
         ax.set_yticks(range(len(PLACES)), PLACES, fontsize=8)
         ax.set_xlim(0, max(r.total_steps for _, r in runs))
         ax.set_title(f"{label}: {result.total_steps} steps", fontsize=10)
