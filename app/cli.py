@@ -271,6 +271,17 @@ def cmd_experiment(args: argparse.Namespace) -> None:
     print(f"wrote {out} ({len(reports)} report(s)) in {elapsed:.0f} s")
 
 
+def _positive(text: str) -> int:
+    """An argparse type: a whole number of at least 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, not {value}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="errand", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -327,7 +338,7 @@ def build_parser() -> argparse.ArgumentParser:
         "(warm, default) or the map prior only (cold)",
     )
     experiment.add_argument(
-        "--sets", type=int, default=20, help="generalise: how many task sets (default 20)"
+        "--sets", type=_positive, default=20, help="generalise: how many task sets (default 20)"
     )
     experiment.set_defaults(func=cmd_experiment)
 

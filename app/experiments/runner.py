@@ -242,6 +242,8 @@ WARM_UP_SEED_OFFSET = 1000
 WARM_UP_TASK_SEED = 100_000
 """Its room pairs are ``random_task`` seeds from here (the random experiment uses 0 …)."""
 
+TERMINAL = frozenset({"done", "failed", "cancelled"})
+
 _files: tempfile.TemporaryDirectory[str] | None = None
 _template: Path | None = None
 _warm: dict[tuple[int, int, int], tuple[World, Path]] = {}
@@ -319,9 +321,6 @@ async def warm_database(world: World, seed: int, deliveries: int = WARM_UP_DELIV
         await office.close()
     _warm[key] = (world, path)
     return path
-
-
-TERMINAL = frozenset({"done", "failed", "cancelled"})
 
 
 async def run_scenario(

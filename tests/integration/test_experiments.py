@@ -178,3 +178,21 @@ async def test_a_warm_database_has_learned_travel_costs_and_nothing_open(tmp_pat
     with engine.connect() as conn:
         assert conn.execute(text("SELECT count(*) FROM deliveries")).scalar() == 3  # unchanged
     engine.dispose()
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["experiment", "generalise", "--sets", "0"],
+        ["experiment", "generalise", "--sets", "many"],
+        ["experiment", "seven", "--estimates", "hot"],
+    ],
+)
+def test_bad_experiment_arguments_are_usage_errors_that_name_the_option(
+    argv: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as exited:
+        main([*argv, "--out", str(tmp_path / "out")])
+    assert exited.value.code == 2
+    assert argv[2] in capsys.readouterr().err  # the option, with the reason
+    assert not (tmp_path / "out").exists()  # nothing ran
