@@ -22,17 +22,29 @@ Behaviours (preconditions → add list):
 * ``approach_closed_door``: target door closed, far → near;
 * ``wait_at_closed_door`` (wait): target door closed and near → stops the wheels.
 
-Vision reports a closed door as ``"black"``, so a black door is taken to be the target's
-when (a) it is seen within ``closed_bearing_tolerance`` of where the target colour was
-seen during the last ``closed_memory_steps`` steps (the door closed in front of the
-robot), or (b) outside any room, every other door colour of the office has been seen
-since the module started, so the black door can only be the target's.  While the robot
-waits, the black door's position keeps refreshing (a), so the wait lasts until the door
-opens.
+Vision reports a closed door as ``"black"``, whatever its room, so the module tells
+closed doors apart by where they are.  Each door it recognises by colour is marked at
+the place it estimates for it: the robot's odometry (its own dead reckoning,
+:attr:`~app.core.percept.Percept.odometry`) plus the sighting's bearing and a range
+from the door's apparent height (``range_height`` / height).  A black door is taken to
+be the target's when
+
+(a) its estimated place is within ``mark_tolerance`` of the target door's mark, made
+    during the last ``closed_memory_steps`` steps (the door closed in front of the
+    robot, or the robot turned away and back), or
+(b) outside any room, every other door colour of the office has been seen since the
+    module started and the black door lies at none of their marks: it can only be
+    the target's.
+
+A black door at another door's mark is that door: the robot passes it by.  While the
+robot waits, the black door's sightings keep refreshing the target's mark (a), so the
+wait lasts until the door opens.  Only sensor values go into the marks; odometry drifts,
+which is why marks age out (a) and tolerances grow with range.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 
@@ -83,10 +95,17 @@ class GoToRoomConfig:
     """Turn per IR unit of left/right imbalance while passing (keeps off the door posts)."""
     scan_turn: float = 0.5
     """Turn on the spot while looking for the door (+ = left)."""
-    closed_memory_steps: int = 60
-    """How long (steps) a target sighting is remembered for recognising it turned black."""
-    closed_bearing_tolerance: float = 0.35
-    """|bearing difference| (rad) for a black door to be where the target was seen."""
+    closed_memory_steps: int = 200
+    """How long (steps) a door's mark is trusted (odometry drifts): a black door is told
+    apart only by marks at most this old."""
+    range_height: float = 220.0
+    """Range (mm) times apparent height: a door seen 0.2 of the image tall is ~1100 mm off."""
+    min_range: float = 150.0
+    """Nearer than this the door fills the image's height: ranges are clipped to it."""
+    mark_tolerance: float = 160.0
+    """Two estimated door places nearer than this (mm) are the same door ..."""
+    mark_tolerance_per_mm: float = 0.3
+    """... or nearer than this fraction of the farther one's range (ranges err with distance)."""
     wait_width: float = 0.35
     """A closed target door at least this wide is "near": the robot waits there."""
     progress_width_margin: float = 0.02
@@ -301,6 +320,33 @@ class GoToRoomModule(BehaviourModule):
         self._slide_side = 0
         self._slide_start = 0
         self._gap_step: int | None = None
+        self._marks: dict[str, tuple[float, float, int]] = {}
+
+    def _place(self, percept: Percept, door: DoorSighting) -> tuple[float, float, float]:
+        """Where ``door`` is, estimated in the odometry frame: ``(x, y, range)`` in mm."""
+        c = self.config
+        x, y, heading = percept.odometry
+        reach = c.range_height / max(door.height, 1e-3)
+        reach = max(reach, c.min_range)
+        direction = heading + door.bearing
+        return (x + reach * math.cos(direction), y + reach * math.sin(direction), reach)
+
+    def _mark(self, colour: str, place: tuple[float, float, float]) -> None:
+        self._marks[colour] = (place[0], place[1], self._t)
+
+    def _identify(self, place: tuple[float, float, float]) -> str | None:
+        """The colour of the door whose recent mark lies at ``place``, or ``None``."""
+        c = self.config
+        best: str | None = None
+        best_gap = math.inf
+        for colour, (mx, my, t) in self._marks.items():
+            if self._t - t > c.closed_memory_steps:
+                continue
+            gap = math.hypot(place[0] - mx, place[1] - my)
+            if gap < best_gap:
+                best, best_gap = colour, gap
+        tolerance = max(c.mark_tolerance, c.mark_tolerance_per_mm * place[2])
+        return best if best_gap <= tolerance else None
 
     def _update_slide(self, percept: Percept, target: DoorSighting | None) -> None:
         """Start, advance or end the slide along the door's wall (see the module docstring)."""
@@ -349,27 +395,36 @@ class GoToRoomModule(BehaviourModule):
             self._slide_side = 0  # turned in and facing the door
 
     def _closed_target(self, percept: Percept) -> DoorSighting | None:
-        blacks = [d for d in percept.doors if d.colour == BLACK]
-        if not blacks:
-            return None
-        c = self.config
-        recent = (
-            self._last_target_step is not None
-            and self._t - self._last_target_step <= c.closed_memory_steps
-        )
-        if recent:
-            nearest = min(blacks, key=lambda d: abs(d.bearing - self._last_target_bearing))
-            if abs(nearest.bearing - self._last_target_bearing) <= c.closed_bearing_tolerance:
-                return nearest
+        """The black door that is the target's, told apart by place (see the docstring)."""
         outside_rooms = percept.believed_room in (None, CORRIDOR)
-        if outside_rooms and self.other_colours and self.other_colours <= self._colours_seen:
-            return blacks[0]
-        return None
+        eliminated = (
+            outside_rooms
+            and bool(self.other_colours)
+            and (self.other_colours <= self._colours_seen)
+        )
+        unknown: tuple[DoorSighting, tuple[float, float, float]] | None = None
+        for door in percept.doors:
+            if door.colour != BLACK:
+                continue
+            place = self._place(percept, door)
+            which = self._identify(place)
+            if which == self.colour:
+                self._mark(self.colour, place)
+                return door
+            if which is None and eliminated and unknown is None:
+                unknown = (door, place)
+        if unknown is None:
+            return None
+        self._mark(self.colour, unknown[1])
+        return unknown[0]
 
     def _observe(self, percept: Percept) -> Mapping[str, bool]:
         c = self.config
         self._t += 1
-        self._colours_seen.update(d.colour for d in percept.doors if d.colour != BLACK)
+        for door in percept.doors:
+            if door.colour != BLACK:
+                self._colours_seen.add(door.colour)
+                self._mark(door.colour, self._place(percept, door))
         target = largest_door(percept, self.colour)
         closed: DoorSighting | None = None
         if target is not None:
@@ -381,7 +436,7 @@ class GoToRoomModule(BehaviourModule):
         else:
             closed = self._closed_target(percept)
             if closed is not None:
-                # The closed door now stands where the target was: remember it there.
+                # The closed door now stands where the target was.
                 self._last_target_step = self._t
                 self._last_target_bearing = closed.bearing
                 self._last_near_step = None

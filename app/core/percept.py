@@ -60,7 +60,10 @@ class Percept:
     inverted raw value).  ``doors`` are the camera's door detections, nearest
     (largest) first.  ``believed_room`` is the room the robot believes it is in from
     the door colours it has passed (``None`` when it does not know); it is never
-    taken from ground truth.
+    taken from ground truth.  ``odometry`` is the robot's dead reckoning from its own
+    wheel speeds: ``(x, y, heading)`` in mm and radians, in a frame of its own that
+    starts at ``(0, 0, 0)`` where the robot was switched on; it drifts, and it says
+    nothing about where the office is.
     """
 
     ir: tuple[float, ...]
@@ -69,6 +72,7 @@ class Percept:
     holding: bool = False
     object_in_reach: bool = False
     believed_room: str | None = None
+    odometry: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True, slots=True)

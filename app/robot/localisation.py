@@ -87,6 +87,8 @@ class RoomTracker:
         self._phase = _IDLE
         self._colour: str | None = None
         self._heading = 0.0
+        self._x = 0.0
+        self._y = 0.0
         self._ref_heading = 0.0
         self._progress = 0.0
         self._from: str | None = None
@@ -98,6 +100,15 @@ class RoomTracker:
         """The believed room: the corridor's name, a room name, or ``None`` when unknown."""
         return self._belief
 
+    @property
+    def odometry(self) -> tuple[float, float, float]:
+        """Dead reckoning from the wheel speeds: ``(x, y, heading)`` in the tracker's own frame.
+
+        Travel while the front IR says the robot presses against something is not
+        counted (the wheels turn, the robot does not move).
+        """
+        return (self._x, self._y, self._heading)
+
     def update(
         self, doors: Sequence[DoorSighting], ir: Sequence[float], command: MotorCommand
     ) -> str | None:
@@ -108,6 +119,9 @@ class RoomTracker:
         self._heading = _wrap(self._heading + w * self.dt)
         forward = v * self.dt * math.cos(_wrap(mid_heading - self._ref_heading))
         blocked = max(ir[2], ir[3]) > cfg.blocked_ir if len(ir) >= 4 else False
+        if not (blocked and v > 0.0):
+            self._x += v * self.dt * math.cos(mid_heading)
+            self._y += v * self.dt * math.sin(mid_heading)
 
         self._note_colours(doors)
         large = [
@@ -177,6 +191,8 @@ class RoomTracker:
             "phase": self._phase,
             "colour": self._colour,
             "heading": self._heading,
+            "x": self._x,
+            "y": self._y,
             "ref_heading": self._ref_heading,
             "progress": self._progress,
             "from": self._from,
@@ -190,6 +206,9 @@ class RoomTracker:
         self._phase = str(state["phase"])
         self._colour = state["colour"]
         self._heading = float(state["heading"])
+        # States saved before odometry had a position start it at the origin.
+        self._x = float(state.get("x", 0.0))
+        self._y = float(state.get("y", 0.0))
         self._ref_heading = float(state["ref_heading"])
         self._progress = float(state["progress"])
         self._from = state["from"]

@@ -236,4 +236,5 @@ class OfficeSensing:
             holding=robot.held is not None,
             object_in_reach=physics.in_reach(robot) is not None,
             believed_room=belief,
+            odometry=senses.tracker.odometry,
         )

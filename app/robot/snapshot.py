@@ -75,6 +75,7 @@ def robot_state(office: Office, index: int) -> dict[str, Any]:
             "holding": p.holding,
             "object_in_reach": p.object_in_reach,
             "believed_room": p.believed_room,
+            "odometry": list(p.odometry),
         },
     }
 
@@ -130,7 +131,16 @@ def load_office(
             holding=bool(p["holding"]),
             object_in_reach=bool(p["object_in_reach"]),
             believed_room=p["believed_room"],
+            odometry=_odometry(p.get("odometry")),
         )
+
+
+def _odometry(saved: Any) -> tuple[float, float, float]:
+    """A saved percept's odometry; snapshots from before it was saved start at the origin."""
+    if saved is None:
+        return (0.0, 0.0, 0.0)
+    x, y, heading = saved
+    return (float(x), float(y), float(heading))
 
 
 def _body_state(b: pymunk.Body) -> dict[str, float]:

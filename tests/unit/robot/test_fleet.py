@@ -265,7 +265,9 @@ def test_a_fleet_robot_is_saved_and_restored_with_its_fleet(office: World) -> No
 
 
 _RECORDED_POSE = Pose(1248.0029932437624, 902.4509984835313, -1.7963541147024262)
-_RECORDED_SNAPSHOT = "b1983dd2060dd6e4fb9156b4eff63e4569f82e2fbadc3a4d28e01c3d2d09526f"
+# The snapshot's digest moved when the tracker's odometry joined the snapshot (the pose,
+# energy and collisions above did not).
+_RECORDED_SNAPSHOT = "7742252e4419e21f5a847f5d69e018ac19e13b20440b69b9ce0b82a7068454a7"
 
 
 def test_the_single_robot_simulator_gives_the_results_recorded_before_fleets(
