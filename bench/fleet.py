@@ -7,7 +7,11 @@ RobotWorker per robot and one shared simulated office (robots see and avoid each
 other).  Workloads: the seven tasks of ``experiments/seven_tasks.json`` and N seeded
 random room pairs, all submitted at step 0.  "Simulated hour" = steps × 64 ms.  The
 scaling is reported against the one-robot run of the same workload, in the same run.
-The last line of stdout is JSON with the figures.
+For every run the JSON also counts ``stuck_reports`` (modules the robots reported
+stuck to the planner; the target is 0) and gives the steps per delivered task
+(``steps_per_delivery``: min / mean / max of each delivery's own steps, from the step
+its robot took it on until it was done).  The last line of stdout is JSON with the
+figures.
 """
 
 from __future__ import annotations
@@ -58,7 +62,7 @@ def main() -> None:
     figures: dict[str, dict[str, object]] = {}
     print(
         f"{'workload':<10} {'robots':>6} {'delivered':>9} {'steps':>6} {'per hour':>9} "
-        f"{'scaling':>8} {'wall s':>7}"
+        f"{'scaling':>8} {'wall s':>7} {'stuck':>5} {'min':>5} {'mean':>7} {'max':>5}"
     )
     for name, scenario in workloads.items():
         base = None
@@ -68,6 +72,8 @@ def main() -> None:
             wall = time.perf_counter() - t0
             rate = result.deliveries_per_hour
             base = base or rate
+            stuck = sum(st.stuck_reports for st in result.stats.values())
+            per = [t.steps for t in result.tasks if t.delivered]
             figures[f"{name}_{robots}"] = {
                 "robots": robots,
                 "delivered": result.delivered,
@@ -75,10 +81,18 @@ def main() -> None:
                 "steps": result.total_steps,
                 "deliveries_per_sim_hour": round(rate, 1),
                 "scaling_vs_1": round(rate / base, 3) if base else None,
+                "stuck_reports": stuck,
+                "steps_per_delivery": {
+                    "min": min(per, default=0),
+                    "mean": round(sum(per) / len(per), 1) if per else 0.0,
+                    "max": max(per, default=0),
+                },
             }
             print(
                 f"{name:<10} {robots:>6} {result.delivered:>4}/{len(result.tasks):<4} "
-                f"{result.total_steps:>6} {rate:>9.1f} {rate / base:>7.2f}x {wall:>7.1f}"
+                f"{result.total_steps:>6} {rate:>9.1f} {rate / base:>7.2f}x {wall:>7.1f} "
+                f"{stuck:>5} {min(per, default=0):>5} {sum(per) / max(len(per), 1):>7.1f} "
+                f"{max(per, default=0):>5}"
             )
     repeats = [
         asyncio.run(run_fleet_scenario(seven, 4, seed=args.seed)).delivered

@@ -86,8 +86,8 @@ class RobotBody(Protocol):
         """Open or close ``room``'s door for every robot (from the next tick on)."""
         ...
 
-    def place_parcel(self, room: str) -> str:
-        """A user puts a parcel at ``room``'s object spot; returns its id."""
+    def place_parcel(self, room: str, claim: str | None = None) -> str:
+        """A user puts a parcel at ``room``'s object spot for delivery ``claim``; its id."""
         ...
 
     def collect(self, object_id: str) -> None:

@@ -186,9 +186,9 @@ class Fleet:
         """Every room's door state, ``True`` = open."""
         return dict(self._office.physics.door_open)
 
-    def place_parcel(self, room: str) -> str:
+    def place_parcel(self, room: str, claim: str | None = None) -> str:
         """A user puts a parcel in ``room`` (see :meth:`RobotView.place_parcel`)."""
-        return self._office.physics.place_parcel(room)
+        return self._office.physics.place_parcel(room, claim)
 
     def collect(self, object_id: str) -> None:
         """The recipient takes an object away (see :meth:`RobotView.collect`)."""

@@ -191,17 +191,20 @@ class RobotView:
         """
         self._office.set_door(room, open)
 
-    def place_parcel(self, room: str) -> str:
+    def place_parcel(self, room: str, claim: str | None = None) -> str:
         """A user puts a parcel at ``room``'s object spot (under its light); returns its id.
 
         When a free object already lies at the spot (within
         :data:`~app.robot.types.PARCEL_SPOT_TOLERANCE`), nothing is added and that
-        object's id is returned, so calling this before every pick-up is safe.  New
+        object's id is returned, so calling this before every pick-up is safe.  With
+        ``claim`` (a delivery's key) the parcel is that delivery's: an object at the spot
+        claimed by another delivery is not reused, and the new parcel is put down beside
+        it (several deliveries from one room, each with its own parcel).  New
         parcels are named ``parcel<n>`` with ``n`` counting on from the world file's
         objects.  Takes effect from the next step's sensing.  Raises
         :class:`~app.robot.types.ParcelError` for a room without an object spot.
         """
-        return self._office.physics.place_parcel(room)
+        return self._office.physics.place_parcel(room, claim)
 
     def held_object(self) -> str | None:
         """The id of the object in the gripper (ground truth), or ``None``."""

@@ -66,6 +66,10 @@ def body_angle(body: pymunk.Body) -> float:
     return float(lib.cpBodyGetAngle(body._body))
 
 
+_BESIDE_SPOT = ((0.0, 0.0), (2.5, 0.0), (-2.5, 0.0), (0.0, 2.5), (0.0, -2.5))
+"""Where a parcel goes when the spot is taken: offsets in radii of the spot's parcel."""
+
+
 @dataclass(slots=True)
 class SimObject:
     """An object disc in the office (a parcel)."""
@@ -77,6 +81,8 @@ class SimObject:
     """The disc's radius (mm), as its shape has it."""
     holder: PhysicalRobot | None = None
     """The robot whose gripper holds the object, or ``None`` when it lies on the floor."""
+    claim: str | None = None
+    """The delivery the parcel was put down for (``None``: anyone's)."""
 
 
 class PhysicalRobot:
@@ -401,21 +407,31 @@ class OfficePhysics:
         self.door_shapes[room].filter = _OPEN_DOOR_FILTER if open else _WALL_FILTER
         return True
 
-    def place_parcel(self, room: str) -> str:
-        """See :meth:`app.robot.sim.Simulator.place_parcel`."""
+    def place_parcel(self, room: str, claim: str | None = None) -> str:
+        """See :meth:`app.robot.office.RobotView.place_parcel`."""
         spots = [spot for spot in self.world.objects if spot.room == room]
         if not spots:
             raise ParcelError(f"room {room!r} has no object spot")
         spot = spots[0]
-        for obj in self.objects:
-            if obj.holder is not None:
-                continue
+        free = [o for o in self.objects if o.holder is None]
+        for obj in free:
             x, y = body_xy(obj.body)
-            if math.hypot(x - spot.at[0], y - spot.at[1]) <= PARCEL_SPOT_TOLERANCE:
+            if math.hypot(x - spot.at[0], y - spot.at[1]) > PARCEL_SPOT_TOLERANCE:
+                continue
+            if claim is None or obj.claim in (None, claim):
+                if claim is not None:
+                    obj.claim = claim
                 return obj.name
+        # Another delivery's parcel lies at the spot: put this one down beside it.
+        at = spot.at
+        for dx, dy in _BESIDE_SPOT:
+            cand = (spot.at[0] + dx * spot.radius, spot.at[1] + dy * spot.radius)
+            if all(math.dist(cand, body_xy(o.body)) > o.radius + spot.radius + 2.0 for o in free):
+                at = cand
+                break
         name = f"parcel{self.next_parcel}"
         self.next_parcel += 1
-        self.add_object(name, spot.at, spot.radius)
+        self.add_object(name, at, spot.radius).claim = claim
         return name
 
     def collect(self, object_id: str) -> None:

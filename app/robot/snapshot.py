@@ -43,7 +43,12 @@ def shared_state(office: Office) -> dict[str, Any]:
     return {
         "step": physics.step,
         "objects": [
-            {"name": o.name, "radius": float(o.shape.radius), **_body_state(o.body)}
+            {
+                "name": o.name,
+                "radius": float(o.shape.radius),
+                **_body_state(o.body),
+                **({"claim": o.claim} if o.claim is not None else {}),
+            }
             for o in physics.objects
         ],
         "next_parcel": physics.next_parcel,
@@ -105,6 +110,7 @@ def load_office(
             x, y = float(obj_state["x"]), float(obj_state["y"])
             by_name[name] = physics.add_object(name, (x, y), float(obj_state["radius"]))
         _set_body(by_name[name].body, obj_state)
+        by_name[name].claim = obj_state.get("claim")
     order = {str(o["name"]): i for i, o in enumerate(shared["objects"])}
     physics.objects.sort(key=lambda o: order[o.name])
     physics.next_parcel = int(shared["next_parcel"])

@@ -128,6 +128,8 @@ class WorkerStats:
     steps: int = 0
     reports: int = 0
     switches: int = 0
+    stuck_reports: int = 0
+    """Modules reported stuck (no progress, or over the module budget) to the planner."""
     tasks: dict[int, TaskStats] = field(default_factory=dict)
     finished: list[int] = field(default_factory=list)
     modules: list[tuple[int, str, str | None]] = field(default_factory=list)
@@ -362,6 +364,7 @@ class RobotWorker:
                 if drive.status is ModuleStatus.STUCK
                 else f"goal not reached within {self.config.module_budget} steps"
             )
+            self.stats.stuck_reports += 1
             await self._report(
                 sim,
                 ModuleStuck(
@@ -543,7 +546,7 @@ class RobotWorker:
             # too: in a shared office another robot may have taken the one waiting.
             room = assignment.from_room or self._believed
             if room in self.world.rooms:
-                self.sim.place_parcel(room)
+                self.sim.place_parcel(room, claim=f"delivery-{assignment.delivery_id}")
         self.session = ModuleSession(
             self.sim,
             assignment.module,

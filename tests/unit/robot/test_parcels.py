@@ -77,3 +77,25 @@ def test_navigate_brings_the_robot_out_of_a_room_into_the_corridor(office: World
     assert run.succeeded, run.outcome
     assert sim.ground_truth().region == "corridor"
     assert run.steps < 300
+
+
+def test_two_deliveries_from_one_room_each_get_their_own_parcel(office: World) -> None:
+    sim = Simulator(office, seed=1)
+    first = sim.place_parcel("room1", claim="delivery-1")
+    second = sim.place_parcel("room1", claim="delivery-2")
+    assert first == "parcel1" and second == "parcel5"
+    # Asking again for either delivery finds its own parcel, nothing more is put down.
+    assert sim.place_parcel("room1", claim="delivery-2") == "parcel5"
+    assert sim.place_parcel("room1", claim="delivery-1") == "parcel1"
+    where = {o.name: o for o in sim.ground_truth().objects}
+    a, b = where["parcel1"], where["parcel5"]
+    assert a.region == b.region == "room1"
+    # Side by side under the light, not on top of each other (radius 10 mm each).
+    assert 20.0 < ((a.x - b.x) ** 2 + (a.y - b.y) ** 2) ** 0.5 <= 30.0
+
+
+def test_a_parcel_claim_survives_a_snapshot(office: World) -> None:
+    sim = Simulator(office, seed=1)
+    sim.place_parcel("room1", claim="delivery-1")
+    restored = Simulator.restore(office, sim.snapshot())
+    assert restored.place_parcel("room1", claim="delivery-2") == "parcel5"
