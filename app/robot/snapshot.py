@@ -43,7 +43,12 @@ def shared_state(office: Office) -> dict[str, Any]:
     return {
         "step": physics.step,
         "objects": [
-            {"name": o.name, "radius": float(o.shape.radius), **_body_state(o.body)}
+            {
+                "name": o.name,
+                "radius": float(o.shape.radius),
+                **_body_state(o.body),
+                **({"claim": o.claim} if o.claim is not None else {}),
+            }
             for o in physics.objects
         ],
         "next_parcel": physics.next_parcel,
@@ -75,6 +80,7 @@ def robot_state(office: Office, index: int) -> dict[str, Any]:
             "holding": p.holding,
             "object_in_reach": p.object_in_reach,
             "believed_room": p.believed_room,
+            "odometry": list(p.odometry),
         },
     }
 
@@ -104,6 +110,7 @@ def load_office(
             x, y = float(obj_state["x"]), float(obj_state["y"])
             by_name[name] = physics.add_object(name, (x, y), float(obj_state["radius"]))
         _set_body(by_name[name].body, obj_state)
+        by_name[name].claim = obj_state.get("claim")
     order = {str(o["name"]): i for i, o in enumerate(shared["objects"])}
     physics.objects.sort(key=lambda o: order[o.name])
     physics.next_parcel = int(shared["next_parcel"])
@@ -130,7 +137,16 @@ def load_office(
             holding=bool(p["holding"]),
             object_in_reach=bool(p["object_in_reach"]),
             believed_room=p["believed_room"],
+            odometry=_odometry(p.get("odometry")),
         )
+
+
+def _odometry(saved: Any) -> tuple[float, float, float]:
+    """A saved percept's odometry; snapshots from before it was saved start at the origin."""
+    if saved is None:
+        return (0.0, 0.0, 0.0)
+    x, y, heading = saved
+    return (float(x), float(y), float(heading))
 
 
 def _body_state(b: pymunk.Body) -> dict[str, float]:
