@@ -1,7 +1,11 @@
-"""Recompute Eq (3)-(4) priorities and the dispatch order for 10,000 open tasks.
+"""Recompute Eq (3)-(4) priorities and the dispatch order for 10,000 open tasks; time
+the sequence optimiser's decision with 7, 10 and 10,000 open tasks.
 
 The vectorised (numpy) path against the plain per-task loop, in the same run, on the
-same queue.  Prints a table, then one line of JSON with the figures (last stdout line).
+same queue.  A decision of the optimiser is the Eq (3)-(4) ranking of the whole queue
+plus ``plan_sequence`` over its top tasks (exact up to 10, the horizon beyond), timed
+against the ranking alone in the same run.  Prints tables, then one line of JSON with
+the figures (last stdout line).
 
     .venv/bin/python bench/planner.py [--tasks 10000] [--repeat 30]
 """
@@ -18,7 +22,9 @@ from datetime import UTC, datetime, timedelta
 
 import numpy as np
 
-from app.scheduler.model import DeliveryStatus, FeedbackKind, QueueEntry
+from app.scheduler import library as lib
+from app.scheduler.estimates import TravelCosts
+from app.scheduler.model import DeliveryStatus, FeedbackKind, Plan, QueueEntry
 from app.scheduler.priority import (
     PriorityWeights,
     QueueArrays,
@@ -27,9 +33,33 @@ from app.scheduler.priority import (
     priority_arrays,
     priority_components,
 )
+from app.scheduler.sequencing import EXACT_LIMIT, HORIZON, OpenTask, plan_sequence
+
+DELIVER = {
+    "subtasks": [
+        {
+            "name": "pick_up",
+            "modules": [
+                {"module": "navigate", "params": {}},
+                {"module": "go_to_room", "params": {"room": "$from"}},
+                {"module": "find_object", "params": {}},
+            ],
+        },
+        {
+            "name": "drop_off",
+            "modules": [
+                {"module": "navigate", "params": {}},
+                {"module": "go_to_room", "params": {"room": "$to"}},
+                {"module": "release_object", "params": {}},
+            ],
+        },
+    ]
+}
 
 ROOMS = ["room1", "room2", "room3", "room4"]
 TARGET_MS = 20.0
+DECISION_TARGETS_MS = {7: 5.0, 10: 5.0, 10_000: 20.0}
+STEP_S = 0.064
 
 
 def make_queue(n: int, now: datetime, seed: int = 1) -> list[QueueEntry]:
@@ -73,6 +103,61 @@ def timed(fn: Callable[[], object], repeat: int) -> list[float]:
     return samples
 
 
+def decision_bench(n: int, now: datetime, repeat: int) -> dict[str, float | int | bool | str]:
+    """One optimiser decision on ``n`` open tasks, against the Eq (3)-(4) ranking alone."""
+    weights = PriorityWeights()
+    queue = make_queue(n, now, seed=n)
+    rooms = {"room2"}
+    subtasks = lib.parse_definition(DELIVER, [*ROOMS, "corridor"])
+    plans: dict[tuple[str | None, str], Plan] = {}
+    for e in queue:
+        key = (e.from_room, e.to_room)
+        if key not in plans:
+            plans[key] = lib.expand(
+                "deliver", 1, subtasks, from_room=e.from_room, to_room=e.to_room
+            )
+    costs = TravelCosts()
+
+    def rank() -> list[int]:
+        a = QueueArrays.from_entries(queue)
+        comps = priority_arrays(a, now, rooms, weights)
+        order = dispatch_order_arrays(a, comps)
+        return [int(i) for i in order[: max(EXACT_LIMIT, HORIZON) + 1]]
+
+    def decide() -> object:
+        top = rank()
+        tasks = [
+            OpenTask(
+                id=queue[i].id,
+                plan=plans[(queue[i].from_room, queue[i].to_room)],
+                checkpoint=-1,
+                deadline_steps=(queue[i].deadline - now).total_seconds() / STEP_S,
+                rank=position,
+                critical=queue[i].feedback is FeedbackKind.CRITICAL,
+                minor=queue[i].feedback is FeedbackKind.MINOR,
+                held=queue[i].feedback is FeedbackKind.WAIT,
+            )
+            for position, i in enumerate(top)
+        ]
+        return plan_sequence(tasks, "room2", costs)
+
+    ranking = statistics.median(timed(rank, repeat))
+    samples = timed(decide, repeat)
+    decision = statistics.median(samples)
+    plan = decide()
+    target = DECISION_TARGETS_MS.get(n, TARGET_MS)
+    return {
+        "tasks": n,
+        "ranking_ms": round(ranking, 3),
+        "decision_ms": round(decision, 3),
+        "decision_max_ms": round(max(samples), 3),
+        "ratio": round(decision / ranking, 1),
+        "reason": plan.reason.value,  # type: ignore[attr-defined]
+        "target_ms": target,
+        "met": decision <= target,
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--tasks", type=int, default=10_000)
@@ -113,6 +198,15 @@ def main() -> None:
     vec_ms = statistics.median(rows["vectorised (columns kept)"])
     build_ms = statistics.median(rows["vectorised (+ build columns)"])
     print(f"speed-up (columns kept): {loop_ms / vec_ms:.1f}x; target < {TARGET_MS} ms")
+    decisions = [decision_bench(n, now, args.repeat) for n in (7, 10, args.tasks)]
+    print()
+    print(f"Sequence optimiser decision (ranking + plan_sequence), {args.repeat} runs each")
+    print(f"{'open tasks':>10} {'ranking ms':>11} {'decision ms':>12} {'ratio':>6} {'how':>8}")
+    for d in decisions:
+        print(
+            f"{d['tasks']:>10} {d['ranking_ms']:>11.3f} {d['decision_ms']:>12.3f} "
+            f"{d['ratio']:>6} {d['reason']:>8}  target <= {d['target_ms']} ms"
+        )
     print(
         json.dumps(
             {
@@ -124,6 +218,8 @@ def main() -> None:
                 "speedup": round(loop_ms / vec_ms, 1),
                 "target_ms": TARGET_MS,
                 "met": build_ms < TARGET_MS,
+                "decisions": decisions,
+                "decisions_met": all(d["met"] for d in decisions),
             }
         )
     )

@@ -1,0 +1,549 @@
+"""The sequence optimiser: the order of the open work that its own estimates say is best.
+
+Input: the open tasks the robot may do (their remaining subtasks from their checkpoint,
+deadline, feedback, whether the robot already works on one or carries its parcel, and
+their place in the Eq (3)-(4) order), the robot's room and the travel-cost estimates.
+Output: a :class:`SequencePlan` — the order, with the estimated start, pick-up and
+finish of every task in steps from now, and the reason the order was chosen, as a value.
+
+A task is done to its end once begun (one gripper: a pick-up is followed by its own
+drop-off).  The order must put, in this order (hard rules, the paper's semantics):
+
+1. tasks whose parcel the robot carries (nothing else fits the gripper);
+2. Critical tasks; 3. normal tasks; 4. Minor tasks (Minor sinks).
+
+Held tasks (Wait) are not scheduled until released.  Among the orders that keep these
+rules the objective is lexicographic: most tasks meeting their deadlines, then least
+total lateness, then fewest estimated steps; the Eq (3)-(4) order breaks ties (the order
+whose ranks read first in dictionary order).
+
+Up to :data:`EXACT_LIMIT` tasks the order is exact (depth-first branch and bound over
+the orders, children in Eq (3)-(4) order, with a lower bound and dominance on
+(tasks done, place)); beyond, the top :data:`HORIZON` tasks by Eq (3)-(4) are ordered by
+cheapest insertion and local search within :data:`MOVE_BUDGET` evaluated moves (the
+pure core reads no clock, so its time budget is counted in moves), the rest follow in
+Eq (3)-(4) order without estimates.  The horizon's order is never worse by the
+estimates than its Eq (3)-(4) order: that order is the search's starting point.
+
+Pure: no I/O, no clock.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from enum import StrEnum
+from itertools import pairwise
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from app.scheduler.estimates import TravelCosts, place_after
+from app.scheduler.model import Plan, load_after, skip_count
+
+EXACT_LIMIT = 10
+"""Up to this many tasks the order is exact."""
+
+HORIZON = 10
+"""Beyond :data:`EXACT_LIMIT`, how many of the top tasks by Eq (3)-(4) are ordered."""
+
+MOVE_BUDGET = 1500
+"""Beyond :data:`EXACT_LIMIT`, at most this many orders are evaluated by local search."""
+
+_EPSILON = 1e-6
+"""Slack for float sums computed in another order (the steps-to-go table)."""
+
+NODE_BUDGET = 200_000
+"""The exact search gives up (keeping the best order found) after this many nodes."""
+
+
+class SequenceReason(StrEnum):
+    """How the order was found."""
+
+    NOTHING = "nothing"
+    """No task to schedule."""
+    EXACT = "exact"
+    """The best order by the objective (all orders considered)."""
+    HORIZON = "horizon"
+    """Too many tasks for the exact search: the top ones ordered by local search."""
+    BUDGET = "budget"
+    """The exact search ran out of its node budget: the best order found so far."""
+
+
+@dataclass(frozen=True, slots=True)
+class OpenTask:
+    """A task the optimiser may schedule.
+
+    ``deadline_steps`` is its deadline in steps from now (negative: overdue); ``rank``
+    its 0-based place in the Eq (3)-(4) order; ``current`` marks the task the robot
+    works on now (its progress in the current subtask counts only if it goes first:
+    a task left for another resumes from its checkpoint); ``carried`` that its parcel is
+    in the robot's gripper (derived from the plan position when not given).
+    """
+
+    id: int
+    plan: Plan
+    checkpoint: int
+    deadline_steps: float
+    rank: int
+    module_index: int = 0
+    critical: bool = False
+    minor: bool = False
+    held: bool = False
+    current: bool = False
+
+    @property
+    def carried(self) -> bool:
+        """True when the robot holds this task's parcel (it must be finished first)."""
+        module_index = self.module_index if self.current else 0
+        return load_after(self.plan, self.checkpoint, module_index) > 0
+
+    @property
+    def tier(self) -> int:
+        """0 carried, 1 Critical, 2 normal, 3 Minor: the order keeps tiers ascending."""
+        if self.carried:
+            return 0
+        if self.critical:
+            return 1
+        return 3 if self.minor else 2
+
+
+@dataclass(frozen=True, slots=True)
+class PlannedTask:
+    """One task of a plan, in steps from now (None: not estimated, beyond the horizon)."""
+
+    id: int
+    start_steps: float | None
+    pickup_steps: float | None
+    """When its parcel is picked up (None: already aboard, or no pick-up ahead)."""
+    finish_steps: float | None
+    late: bool | None
+
+
+@dataclass(frozen=True, slots=True)
+class Objective:
+    """The lexicographic value of an order (smaller is better)."""
+
+    missed: int
+    lateness_steps: float
+    total_steps: float
+
+    def key(self) -> tuple[int, float, float]:
+        """The comparison key."""
+        return (self.missed, self.lateness_steps, self.total_steps)
+
+    def to_json(self) -> dict[str, Any]:
+        """For events."""
+        return {
+            "missed": self.missed,
+            "lateness_steps": round(self.lateness_steps, 1),
+            "total_steps": round(self.total_steps, 1),
+        }
+
+
+@dataclass(frozen=True, slots=True)
+class SequencePlan:
+    """The optimiser's answer: the order, its estimates, its value and why."""
+
+    tasks: tuple[PlannedTask, ...]
+    objective: Objective
+    reason: SequenceReason
+    nodes: int = 0
+
+    @property
+    def order(self) -> tuple[int, ...]:
+        """Task ids in the planned order."""
+        return tuple(t.id for t in self.tasks)
+
+    def to_json(self) -> dict[str, Any]:
+        """For the events that record a decision."""
+        return {
+            "order": list(self.order),
+            "reason": self.reason.value,
+            **self.objective.to_json(),
+        }
+
+
+# ---------------------------------------------------------------------------------------
+# Estimating one task from a place
+
+
+@dataclass(frozen=True, slots=True)
+class Leg:
+    """A task done from a place: its steps, when its pick-up is done, where it ends."""
+
+    steps: float
+    pickup: float | None
+    end: str | None
+
+
+def estimate_task(
+    task: OpenTask, origin: str | None, costs: TravelCosts, *, keep_progress: bool
+) -> Leg:
+    """The task's remaining work started at ``origin`` (modules the robot skips skipped)."""
+    plan = task.plan
+    place = origin
+    total = 0.0
+    pickup: float | None = None
+    for s_index in range(task.checkpoint + 1, len(plan.subtasks)):
+        subtask = plan.subtasks[s_index]
+        start = task.module_index if keep_progress and s_index == task.checkpoint + 1 else 0
+        if start == 0:
+            start = skip_count(subtask, place)
+        for call in subtask.modules[start:]:
+            total += costs.estimate(call, place)
+            place = place_after(call, place)
+            if pickup is None and call.module == "find_object":
+                pickup = total
+    return Leg(total, pickup, place)
+
+
+class _Table:
+    """Every task's leg from every place it can start at, by index (the search's data)."""
+
+    def __init__(
+        self, tasks: Sequence[OpenTask], robot_room: str | None, costs: TravelCosts
+    ) -> None:
+        self.tasks = list(tasks)
+        n = len(self.tasks)
+        self.first: list[Leg | None] = [
+            estimate_task(t, robot_room, costs, keep_progress=True)
+            if t.current and t.module_index > 0
+            else None
+            for t in self.tasks
+        ]
+        # Every place a task can start at: the robot's room and where tasks end.
+        places: list[str | None] = [robot_room]
+        legs: dict[str | None, list[Leg]] = {}
+        pending: list[str | None] = [robot_room]
+        for first in self.first:
+            if first is not None and first.end not in places:
+                places.append(first.end)
+                pending.append(first.end)
+        while pending:
+            place = pending.pop()
+            legs[place] = [estimate_task(t, place, costs, keep_progress=False) for t in self.tasks]
+            for leg in legs[place]:
+                if leg.end not in places:
+                    places.append(leg.end)
+                    pending.append(leg.end)
+        self.places = places
+        self.place_index = {p: i for i, p in enumerate(places)}
+        self.legs = [[legs[p][j] for p in places] for j in range(n)]
+        self.steps = [[leg.steps for leg in row] for row in self.legs]
+        self.ends = [[self.place_index[leg.end] for leg in row] for row in self.legs]
+        self.least = [
+            min(row if f is None else [*row, f.steps])
+            for row, f in zip(self.steps, self.first, strict=True)
+        ]
+        self.deadline = [t.deadline_steps for t in self.tasks]
+        self.rank = [t.rank for t in self.tasks]
+        self.tier = [t.tier for t in self.tasks]
+
+    def leg(self, j: int, place: int, position: int) -> tuple[float, int, Leg]:
+        """Steps, end place index and leg of task ``j`` at ``position`` from ``place``."""
+        first = self.first[j]
+        if position == 0 and place == 0 and first is not None:
+            return first.steps, self.place_index[first.end], first
+        leg = self.legs[j][place]
+        return leg.steps, self.ends[j][place], leg
+
+    def evaluate(self, order: Sequence[int]) -> tuple[tuple[int, float, float], list[PlannedTask]]:
+        """The objective key of ``order`` (indices) and its planned tasks."""
+        t = 0.0
+        missed = 0
+        lateness = 0.0
+        place = 0
+        planned: list[PlannedTask] = []
+        for position, j in enumerate(order):
+            steps, place_next, leg = self.leg(j, place, position)
+            start = t
+            t += steps
+            over = t - self.deadline[j]
+            if over > 0:
+                missed += 1
+                lateness += over
+            planned.append(
+                PlannedTask(
+                    id=self.tasks[j].id,
+                    start_steps=start,
+                    pickup_steps=None if leg.pickup is None else start + leg.pickup,
+                    finish_steps=t,
+                    late=over > 0,
+                )
+            )
+            place = place_next
+        return (missed, lateness, t), planned
+
+    def key(self, order: Sequence[int]) -> tuple[int, float, float]:
+        """The objective key of ``order`` alone (no planned tasks: the hot path)."""
+        t = 0.0
+        missed = 0
+        lateness = 0.0
+        place = 0
+        for position, j in enumerate(order):
+            steps, place, _ = self.leg(j, place, position)
+            t += steps
+            over = t - self.deadline[j]
+            if over > 0:
+                missed += 1
+                lateness += over
+        return (missed, lateness, t)
+
+    def ranks(self, order: Sequence[int]) -> list[int]:
+        """The tie-break: the Eq (3)-(4) ranks in planned order."""
+        return [self.rank[j] for j in order]
+
+    def feasible(self, order: Sequence[int]) -> bool:
+        """True when the order keeps the tiers ascending."""
+        tiers = [self.tier[j] for j in order]
+        return all(a <= b for a, b in pairwise(tiers))
+
+
+def rank_order(tasks: Sequence[OpenTask]) -> list[OpenTask]:
+    """The Eq (3)-(4) order of the schedulable tasks, with the hard rules applied."""
+    return sorted((t for t in tasks if not t.held), key=lambda t: (t.tier, t.rank))
+
+
+# ---------------------------------------------------------------------------------------
+# The exact search
+
+_Layer = tuple[npt.NDArray[np.int64], npt.NDArray[np.bool_], npt.NDArray[np.int64]]
+_LAYERS: dict[int, list[_Layer]] = {}
+
+
+def _layers(n: int) -> list[_Layer]:
+    """The subsets of ``n`` tasks by size (1 … n): masks, membership, masks without each."""
+    if n not in _LAYERS:
+        masks = np.arange(1 << n, dtype=np.int64)
+        bits = np.int64(1) << np.arange(n, dtype=np.int64)
+        sizes = ((masks[:, None] & bits[None, :]) != 0).sum(axis=1)
+        layers = []
+        for size in range(1, n + 1):
+            layer = masks[sizes == size]
+            member = (layer[:, None] & bits[None, :]) != 0
+            layers.append((layer, member, layer[:, None] ^ bits[None, :]))
+        _LAYERS[n] = layers
+    return _LAYERS[n]
+
+
+def steps_to_go(table: _Table) -> npt.NDArray[np.float64]:
+    """The fewest estimated steps to do each subset of the tasks from each place.
+
+    ``h[mask, p]`` (Held-Karp, keeping the tier rule; deadlines ignored): a lower bound
+    on the steps of every order of the tasks in ``mask`` started at place ``p``.
+    """
+    n = len(table.tasks)
+    places = len(table.places)
+    steps = np.array(table.steps, dtype=np.float64).reshape(n, places)
+    ends = np.array(table.ends, dtype=np.int64).reshape(n, places)
+    tiers = np.array(table.tier, dtype=np.int64)
+    one_tier = bool((tiers == tiers[0]).all())
+    h = np.full((1 << n, places), np.inf)
+    h[0] = 0.0
+    h_flat = h.reshape(-1)  # a view: rows written below are read through it
+    for layer, member, before in _layers(n):
+        eligible = member
+        if not one_tier:
+            tier_of = np.where(member, tiers[None, :], 9)
+            eligible = member & (tier_of == tier_of.min(axis=1, keepdims=True))
+        # cand[m, j, p] = steps[j, p] + h[mask m without j, where j ends from p]
+        cand = steps + h_flat.take(before[:, :, None] * places + ends)
+        h[layer] = np.where(eligible[:, :, None], cand, np.inf).min(axis=1)
+    return h
+
+
+class _Exact:
+    def __init__(self, table: _Table, start: list[int]) -> None:
+        self.table = table
+        self.n = len(table.tasks)
+        self.best_key = table.key(start)
+        self.best = list(start)
+        self.best_ranks = table.ranks(start)
+        self.nodes = 0
+        self.exhausted = False
+        self.seen: dict[tuple[int, int], list[tuple[float, int, float]]] = {}
+        # children in Eq (3)-(4) order, so the search meets orders in tie-break order
+        self.by_rank = sorted(range(self.n), key=lambda j: table.rank[j])
+        self.h = steps_to_go(table).tolist()
+        self.full = (1 << self.n) - 1
+
+    def run(self) -> None:
+        self._dfs(0, 0, 0.0, 0, 0.0, [])
+
+    def _dfs(
+        self, mask: int, place: int, t: float, missed: int, lateness: float, prefix: list[int]
+    ) -> None:
+        table = self.table
+        k = len(prefix)
+        if k == self.n:
+            key = (missed, lateness, t)
+            ranks = table.ranks(prefix)
+            if (key, ranks) < (self.best_key, self.best_ranks):
+                self.best_key, self.best, self.best_ranks = key, list(prefix), ranks
+            return
+        self.nodes += 1
+        if self.nodes > NODE_BUDGET:
+            self.exhausted = True
+            return
+        # lower bound on the final value: each task starts where the robot is now or
+        # where another task still to do ends; the steps to go are Held-Karp's
+        rest = [j for j in self.by_rank if not mask >> j & 1]
+        lb_missed = missed
+        lb_late = lateness
+        least = table.least
+        deadline = table.deadline
+        for j in rest:
+            over = t + least[j] - deadline[j]
+            if over > 0:
+                lb_missed += 1
+                lb_late += over
+        lb_t = t if k == 0 else t + self.h[self.full ^ mask][place]
+        best_missed, best_late, best_t = self.best_key
+        if lb_missed != best_missed:
+            if lb_missed > best_missed:
+                return
+        elif abs(lb_late - best_late) > _EPSILON:
+            if lb_late > best_late:
+                return
+        elif lb_t > best_t + _EPSILON:
+            return
+        elif lb_t >= best_t - _EPSILON and table.ranks(prefix) > self.best_ranks[:k]:
+            return  # at best as good as the best order, and later in the tie-break
+        # dominance: an earlier (tie-break-better) prefix reached the same tasks and place
+        # no later, with no more missed and no more lateness
+        if k:
+            labels = self.seen.setdefault((mask, place), [])
+            for lt, lm, ll in labels:
+                if lt <= t and lm <= missed and ll <= lateness:
+                    return
+            labels.append((t, missed, lateness))
+        tier = min(table.tier[j] for j in rest)
+        for j in rest:
+            if table.tier[j] != tier:
+                continue
+            steps, end, _ = table.leg(j, place, k)
+            finish = t + steps
+            over = finish - table.deadline[j]
+            prefix.append(j)
+            if over > 0:
+                self._dfs(mask | 1 << j, end, finish, missed + 1, lateness + over, prefix)
+            else:
+                self._dfs(mask | 1 << j, end, finish, missed, lateness, prefix)
+            prefix.pop()
+            if self.exhausted:
+                return
+
+
+# ---------------------------------------------------------------------------------------
+# The horizon heuristic
+
+
+def _improve(table: _Table, order: list[int], budget: int) -> list[int]:
+    """Cheapest insertion, then moves of one task (or-opt) and swaps, first improvement.
+
+    Starts from ``order`` (feasible) and only ever accepts a strictly better feasible
+    order, so the result is never worse than ``order``.
+    """
+    best = list(order)
+    best_key = table.key(best)
+    evaluations = 0
+    # cheapest insertion, tasks taken in Eq (3)-(4) order
+    built: list[int] = []
+    for j in order:
+        options = []
+        for i in range(len(built) + 1):
+            candidate = [*built[:i], j, *built[i:]]
+            if table.feasible(candidate):
+                options.append((table.key(candidate), i, candidate))
+                evaluations += 1
+        built = min(options)[2]
+    inserted = table.key(built)
+    if inserted < best_key:
+        best, best_key = built, inserted
+    improved = True
+    n = len(best)
+    while improved and evaluations < budget:
+        improved = False
+        for a in range(n):
+            for b in range(n):
+                if a == b:
+                    continue
+                moved = list(best)
+                moved.insert(b, moved.pop(a))
+                swapped = list(best)
+                swapped[a], swapped[b] = swapped[b], swapped[a]
+                for candidate in (moved, swapped):
+                    if not table.feasible(candidate):
+                        continue
+                    evaluations += 1
+                    key = table.key(candidate)
+                    if key < best_key:
+                        best, best_key, improved = candidate, key, True
+                        break
+                if improved or evaluations >= budget:
+                    break
+            if improved or evaluations >= budget:
+                break
+    return best
+
+
+# ---------------------------------------------------------------------------------------
+# The entry point
+
+
+def plan_sequence(
+    tasks: Sequence[OpenTask],
+    robot_room: str | None,
+    costs: TravelCosts,
+    *,
+    exact_limit: int = EXACT_LIMIT,
+    horizon: int = HORIZON,
+) -> SequencePlan:
+    """The best order of ``tasks`` by its estimates (see the module docstring)."""
+    ordered = rank_order(tasks)
+    if not ordered:
+        return SequencePlan((), Objective(0, 0.0, 0.0), SequenceReason.NOTHING)
+    if len(ordered) <= exact_limit:
+        table = _Table(ordered, robot_room, costs)
+        start = list(range(len(ordered)))
+        search = _Exact(table, start)
+        search.run()
+        key, planned = table.evaluate(search.best)
+        reason = SequenceReason.BUDGET if search.exhausted else SequenceReason.EXACT
+        return SequencePlan(tuple(planned), Objective(*key), reason, search.nodes)
+    head, tail = ordered[:horizon], ordered[horizon:]
+    table = _Table(head, robot_room, costs)
+    best = _improve(table, list(range(len(head))), MOVE_BUDGET)
+    key, planned = table.evaluate(best)
+    rest = tuple(PlannedTask(t.id, None, None, None, None) for t in tail)
+    return SequencePlan((*planned, *rest), Objective(*key), SequenceReason.HORIZON)
+
+
+def evaluate_order(
+    tasks: Sequence[OpenTask], order: Sequence[int], robot_room: str | None, costs: TravelCosts
+) -> Objective:
+    """The objective of doing ``tasks`` in the order of the ids ``order`` (for callers
+    comparing an order of their own, e.g. going on with the current plan)."""
+    by_id = {t.id: t for t in tasks}
+    chosen = [by_id[i] for i in order]
+    table = _Table(chosen, robot_room, costs)
+    return Objective(*table.key(list(range(len(chosen)))))
+
+
+__all__ = [
+    "EXACT_LIMIT",
+    "HORIZON",
+    "MOVE_BUDGET",
+    "Leg",
+    "Objective",
+    "OpenTask",
+    "PlannedTask",
+    "SequencePlan",
+    "SequenceReason",
+    "estimate_task",
+    "evaluate_order",
+    "plan_sequence",
+    "rank_order",
+]

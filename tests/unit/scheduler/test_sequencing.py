@@ -1,0 +1,190 @@
+"""The sequence optimiser: exact against brute force, the horizon never worse than Eq 3-4."""
+
+from __future__ import annotations
+
+from itertools import permutations
+
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from app.scheduler import library as lib
+from app.scheduler.estimates import TravelCosts
+from app.scheduler.model import Plan, TravelStat
+from app.scheduler.sequencing import (
+    OpenTask,
+    SequenceReason,
+    _Table,
+    evaluate_order,
+    plan_sequence,
+    rank_order,
+)
+from tests.unit.scheduler.support import default_library
+
+ROOMS = ("room1", "room2", "room3", "room4")
+PLACES = (*ROOMS, "corridor")
+DELIVER = lib.parse_definition(default_library()["deliver"], frozenset(PLACES))
+
+
+def deliver(from_room: str, to_room: str) -> Plan:
+    return lib.expand("deliver", 1, DELIVER, from_room=from_room, to_room=to_room)
+
+
+@st.composite
+def costs(draw: st.DrawFn) -> TravelCosts:
+    """Learned costs per (origin, room): integer means, so the orders' sums are exact."""
+    stats = {}
+    for origin in (*PLACES, "unknown"):
+        for room in ROOMS:
+            if draw(st.booleans()):
+                stats[(origin, room)] = TravelStat(draw(st.integers(40, 600)) * 1.0, 1_000_000)
+    return TravelCosts(stats)
+
+
+@st.composite
+def instances(draw: st.DrawFn, size: tuple[int, int]) -> tuple[list[OpenTask], str]:
+    n = draw(st.integers(*size))
+    tasks = []
+    current = draw(st.integers(-1, n - 1))
+    for i in range(n):
+        a, b = draw(st.permutations(ROOMS))[:2]
+        plan = deliver(a, b)
+        flag = draw(st.sampled_from(["none"] * 6 + ["critical", "minor", "held"]))
+        is_current = i == current
+        checkpoint = draw(st.integers(-1, 0)) if is_current else -1
+        module_index = draw(st.integers(0, 1)) if is_current else 0
+        tasks.append(
+            OpenTask(
+                id=i + 1,
+                plan=plan,
+                checkpoint=checkpoint,
+                module_index=module_index,
+                deadline_steps=draw(st.integers(300, 5000)) * 1.0,
+                rank=draw(st.integers(0, 1000)) * 100 + i,
+                critical=flag == "critical",
+                minor=flag == "minor",
+                held=flag == "held" and not is_current,
+                current=is_current,
+            )
+        )
+    return tasks, draw(st.sampled_from(PLACES))
+
+
+def brute_force(tasks: list[OpenTask], room: str, travel: TravelCosts) -> tuple[int, ...]:
+    """The best order by trying every one that keeps the hard rules."""
+    ordered = rank_order(tasks)
+    table = _Table(ordered, room, travel)
+    best: tuple[object, ...] | None = None
+    best_order: tuple[int, ...] = ()
+    for order in permutations(range(len(ordered))):
+        if not table.feasible(order):
+            continue
+        value = (table.key(order), table.ranks(order))
+        if best is None or value < best:
+            best, best_order = value, order
+    return tuple(ordered[j].id for j in best_order)
+
+
+@settings(max_examples=150, deadline=None)
+@given(instances((1, 6)), costs())
+def test_exact_order_equals_brute_force(
+    instance: tuple[list[OpenTask], str], travel: TravelCosts
+) -> None:
+    tasks, room = instance
+    plan = plan_sequence(tasks, room, travel)
+    assert plan.order == brute_force(tasks, room, travel)
+    assert plan.reason in (SequenceReason.EXACT, SequenceReason.NOTHING)
+
+
+@settings(max_examples=100, deadline=None)
+@given(instances((4, 9)), costs(), st.integers(2, 6))
+def test_horizon_is_never_worse_than_the_eq34_order(
+    instance: tuple[list[OpenTask], str], travel: TravelCosts, horizon: int
+) -> None:
+    tasks, room = instance
+    plan = plan_sequence(tasks, room, travel, exact_limit=1, horizon=horizon)
+    ordered = rank_order(tasks)
+    if len(ordered) <= 1:
+        return
+    head = [t.id for t in ordered[:horizon]]
+    baseline = evaluate_order(tasks, head, room, travel)
+    assert plan.reason is SequenceReason.HORIZON
+    assert plan.objective.key() <= baseline.key()
+    assert sorted(plan.order) == sorted(t.id for t in ordered)
+    beyond = plan.tasks[len(head) :]
+    assert all(t.finish_steps is None for t in beyond)
+
+
+def task(
+    i: int,
+    a: str,
+    b: str,
+    deadline: float,
+    *,
+    critical: bool = False,
+    minor: bool = False,
+    held: bool = False,
+) -> OpenTask:
+    return OpenTask(
+        id=i,
+        plan=deliver(a, b),
+        checkpoint=-1,
+        deadline_steps=deadline,
+        rank=i,
+        critical=critical,
+        minor=minor,
+        held=held,
+    )
+
+
+def test_chaining_saves_steps_and_the_plan_says_when() -> None:
+    # By Eq 3-4: room1→room2, then room3→room4, then room2→room3; chaining the second
+    # and the third saves the trip out of room2 and back.
+    tasks = [
+        task(1, "room1", "room2", 9000),
+        task(2, "room3", "room4", 9500),
+        task(3, "room2", "room3", 10000),
+    ]
+    plan = plan_sequence(tasks, "corridor", TravelCosts())
+    assert plan.order == (1, 3, 2)
+    assert plan.reason is SequenceReason.EXACT
+    eq34 = evaluate_order(tasks, [1, 2, 3], "corridor", TravelCosts())
+    assert plan.objective.total_steps < eq34.total_steps - 200
+    starts = [t.start_steps for t in plan.tasks]
+    finishes = [t.finish_steps for t in plan.tasks]
+    assert starts[0] == 0 and starts[1:] == finishes[:-1]
+    for t in plan.tasks:
+        assert t.start_steps is not None and t.pickup_steps is not None
+        assert t.finish_steps is not None and t.start_steps < t.pickup_steps < t.finish_steps
+
+
+def test_deadlines_come_before_steps() -> None:
+    # Chaining 1→3 is shorter, but task 2's deadline is met only if it goes second.
+    tasks = [
+        task(1, "room1", "room2", 9000),
+        task(2, "room3", "room4", 1200),
+        task(3, "room2", "room3", 10000),
+    ]
+    plan = plan_sequence(tasks, "corridor", TravelCosts())
+    assert plan.objective.missed == 0
+    assert plan.order.index(2) < 2
+
+
+def test_critical_first_minor_last_held_not_scheduled_carried_before_all() -> None:
+    carried = OpenTask(
+        id=9,
+        plan=deliver("room4", "room1"),
+        checkpoint=0,
+        deadline_steps=99_000,
+        rank=8,
+        current=True,
+    )
+    tasks = [
+        task(1, "room1", "room2", 500, minor=True),
+        task(2, "room3", "room4", 9000),
+        task(3, "room2", "room3", 10000, critical=True),
+        task(4, "room1", "room3", 800, held=True),
+        carried,
+    ]
+    plan = plan_sequence(tasks, "room4", TravelCosts())
+    assert plan.order == (9, 3, 2, 1)
+    assert plan.tasks[0].pickup_steps is None  # its parcel is already aboard
