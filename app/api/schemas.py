@@ -176,6 +176,7 @@ class RoomPublic(BaseModel):
     """A room: its door's colour and whether the door is open."""
 
     name: str
+    display_name: str = Field(description="what people call it, e.g. 'Mail room' (else the id)")
     colour: str
     door_open: bool
     door_changed_at: datetime | None
@@ -213,6 +214,7 @@ class WallPublic(BaseModel):
 
 class RegionPublic(BaseModel):
     name: str
+    display_name: str = Field(description="what people call it (else the id)")
     kind: str = Field(description="room or corridor")
     rect: tuple[float, float, float, float] = Field(description="x0, y0, x1, y1 in mm")
 

@@ -39,6 +39,8 @@ class RoomState:
     colour: str
     door_open: bool
     door_changed_at: datetime | None
+    display_name: str = ""
+    """What people call the room (the world file's ``display_name``, else its id)."""
 
 
 class OfficeService:
@@ -82,6 +84,7 @@ class OfficeService:
         async with self._db.read_session() as session:
             rows = {r.room: r for r in await session.scalars(select(DoorStateRow))}
         out = []
+        labels = self.world.display_names()
         for door in self.world.doors:
             row = rows.get(door.room)
             out.append(
@@ -90,6 +93,7 @@ class OfficeService:
                     colour=door.colour,
                     door_open=row.open if row else door.open,
                     door_changed_at=row.updated_at if row else None,
+                    display_name=labels.get(door.room, door.room),
                 )
             )
         return out
@@ -109,7 +113,7 @@ class OfficeService:
         self._hub.publish(LiveEvent(WORLD, {"type": "door", "room": room, "open": open_}))
         self._on_change()
         colour = self.world.door_colour(room)
-        return RoomState(room, colour, open_, now)
+        return RoomState(room, colour, open_, now, self.world.display_names().get(room, room))
 
     async def speed(self) -> float:
         """The simulation speed factor (1 = real time, 0 = as fast as possible)."""

@@ -49,11 +49,21 @@ class Wall:
 
 @dataclass(frozen=True, slots=True)
 class Region:
-    """A named rectangle ``(x0, y0, x1, y1)`` in mm; ``kind`` is ``"room"`` or ``"corridor"``."""
+    """A named rectangle ``(x0, y0, x1, y1)`` in mm; ``kind`` is ``"room"`` or ``"corridor"``.
+
+    ``display_name`` is what people call it ("Mail room"); the id ``name`` when the
+    world file gives none.
+    """
 
     name: str
     kind: str
     rect: tuple[float, float, float, float]
+    display_name: str = ""
+
+    @property
+    def label(self) -> str:
+        """The display name, or the id when there is none."""
+        return self.display_name or self.name
 
     def contains(self, x: float, y: float) -> bool:
         """Whether the point (mm) lies inside or on the edge of the rectangle."""
@@ -167,6 +177,10 @@ class World:
             if d.room == room:
                 return d
         raise KeyError(room)
+
+    def display_names(self) -> dict[str, str]:
+        """Every region's display name (its id when the world file gives none)."""
+        return {r.name: r.label for r in self.regions}
 
     def door_colour(self, room: str) -> str:
         """The colour of ``room``'s door (its colour when open)."""
@@ -366,7 +380,10 @@ def _parse_regions(raws: list[Any], w: _Where) -> list[Region]:
         x0, y0, x1, y1 = (_number(v, where, w) for v in rect_raw)
         if not (x0 < x1 and y0 < y1):
             raise w.fail(where, "rect must have x0 < x1 and y0 < y1")
-        region = Region(name, kind, (x0, y0, x1, y1))
+        display = raw.get("display_name", "") if isinstance(raw, dict) else ""
+        if not isinstance(display, str) or len(display) > 40 or display != display.strip():
+            raise w.fail(where, "display_name must be text of at most 40 characters, trimmed")
+        region = Region(name, kind, (x0, y0, x1, y1), display)
         for j, other in enumerate(regions):
             if other.name == name:
                 raise w.fail(where, "name used twice")

@@ -8,12 +8,14 @@ from tests.api.conftest import Api
 async def test_rooms_list_colours_and_open_doors(api: Api, alice: dict[str, str]) -> None:
     response = await api.client.get("/api/rooms", headers=alice)
     assert response.status_code == 200
-    rooms = {r["name"]: (r["colour"], r["door_open"]) for r in response.json()["data"]}
+    rooms = {
+        r["name"]: (r["display_name"], r["colour"], r["door_open"]) for r in response.json()["data"]
+    }
     assert rooms == {
-        "room1": ("red", True),
-        "room2": ("green", True),
-        "room3": ("blue", True),
-        "room4": ("yellow", True),
+        "room1": ("Mail room", "red", True),
+        "room2": ("Kitchen", "green", True),
+        "room3": ("Meeting room", "blue", True),
+        "room4": ("Print room", "yellow", True),
     }
 
 
@@ -21,6 +23,7 @@ async def test_world_geometry_is_drawable(api: Api, alice: dict[str, str]) -> No
     body = (await api.client.get("/api/world", headers=alice)).json()
     assert len(body["doors"]) == 4 and len(body["lights"]) == 4
     assert {r["kind"] for r in body["regions"]} == {"room", "corridor"}
+    assert {r["name"]: r["display_name"] for r in body["regions"]}["room3"] == "Meeting room"
     assert len(body["walls"]) >= 10
     width, height = body["size"]
     for wall in body["walls"]:

@@ -115,7 +115,7 @@ def test_member_submits_a_delivery_and_sees_it_in_the_queue(
     delivery_id = submit(page, "room2", "room1", note="the blue folder")
 
     row = page.locator(f"#queue-list li[data-id='{delivery_id}']")
-    expect(row).to_contain_text("room2 → room1")
+    expect(row).to_contain_text("room2 (Kitchen) → room1 (Mail room)")
     expect(row).to_contain_text("you")
     mine = page.locator(f"#mine-list li[data-id='{delivery_id}']")
     expect(mine).to_contain_text("the blue folder")
@@ -249,7 +249,7 @@ def test_another_member_cannot_see_the_first_ones_note(
 
     bob = pages.signed_in(make_user())
     row = bob.locator(f"#queue-list li[data-id='{delivery_id}']")
-    expect(row).to_contain_text("room4 → room3")
+    expect(row).to_contain_text("room4 (Print room) → room3 (Meeting room)")
     row.get_by_role("button").first.click()
     expect(row.locator(".history")).to_contain_text("submitted")
     # Feedback from alice reaches bob's page through the live feed, still without the note.

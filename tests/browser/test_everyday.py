@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from playwright.sync_api import expect
 
-from tests.browser.conftest import ADMIN, Api, Pages, screenshot
+from tests.browser.conftest import ADMIN, PHONE, Api, Pages, screenshot
 from tests.browser.test_dashboard import empty_queue
 
 pytestmark = pytest.mark.browser
@@ -125,3 +125,57 @@ def test_an_operator_disables_a_user_whose_open_page_signs_out(
     screenshot(operator, "operator-users")
     row.get_by_role("button", name="Enable").click()
     expect(row).to_have_attribute("data-active", "true")
+
+
+def test_rooms_have_names_and_a_click_on_the_map_picks_from_and_to(
+    pages: Pages, make_user: Callable[..., tuple[str, str]]
+) -> None:
+    page = pages.signed_in(make_user())
+    form = page.locator("#submit-form")
+    expect(form.get_by_label("From", exact=True).locator("option[value=room1]")).to_have_text(
+        "room1 (Mail room), red door"
+    )
+
+    def click_room(x_mm: float, y_mm: float) -> None:
+        x, y = page.evaluate(f"() => window.errand.map.toCanvas({x_mm}, {y_mm})")
+        page.locator("#map").click(position={"x": x, "y": y})
+
+    click_room(1050, 250)  # inside room4
+    expect(form.get_by_label("From", exact=True)).to_have_value("room4")
+    expect(page.locator("#submit-pick")).to_contain_text("room4 (Print room)")
+    click_room(450, 1050)  # inside room1
+    expect(form.get_by_label("To", exact=True)).to_have_value("room1")
+    with page.expect_response(lambda r: r.url.endswith("/api/deliveries")) as answer:
+        form.get_by_role("button", name="Submit delivery").click()
+    assert answer.value.status == 201
+    row = page.locator(f"#queue-list li[data-id='{answer.value.json()['id']}']")
+    expect(row).to_contain_text("room4 (Print room) → room1 (Mail room)")
+    # the log shows one kind when asked
+    page.get_by_label("show").select_option("queue")
+    expect(page.locator("#log li.log-queue").first).to_be_visible()
+    assert page.locator("#log li:visible:not(.log-queue)").count() == 0
+
+
+def test_small_fixes_form_errors_go_and_phone_rows_show_the_destination(
+    pages: Pages, make_user: Callable[..., tuple[str, str]]
+) -> None:
+    page = pages.signed_in(make_user(), viewport=PHONE)
+    form = page.locator("#submit-form")
+    form.get_by_label("minutes from now").fill("0")
+    form.get_by_role("button", name="Submit delivery").click()
+    error = form.locator("[data-error-for=due_in_s]")
+    expect(error).to_contain_text("minutes above 0")
+    page.locator("#history-form").get_by_role("button", name="Show").click()  # a later action
+    expect(error).to_have_text("")
+    form.get_by_label("minutes from now").fill("20")
+    with page.expect_response(lambda r: r.url.endswith("/api/deliveries")) as answer:
+        form.get_by_role("button", name="Submit delivery").click()
+    delivery_id = answer.value.json()["id"]
+    what = page.locator(f"#queue-list li[data-id='{delivery_id}'] .q-what")
+    expect(what).to_contain_text("→ room1 (Mail room)")
+    cut = what.evaluate("el => el.scrollWidth > el.clientWidth + 1")
+    assert not cut, "the queue row cuts off its destination on a phone"
+    # my deliveries has no scroll box of its own that could hide an open delivery
+    overflow = page.locator("#mine-list").evaluate("el => getComputedStyle(el).overflowY")
+    assert overflow == "visible"
+    screenshot(page, "phone-view")

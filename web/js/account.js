@@ -3,7 +3,7 @@
 
 import { api } from "./api.js";
 import { submitting } from "./forms.js";
-import { h } from "./util.js";
+import { h, roomLabel } from "./util.js";
 
 /** Set up accounts on `page`. Returns `refreshUsers()` (operators' list; a no-op for members). */
 export function setupAccount(page) {
@@ -56,7 +56,7 @@ export function setupAccount(page) {
       { dataset: { user: u.username, active: String(u.active) } },
       h("td", {}, u.username, self ? h("span", { class: "muted" }, " (you)") : null),
       h("td", {}, u.role),
-      h("td", {}, u.home_room ? (page.roomLabel ? page.roomLabel(u.home_room) : u.home_room) : "—"),
+      h("td", {}, u.home_room ? roomLabel(u.home_room) : "—"),
       h("td", {}, h("span", { class: `badge ${u.active ? "st-done" : "st-cancelled"}` }, u.active ? "active" : "disabled")),
       h(
         "td",

@@ -6,6 +6,8 @@ import { LiveFeed } from "./live.js";
 import { eventSummary } from "./queue.js";
 
 const HISTORY_MAX = 40; // events kept per delivery for the "why" panels
+const REFLEX = "avoid_obstacles"; // the common module that only keeps the robot clear
+const loggedModule = new Map(); // robot id -> the module its last log line named
 const STATUS_TEXT = { connecting: "connecting…", live: "live", reconnecting: "reconnecting…", offline: "offline" };
 
 /** Set up the live feed of `page`; returns `feed` (start it once signed in) and `onRobot`. */
@@ -34,8 +36,13 @@ export function setupFeed(page) {
     // One robot in the panel: the first one seen (the office has one by default).
     if (id !== state.robots.keys().next().value) return;
     page.robotPanel.update(t);
-    if (previous && previous.module !== t.module && t.module) {
-      page.log("robot", `${id}: ${t.module.replaceAll("_", " ")}`, t.delivery_id ? `for #${t.delivery_id}` : "", t.at);
+    // One line when the module at work changes; the obstacle reflex, which takes the
+    // wheels for a few steps at a time, is not a change of work.
+    if (t.module && t.module !== REFLEX && t.module !== loggedModule.get(id)) {
+      if (loggedModule.has(id)) page.log("robot", `${id}: ${t.module.replaceAll("_", " ")}`, t.delivery_id ? `for #${t.delivery_id}` : "", t.at);
+      loggedModule.set(id, t.module);
+    } else if (!t.module && t.status === "parked") {
+      loggedModule.set(id, null);
     }
     if (previous?.delivery_id !== t.delivery_id) page.updateActive();
     else if (previous?.module !== t.module) page.markCurrentModule(t.module);

@@ -59,3 +59,27 @@ export async function submitting(form, action) {
     if (button) button.disabled = false;
   }
 }
+
+/**
+ * An error message belongs to the action that caused it: editing a field clears that
+ * field's message and its form's, and any later action elsewhere (a button, another
+ * form) clears every other form's messages and the page's error lines.
+ */
+export function clearErrorsOnLaterActions(root = document) {
+  const forget = (keep) => {
+    for (const form of root.querySelectorAll("form")) if (form !== keep) clearErrors(form);
+    for (const line of root.querySelectorAll(".form-error[id]")) if (!keep?.contains(line)) line.textContent = "";
+  };
+  root.addEventListener("input", (event) => {
+    const form = event.target.closest?.("form");
+    if (!form || !event.target.name) return;
+    for (const slot of form.querySelectorAll(`[data-error-for="${CSS.escape(event.target.name)}"], [data-error-for="_form"]`)) slot.textContent = "";
+    event.target.removeAttribute("aria-invalid");
+  });
+  // capture: runs before the action's own handler, which may show a fresh error
+  root.addEventListener("click", (event) => {
+    const button = event.target.closest?.("button");
+    if (button) forget(button.closest("form"));
+  }, true);
+  root.addEventListener("submit", (event) => forget(event.target), true);
+}

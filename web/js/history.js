@@ -4,7 +4,7 @@
 import { api } from "./api.js";
 import { submitting } from "./forms.js";
 import { statusBadges } from "./queue.js";
-import { fmtTime, h, route } from "./util.js";
+import { fmtTime, h, roomLabel, route } from "./util.js";
 
 /** "on time by 4 min", "late by 2 min", "just on time": a delivery's lateness in words. */
 export function fmtLateness(seconds) {
@@ -57,7 +57,7 @@ export function setupHistory(page) {
       "tr",
       { dataset: { id: d.id, status: d.status } },
       h("td", { class: "num" }, `#${d.id}`),
-      h("td", { class: "nowrap" }, page.routeText ? page.routeText(d) : route(d)),
+      h("td", {}, route(d)),
       h("td", {}, d.owner),
       h("td", {}, statusBadges(d)),
       h("td", { class: "nowrap" }, fmtWhen(d.created_at)),
@@ -103,7 +103,7 @@ export function setupHistory(page) {
     for (const id of ["history-from", "history-to"]) {
       const select = $(id);
       const kept = select.value;
-      select.replaceChildren(h("option", { value: "" }, "any"), ...rooms.map((r) => h("option", { value: r.name }, page.roomLabel ? page.roomLabel(r.name) : r.name)));
+      select.replaceChildren(h("option", { value: "" }, "any"), ...rooms.map((r) => h("option", { value: r.name }, roomLabel(r.name))));
       select.value = kept;
     }
   }

@@ -1,4 +1,5 @@
-// The event log: queue, robot, world and notice lines, newest first, at most LOG_MAX.
+// The event log: queue, robot, world and notice lines, newest first, at most LOG_MAX;
+// the kind selector shows one kind only.
 
 import { fmtClock, h } from "./util.js";
 
@@ -7,6 +8,8 @@ const LOG_MAX = 150;
 /** Set up the log of `page`; returns `log(kind, text, detail?, at?)` for the other parts. */
 export function setupLog(page) {
   const list = page.$("log");
+  const filter = page.$("log-filter");
+  filter.addEventListener("change", () => (list.dataset.filter = filter.value));
 
   function log(kind, text, detail, at) {
     const time = at ?? new Date().toISOString();

@@ -6,6 +6,7 @@
 import { setupAccount } from "./account.js";
 import { api } from "./api.js";
 import { setupFeed } from "./feed.js";
+import { clearErrorsOnLaterActions } from "./forms.js";
 import { setupHistory } from "./history.js";
 import { setupLog } from "./log.js";
 import { OfficeMap } from "./map.js";
@@ -35,7 +36,10 @@ const state = {
 /** The page: its state, its views, and (once set up) every part's functions. */
 const page = { state, $: (id) => document.getElementById(id) };
 
-page.map = new OfficeMap(page.$("map"), { onDoorClick: (room) => page.toggleDoor(room) });
+page.map = new OfficeMap(page.$("map"), {
+  onDoorClick: (room) => page.toggleDoor(room),
+  onRoomClick: (room) => page.pickRoom(room),
+});
 page.robotPanel = new RobotPanel();
 page.robotPanel.describeTask = (id) => {
   const item = id && state.queue.find((q) => q.id === id);
@@ -54,6 +58,8 @@ page.mineView = new MineView(page.$("mine-list"), {
 for (const setup of [setupLog, setupQueuePanel, setupSubmit, setupOperator, setupHistory, setupAccount, setupFeed, setupSession]) {
   Object.assign(page, setup(page));
 }
+
+clearErrorsOnLaterActions();
 
 window.errand = { state, map: page.map, queue: page.queueView, mine: page.mineView };
 

@@ -28,9 +28,10 @@ const INK = {
 export class OfficeMap {
   /**
    * @param {HTMLCanvasElement} canvas
-   * @param {{onDoorClick?: (room: string) => void}} options
+   * @param {{onDoorClick?: (room: string) => void, onRoomClick?: (room: string) => void}} options
+   *   a click on a door (operators, when doors are clickable) or else inside a room
    */
-  constructor(canvas, { onDoorClick } = {}) {
+  constructor(canvas, { onDoorClick, onRoomClick } = {}) {
     this.canvas = canvas;
     this.ctx = canvas.getContext("2d");
     this.world = null;
@@ -39,13 +40,14 @@ export class OfficeMap {
     this.route = []; // [{x, y, label, state}]
     this.doorsClickable = false;
     this.onDoorClick = onDoorClick ?? (() => {});
+    this.onRoomClick = onRoomClick ?? (() => {});
     this.staticLayer = document.createElement("canvas");
     this.scale = 1;
     this.frameRequested = false;
 
     canvas.addEventListener("click", (e) => this.#click(e));
     canvas.addEventListener("mousemove", (e) => {
-      canvas.style.cursor = this.doorsClickable && this.#doorAt(e) ? "pointer" : "";
+      canvas.style.cursor = (this.doorsClickable && this.#doorAt(e)) || this.#roomAt(e) ? "pointer" : "";
     });
     new ResizeObserver(() => this.#resize()).observe(canvas.parentElement);
   }
@@ -98,7 +100,9 @@ export class OfficeMap {
     this.doorsClickable = on;
     this.canvas.setAttribute(
       "aria-label",
-      on ? "Map of the office with the robot; click a door to open or close it" : "Map of the office with the robot",
+      on
+        ? "Map of the office with the robot; click a door to open or close it, a room to pick it for a delivery"
+        : "Map of the office with the robot; click a room to pick it for a delivery",
     );
   }
 
@@ -189,7 +193,8 @@ export class OfficeMap {
         ctx.fillRect(x, y + 2, fontPx * 0.7, fontPx * 0.7);
       }
       ctx.fillStyle = INK.label;
-      ctx.fillText(region.name, x + (door ? fontPx : 0), y);
+      const named = region.display_name && region.display_name.toLowerCase() !== region.name.toLowerCase();
+      ctx.fillText(named ? `${region.name} · ${region.display_name}` : region.name, x + (door ? fontPx : 0), y);
     }
 
     ctx.strokeStyle = INK.wall;
@@ -343,12 +348,24 @@ export class OfficeMap {
     ctx.stroke();
   }
 
-  #doorAt(event) {
-    if (!this.world) return null;
+  /** The event's position in world mm. */
+  #worldPoint(event) {
     const rect = this.canvas.getBoundingClientRect();
     const [, height] = this.world.size;
-    const x = (event.clientX - rect.left - PAD) / this.scale;
-    const y = height - (event.clientY - rect.top - PAD) / this.scale;
+    return [(event.clientX - rect.left - PAD) / this.scale, height - (event.clientY - rect.top - PAD) / this.scale];
+  }
+
+  /** The room (not the corridor) under the event, or null. */
+  #roomAt(event) {
+    if (!this.world) return null;
+    const [x, y] = this.#worldPoint(event);
+    const hit = this.world.regions.find((r) => r.kind === "room" && r.rect[0] <= x && x <= r.rect[2] && r.rect[1] <= y && y <= r.rect[3]);
+    return hit ? hit.name : null;
+  }
+
+  #doorAt(event) {
+    if (!this.world) return null;
+    const [x, y] = this.#worldPoint(event);
     for (const [room, door] of this.doors) {
       if (distanceToSegment([x, y], door.a, door.b) <= DOOR_HIT_MM) return room;
     }
@@ -356,9 +373,13 @@ export class OfficeMap {
   }
 
   #click(event) {
-    if (!this.doorsClickable) return;
-    const room = this.#doorAt(event);
-    if (room) this.onDoorClick(room);
+    const door = this.doorsClickable ? this.#doorAt(event) : null;
+    if (door) {
+      this.onDoorClick(door);
+      return;
+    }
+    const room = this.#roomAt(event);
+    if (room) this.onRoomClick(room);
   }
 }
 

@@ -4,6 +4,7 @@ import { latenessBadge } from "./history.js";
 import { statusBadges } from "./queue.js";
 import { fmtDue, fmtTime, h, KeyedList, route } from "./util.js";
 
+const FINISHED_SHOWN = 5;
 const OPEN = new Set(["queued", "waiting", "needs_input", "active"]);
 const FEEDBACK = [
   ["wait", "Wait", "Hold it: not dispatched until you send Critical or Minor"],
@@ -68,7 +69,8 @@ export class MineView {
     const closed = [...this.items.values()].filter((d) => !OPEN.has(d.status));
     open.sort((a, b) => (a.position ?? 1e9) - (b.position ?? 1e9) || a.id - b.id);
     closed.sort((a, b) => String(b.finished_at ?? b.updated_at).localeCompare(String(a.finished_at ?? a.updated_at)));
-    this.rows.update([...open, ...closed.slice(0, 20)]);
+    // every open one, then the latest few finished (the history view has the rest)
+    this.rows.update([...open, ...closed.slice(0, FINISHED_SHOWN)]);
     document.getElementById("mine-count").textContent = `${open.length} open`;
   }
 

@@ -4,7 +4,7 @@
 
 import { api } from "./api.js";
 import { routeOf } from "./map.js";
-import { debounce } from "./util.js";
+import { debounce, setRoomNames } from "./util.js";
 
 /**
  * Set up the queue's data on `page`. Returns `refreshQueue` and `refreshMine` (debounced;
@@ -50,6 +50,7 @@ export function setupQueuePanel(page) {
 
   function setRooms(rooms) {
     state.rooms = rooms;
+    setRoomNames(rooms);
     for (const room of rooms) page.map.setDoor(room.name, room.door_open);
     page.renderDoorButtons();
   }

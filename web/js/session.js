@@ -93,8 +93,8 @@ export function setupSession(page) {
     $("ops").hidden = !operator;
     page.map.setDoorsClickable(operator);
     $("map-hint").textContent = operator
-      ? "Click a door to open or close it. Black means closed."
-      : "Doors show their room's colour; black means closed.";
+      ? "Click a door to open or close it (black: closed), a room to pick it for a delivery."
+      : "Doors show their room's colour (black: closed). Click a room to pick it.";
     if (operator) {
       page.showSpeed(state.speed);
       page.fillLibraryEditor();

@@ -3,12 +3,12 @@
 
 import { api } from "./api.js";
 import { clearErrors, fieldError, parseJsonField, submitting } from "./forms.js";
-import { h, route } from "./util.js";
+import { h, roomLabel, route } from "./util.js";
 
 /**
  * Set up the submit form, my deliveries' actions and the sequence dialog on `page`.
  * Returns `fillRoomSelects(rooms)`, `fillCommands()`, `act(id, call)`,
- * `showPendingNotices()` and `openSequenceDialog(delivery)`.
+ * `showPendingNotices()`, `openSequenceDialog(delivery)` and `pickRoom(room)` (the map's clicks).
  */
 export function setupSubmit(page) {
   const { $, state } = page;
@@ -18,7 +18,7 @@ export function setupSubmit(page) {
     const from = $("submit-from");
     const to = $("submit-to");
     const home = $("user-home");
-    const option = (r) => h("option", { value: r.name }, `${r.name} (${r.colour})`);
+    const option = (r) => h("option", { value: r.name }, `${roomLabel(r.name)}, ${r.colour} door`);
     from.replaceChildren(...rooms.map(option));
     to.replaceChildren(...rooms.map(option));
     home.replaceChildren(h("option", { value: "" }, "none"), ...rooms.map(option));
@@ -29,6 +29,19 @@ export function setupSubmit(page) {
 
   function fillCommands() {
     $("command-list").replaceChildren(...state.library.map((e) => h("option", { value: e.command })));
+  }
+
+  // A room clicked on the map fills From, the next one To, and so on.
+  let pickNext = "from";
+
+  function pickRoom(room) {
+    const select = $(pickNext === "from" ? "submit-from" : "submit-to");
+    if (![...select.options].some((o) => o.value === room)) return;
+    select.value = room;
+    select.dispatchEvent(new Event("change", { bubbles: true }));
+    $("submit-pick").textContent =
+      pickNext === "from" ? `From: ${roomLabel(room)}. Click another room for To.` : `To: ${roomLabel(room)}.`;
+    pickNext = pickNext === "from" ? "to" : "from";
   }
 
   // Choosing a time selects "at"; typing minutes selects "in".
@@ -139,5 +152,5 @@ export function setupSubmit(page) {
     });
   });
 
-  return { fillRoomSelects, fillCommands, act, showPendingNotices, openSequenceDialog };
+  return { fillRoomSelects, fillCommands, act, showPendingNotices, openSequenceDialog, pickRoom };
 }

@@ -72,7 +72,22 @@ export function fmtDue(iso, now = Date.now()) {
 
 export const fmtNum = (x, digits = 2) => (typeof x === "number" ? x.toFixed(digits) : "—");
 
-export const route = (item) => `${item.from_room ?? "here"} → ${item.to_room}`;
+// What people call the rooms (GET /api/rooms' display_name), set once the rooms load.
+const roomNames = new Map();
+
+/** Remember each room's display name (`rooms`: [{name, display_name}]). */
+export function setRoomNames(rooms) {
+  roomNames.clear();
+  for (const r of rooms) if (r.display_name) roomNames.set(r.name, r.display_name);
+}
+
+/** "room1 (Mail room)": the id with its display name beside it (the id alone if none). */
+export function roomLabel(id) {
+  const name = roomNames.get(id);
+  return name && name.toLowerCase() !== String(id).toLowerCase() ? `${id} (${name})` : String(id);
+}
+
+export const route = (item) => `${item.from_room ? roomLabel(item.from_room) : "here"} → ${roomLabel(item.to_room)}`;
 
 // Door colours from the world file, as CSS colours readable on the light map.
 const COLOURS = { red: "#d7263d", green: "#1f9d55", blue: "#1e5fd9", yellow: "#f2b705", black: "#000000" };

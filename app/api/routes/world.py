@@ -27,6 +27,7 @@ router = APIRouter(prefix="/api", tags=["world"])
 def room_public(room: RoomState) -> RoomPublic:
     return RoomPublic(
         name=room.name,
+        display_name=room.display_name or room.name,
         colour=room.colour,
         door_open=room.door_open,
         door_changed_at=room.door_changed_at,
@@ -49,7 +50,10 @@ async def get_world(user: CurrentUser, container: ContainerDep) -> WorldPublic:
         name=world.name,
         size=world.size,
         walls=[WallPublic(a=w.a, b=w.b) for w in world.walls],
-        regions=[RegionPublic(name=r.name, kind=r.kind, rect=r.rect) for r in world.regions],
+        regions=[
+            RegionPublic(name=r.name, display_name=r.label, kind=r.kind, rect=r.rect)
+            for r in world.regions
+        ],
         doors=[
             DoorPublic(room=d.room, colour=d.colour, a=d.a, b=d.b, open=wishes[d.room])
             for d in world.doors

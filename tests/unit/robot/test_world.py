@@ -77,6 +77,14 @@ def _second_door(d: dict[str, Any]) -> None:
             lambda d: d["lights"][0].__setitem__("at", [900, 1000]),
             "lights[0] 'room1': (900.0, 1000.0) is not inside 'room1'",
         ),
+        (
+            lambda d: d["regions"][1].__setitem__("display_name", 7),
+            "regions[1] 'room1': display_name must be text",
+        ),
+        (
+            lambda d: d["regions"][1].__setitem__("display_name", "x" * 41),
+            "regions[1] 'room1': display_name must be text of at most 40",
+        ),
     ],
 )
 def test_a_bad_world_gives_one_error_naming_the_problem_and_where(
@@ -98,3 +106,10 @@ def test_a_world_file_on_disk_loads_like_the_packaged_one(tmp_path: Path, office
     path = tmp_path / "copy.json"
     path.write_text(json.dumps(world_data()), encoding="utf-8")
     assert load_world(path) == office
+
+
+def test_rooms_have_display_names_or_their_ids(office: World) -> None:
+    names = office.display_names()
+    assert names["room1"] == "Mail room" and names["corridor"] == "Corridor"
+    data = _mutate(lambda d: d["regions"][1].pop("display_name"))
+    assert parse_world(data, source="office.json").display_names()["room1"] == "room1"
