@@ -49,6 +49,7 @@ from app.db.outage import is_outage
 from app.db.queue_repository import SqlQueueStore
 from app.db.robot_repository import SqlRobotStore
 from app.events import ROBOT, EventHub, LiveEvent, QueueFeed
+from app.metrics import Metrics, time_planner
 from app.office.service import OfficeService
 from app.robot.body import RobotBody
 from app.robot.fleet import FLEET_SNAPSHOT_FORMAT, Fleet
@@ -141,6 +142,9 @@ def build(
         return QueueService(store, clock, settings.planner, rooms=world.rooms)
 
     users_queue = queue_service(WakingStore(queue_store, wake))
+    robot_queue = queue_service(queue_store)
+    metrics = Metrics()
+    time_planner(metrics, robot_queue)
     return Container(
         settings=settings,
         clock=clock,
@@ -156,7 +160,8 @@ def build(
         hub=hub,
         office=OfficeService(db, clock, world, hub, settings.sim_speed, on_change=wake),
         queue=users_queue,
-        robot_queue=queue_service(queue_store),
+        robot_queue=robot_queue,
+        metrics=metrics,
         robots=SqlRobotStore(db),
         feed=queue_feed,
         batcher=SubmitBatcher(users_queue),
@@ -191,15 +196,18 @@ def build_worker(
     settings = container.settings
     hub = container.hub
 
+    worker_config = config or WorkerConfig(robot_id=robot_id or settings.robot_id)
+
     def publish(telemetry: RobotTelemetry) -> None:
         hub.publish(LiveEvent(ROBOT, telemetry.to_json()))
+        container.metrics.observe_telemetry(telemetry, worker_config.step_s)
 
     return RobotWorker(
         container.world,
         container.robot_queue,
         container.robots,
         container.clock,
-        config=config or WorkerConfig(robot_id=robot_id or settings.robot_id),
+        config=worker_config,
         seed=settings.seed,
         start=start,
         speed=container.office.speed if speed is PROCESS else speed,

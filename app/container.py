@@ -19,6 +19,7 @@ from app.core.config import Settings
 from app.db.engine import Database
 from app.db.robot_repository import SqlRobotStore
 from app.events import EventHub, QueueFeed
+from app.metrics import Metrics
 from app.office.service import OfficeService
 from app.robot.world import World
 from app.scheduler.batcher import SubmitBatcher
@@ -50,6 +51,7 @@ class Container:
     robot_queue: QueueService
     robots: SqlRobotStore
     feed: QueueFeed
+    metrics: Metrics
     batcher: SubmitBatcher
     sign_in_throttle: SignInThrottle
     work_available: asyncio.Event

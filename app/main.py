@@ -22,7 +22,7 @@ from app.api.errors import allow_table, install_error_handlers
 from app.api.headers import SecurityHeaders, mount_docs
 from app.api.limits import BodySizeLimit
 from app.api.queue_cache import QueueCache
-from app.api.routes import auth, deliveries, events, health, queue, robots, users, world
+from app.api.routes import auth, deliveries, events, health, metrics, queue, robots, users, world
 from app.api.routes.web import mount_dashboard
 from app.container import Container
 from app.core.clock import Clock
@@ -80,6 +80,7 @@ def create_app(settings: Settings | None = None, clock: Clock | None = None) -> 
     app.state.queue_cache = QueueCache()
     install_error_handlers(app)
     app.add_middleware(BodySizeLimit)
+    app.add_middleware(metrics.RequestTimer)
     app.add_middleware(SecurityHeaders)  # added last: outermost, so every answer has them
     routers = (
         health.router,
@@ -90,6 +91,7 @@ def create_app(settings: Settings | None = None, clock: Clock | None = None) -> 
         robots.router,
         world.router,
         events.router,
+        metrics.router,
     )
     for router in routers:
         app.include_router(router)

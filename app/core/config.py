@@ -129,6 +129,20 @@ class Settings(BaseSettings):
     max_streams_per_user: int = Field(
         5, ge=1, description="live-feed connections a user may hold open at once"
     )
+    metrics_token: SecretStr | None = Field(
+        None,
+        description="bearer token that opens GET /metrics to non-loopback clients "
+        "(unset: loopback only)",
+    )
+    stall_notice_s: float = Field(
+        30.0, gt=0, description="seconds a robot waits at a closed door before its users are told"
+    )
+    webhook_url: str | None = Field(
+        None, description="where notices are POSTed, signed as Standard Webhooks describe"
+    )
+    webhook_secret: SecretStr | None = Field(
+        None, description="the webhooks' signing secret, whsec_ followed by base64"
+    )
     sign_in: SignInSettings = Field(default_factory=SignInSettings)
     planner: PlannerSettings = Field(default_factory=PlannerSettings)
 
