@@ -55,6 +55,7 @@ from app.db.queue_repository import SqlQueueStore
 from app.db.robot_repository import SqlRobotStore
 from app.db.world_repository import SqlWorldStore
 from app.events import ROBOT, EventHub, LiveEvent, QueueFeed
+from app.metrics import Metrics, time_planner
 from app.office.service import OfficeService
 from app.robot.body import RobotBody
 from app.robot.fleet import FLEET_SNAPSHOT_FORMAT, Fleet
@@ -149,6 +150,9 @@ def build(
         return QueueService(store, clock, settings.planner, rooms=world.rooms)
 
     users_queue = queue_service(WakingStore(queue_store, wake))
+    robot_queue = queue_service(queue_store)
+    metrics = Metrics()
+    time_planner(metrics, robot_queue)
     return Container(
         settings=settings,
         clock=clock,
@@ -164,7 +168,8 @@ def build(
         hub=hub,
         office=OfficeService(db, clock, world, hub, settings.sim_speed, on_change=wake),
         queue=users_queue,
-        robot_queue=queue_service(queue_store),
+        robot_queue=robot_queue,
+        metrics=metrics,
         robots=SqlRobotStore(db),
         feed=queue_feed,
         batcher=SubmitBatcher(users_queue),
@@ -206,9 +211,12 @@ def build_worker(
         speed = 0.0  # the world paces its ticks; the worker answers as fast as it can
     body = sim
 
+    worker_config = config or WorkerConfig(robot_id=robot_id)
+
     def publish(telemetry: RobotTelemetry) -> None:
         data = telemetry.to_json()
         hub.publish(LiveEvent(ROBOT, data))
+        container.metrics.observe_telemetry(telemetry, worker_config.step_s)
         if isinstance(body, RemoteBody):
             body.send_telemetry(data)  # the world hands it to every API process
 
@@ -217,7 +225,7 @@ def build_worker(
         container.robot_queue,
         container.robots,
         container.clock,
-        config=config or WorkerConfig(robot_id=robot_id),
+        config=worker_config,
         seed=settings.seed,
         start=start,
         speed=container.office.speed if speed is PROCESS else speed,

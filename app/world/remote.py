@@ -262,8 +262,8 @@ class RemoteBody:
         self._doors[room] = open
         self._send("door", {"t": "door", "room": room, "open": open})
 
-    def place_parcel(self, room: str) -> str:
-        self._send("place", {"t": "place", "room": room})
+    def place_parcel(self, room: str, claim: str | None = None) -> str:
+        self._send("place", {"t": "place", "room": room, "claim": claim})
         return ""
 
     def collect(self, object_id: str) -> None:
