@@ -23,8 +23,12 @@ collisions) and ``seq``, the last command of this robot the world has executed
 Observer (an API process; read only)::
 
     → {"t": "hello", "role": "observer"}
-    ← {"t": "observe", "step": n, "robots": {...}, "doors": {...}, "objects": [...],
-       "min_distance": mm | null, "ticks": n, "tick_s": s}     at most a few times a second
+    ← {"t": "observe", "instance": id, "step": n, "ticks": n, "robots": {...},
+       "doors": {...}, "objects": [...], "min_distance": mm | null}
+                                               at most a few times a second
+
+``instance`` names the world process's run (a restarted world has a new one);
+``ticks`` counts that run's ticks, ``step`` the office's since its very start.
 
 Floats travel as JSON numbers, which round-trip a float64 exactly: a controller far
 away decides on the very numbers a controller in the office's own process would.

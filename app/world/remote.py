@@ -100,7 +100,7 @@ class RemoteBody:
             self._task = None
 
     async def _supervise(self) -> None:
-        announced = False
+        last_problem = ""
         while True:
             try:
                 async with connect(
@@ -128,14 +128,15 @@ class RemoteBody:
             except WorldRefused:
                 raise
             except (*_CONNECT_ERRORS, ConnectionError) as exc:
-                if not announced or self._connected.is_set():
+                problem = f"{type(exc).__name__}: {exc}"
+                if problem != last_problem:  # each new reason once, not every retry
                     log.warning(
                         "robot %s: world %s unreachable (%s); retrying",
                         self._robot_id,
                         self.url,
-                        exc,
+                        problem,
                     )
-                    announced = True
+                    last_problem = problem
             self._connected.clear()
             await asyncio.sleep(self.retry_s)
 

@@ -42,6 +42,7 @@ import contextlib
 import logging
 import math
 import time
+import uuid
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
 from itertools import combinations
@@ -169,6 +170,8 @@ class WorldServer:
         """Per robot: ticks that ran without its engaged controller's command."""
         self.min_distance = min_distance
         """Smallest distance (mm) between two robot centres over every tick, or None."""
+        self.instance = uuid.uuid4().hex[:12]
+        """This process's run of the world (observers tell a restarted world by it)."""
         self.port: int | None = None
         """The port actually listened on (known once :attr:`ready` is set)."""
         self.ready = asyncio.Event()
@@ -184,7 +187,6 @@ class WorldServer:
     async def run(self, stop: asyncio.Event) -> None:
         """Serve and tick until ``stop`` is set; the last checkpoint is written on the way out."""
         host, port = listen_address(self.url)
-        loop = asyncio.get_running_loop()
         async with serve(
             self._handle, host, port, compression=None, max_size=2**20, server_header=None
         ) as server:
@@ -199,24 +201,11 @@ class WorldServer:
                 ", ".join(self.fleet.robot_ids),
             )
             speed_task = asyncio.create_task(self._poll_speed(stop))
-            origin, paced = loop.time(), 0
             try:
-                while not stop.is_set():
-                    if not await self._await_commands(stop):
-                        break
-                    self._tick()
-                    await self._checkpoint_if_due()
-                    self._send_results()
-                    self._last_tick_end = loop.time()
-                    if self._speed > 0:
-                        paced += 1
-                        due = origin + paced * self.config.step_s / self._speed
-                        delay = due - loop.time()
-                        if delay < -1.0:  # far behind: do not sprint to catch up
-                            origin, paced, delay = loop.time(), 0, 0.0
-                        await _sleep_or_stop(stop, delay)
-                    else:
-                        origin, paced = loop.time(), 0
+                await self._loop(stop)
+            except Exception:
+                log.exception("world %s: the tick loop failed", self.fleet.world.name)
+                raise
             finally:
                 if self._observe_timer is not None:
                     self._observe_timer.cancel()
@@ -228,6 +217,26 @@ class WorldServer:
                 for mailbox in list(self._observers):
                     await mailbox.close()
                 await self._checkpoint()
+
+    async def _loop(self, stop: asyncio.Event) -> None:
+        loop = asyncio.get_running_loop()
+        origin, paced = loop.time(), 0
+        while not stop.is_set():
+            if not await self._await_commands(stop):
+                break
+            self._tick()
+            await self._checkpoint_if_due()
+            self._send_results()
+            self._last_tick_end = loop.time()
+            if self._speed > 0:
+                paced += 1
+                due = origin + paced * self.config.step_s / self._speed
+                delay = due - loop.time()
+                if delay < -1.0:  # far behind: do not sprint to catch up
+                    origin, paced, delay = loop.time(), 0, 0.0
+                await _sleep_or_stop(stop, delay)
+            else:
+                origin, paced = loop.time(), 0
 
     async def _await_commands(self, stop: asyncio.Event) -> bool:
         """Wait until the next tick may run (see the module docstring); False on stop."""
@@ -353,6 +362,7 @@ class WorldServer:
         return {
             "t": "observe",
             "world": fleet.world.name,
+            "instance": self.instance,
             "step": fleet.step_count,
             "ticks": self.ticks,
             "robots": robots,
@@ -431,23 +441,29 @@ class WorldServer:
             return
         controller = _Controller(robot_id, _Mailbox(ws))
         self._controllers[robot_id] = controller
-        truth = self.fleet.robot(robot_id).ground_truth()
-        state = protocol.loads(
-            self._state_text(
-                controller,
-                truth,
-                protocol.dumps({"o": protocol.objects_json(truth.objects)}),
-                protocol.dumps(dict(truth.doors)),
-                fresh=True,
-            )
-        )
-        await ws.send(
-            protocol.dumps(
-                {"t": "welcome", "world": self.fleet.world.name, "robot": robot_id, "state": state}
-            )
-        )
-        log.info("robot %s: controller connected", robot_id)
         try:
+            truth = self.fleet.robot(robot_id).ground_truth()
+            state = protocol.loads(
+                self._state_text(
+                    controller,
+                    truth,
+                    protocol.dumps({"o": protocol.objects_json(truth.objects)}),
+                    protocol.dumps(dict(truth.doors)),
+                    fresh=True,
+                )
+            )
+            await ws.send(
+                protocol.dumps(
+                    {
+                        "t": "welcome",
+                        "world": self.fleet.world.name,
+                        "robot": robot_id,
+                        "state": state,
+                    }
+                )
+            )
+            log.info("robot %s: controller connected", robot_id)
+            self._observe()
             async for text in ws:
                 self._on_controller_message(controller, text)
         except ConnectionClosed:
@@ -455,6 +471,7 @@ class WorldServer:
         finally:
             del self._controllers[robot_id]
             self._changed.set()
+            self._observe()
             await controller.mailbox.close()
             log.info("robot %s: controller gone; the robot holds still", robot_id)
 
@@ -471,6 +488,7 @@ class WorldServer:
             elif kind == "release":
                 c.engaged = False
                 self._changed.set()
+                self._observe()
             elif kind == "telemetry":
                 data = message.get("data")
                 if isinstance(data, dict):
