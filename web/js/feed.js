@@ -31,14 +31,15 @@ export function setupFeed(page) {
     const previous = state.robots.get(id);
     state.robots.set(id, t);
     page.map.updateRobot(t);
-    // One robot in the panel: the first one seen (the office has one by default).
-    if (id !== state.robots.keys().next().value) return;
+    page.robotPanel.offer(id);
+    if (previous?.delivery_id !== t.delivery_id) page.updateActive();
+    // The panel shows the robot chosen in its selector (the first one seen by default).
+    if (id !== page.robotPanel.selected) return;
     page.robotPanel.update(t);
     if (previous && previous.module !== t.module && t.module) {
       page.log("robot", `${id}: ${t.module.replaceAll("_", " ")}`, t.delivery_id ? `for #${t.delivery_id}` : "", t.at);
     }
-    if (previous?.delivery_id !== t.delivery_id) page.updateActive();
-    else if (previous?.module !== t.module) page.markCurrentModule(t.module);
+    if (previous?.delivery_id === t.delivery_id && previous?.module !== t.module) page.markCurrentModule(t.module);
   }
 
   function onWorld(w) {

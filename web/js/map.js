@@ -2,9 +2,11 @@
 //
 // Two layers: the static one (rooms, labels, lights, walls) is drawn once per world or
 // size change into an offscreen canvas; every frame copies it and draws what moves
-// (doors, objects, the route, the trail and the robots) on top. Frames are requested
-// only when something changed, so an idle map costs nothing.
+// (doors, objects, each robot's route and trail, and the robots) on top. Every robot has
+// its own colour (colours.js) and its id beside it. Frames are requested only when
+// something changed, so an idle map costs nothing.
 
+import { robotColour, withAlpha } from "./colours.js";
 import { cssColour } from "./util.js";
 
 const PAD = 14; // px around the office
@@ -18,8 +20,6 @@ const INK = {
   corridor: "#e9edf3",
   wall: "#4a5568",
   label: "#2d3748",
-  robot: "#6b46c1",
-  robotEdge: "#3c1f8c",
   route: "#d9480f",
   object: "#8a5a00",
   held: "#6b46c1",
@@ -35,8 +35,8 @@ export class OfficeMap {
     this.ctx = canvas.getContext("2d");
     this.world = null;
     this.doors = new Map(); // room -> {colour, a, b, open}
-    this.robots = new Map(); // id -> {target, from, shown, t0, trail, objects}
-    this.route = []; // [{x, y, label, state}]
+    this.robots = new Map(); // id -> {id, colour, target, from, shown, t0, trail, objects}
+    this.routes = new Map(); // robot id (or "" when unknown) -> [{x, y, label, state}]
     this.doorsClickable = false;
     this.onDoorClick = onDoorClick ?? (() => {});
     this.staticLayer = document.createElement("canvas");
@@ -70,8 +70,9 @@ export class OfficeMap {
     const now = performance.now();
     let r = this.robots.get(id);
     if (!r) {
-      r = { target: t.pose, from: t.pose, shown: { ...t.pose }, t0: now, trail: [], objects: null };
+      r = { id, colour: robotColour(id), target: t.pose, from: t.pose, shown: { ...t.pose }, t0: now, trail: [], objects: null };
       this.robots.set(id, r);
+      this.canvas.dataset.robots = [...this.robots.keys()].join(" ");
     } else {
       r.from = { ...r.shown };
       r.target = t.pose;
@@ -82,16 +83,41 @@ export class OfficeMap {
       r.trail.push({ x: t.pose.x, y: t.pose.y });
       if (r.trail.length > TRAIL_MAX) r.trail.splice(0, r.trail.length - TRAIL_MAX);
     }
-    if (Array.isArray(t.objects)) r.objects = t.objects;
-    // The authoritative pose, for tests and for anyone inspecting the page.
-    this.canvas.dataset.robotX = t.pose.x.toFixed(1);
-    this.canvas.dataset.robotY = t.pose.y.toFixed(1);
+    if (Array.isArray(t.objects)) {
+      r.objects = t.objects;
+      this.objects = t.objects; // the newest record's: objects are the shared office's
+    }
+    // The authoritative pose of the first robot, for tests and anyone inspecting the page.
+    if (id === this.robots.keys().next().value) {
+      this.canvas.dataset.robotX = t.pose.x.toFixed(1);
+      this.canvas.dataset.robotY = t.pose.y.toFixed(1);
+    }
     this.invalidate();
   }
 
-  setRoute(points) {
-    this.route = points;
+  /** The route of `robotId`'s active delivery (no id: the one robot's). */
+  setRoute(points, robotId = "") {
+    if (points.length === 0) this.routes.delete(robotId);
+    else this.routes.set(robotId, points);
     this.invalidate();
+  }
+
+  /** Every robot as shown: [{id, colour, x, y}] (mm), in the order first seen. */
+  robotsShown() {
+    return [...this.robots.values()].map((r) => ({ id: r.id, colour: r.colour, x: r.target.x, y: r.target.y }));
+  }
+
+  /** RGB drawn inside `id`'s marker, behind its heading line (tests check the colour). */
+  sampleRobot(id) {
+    const r = this.robots.get(id);
+    if (!r) return null;
+    const dpr = this.canvas.width / this.canvas.clientWidth;
+    const back = 0.5 * Math.max(7, 35 * this.scale);
+    const [cx, cy] = this.toCanvas(r.shown.x, r.shown.y);
+    const x = cx - Math.cos(r.shown.heading) * back;
+    const y = cy + Math.sin(r.shown.heading) * back;
+    const px = this.ctx.getImageData(Math.round(x * dpr), Math.round(y * dpr), 1, 1).data;
+    return [px[0], px[1], px[2]];
   }
 
   setDoorsClickable(on) {
@@ -216,7 +242,7 @@ export class OfficeMap {
 
     this.#drawDoors();
     this.#drawObjects();
-    this.#drawRoute();
+    for (const [id, points] of this.routes) this.#drawRoute(points, this.robots.get(id) ?? this.robots.values().next().value);
     for (const r of this.robots.values()) this.#drawTrail(r);
     for (const r of this.robots.values()) this.#drawRobot(r);
 
@@ -251,12 +277,11 @@ export class OfficeMap {
   #drawObjects() {
     const ctx = this.ctx;
     // Live object positions come with telemetry; until then, the spots from the world.
-    const live = [...this.robots.values()].find((r) => r.objects)?.objects;
-    const objects = live ?? this.world.objects.map((o) => ({ x: o.at[0], y: o.at[1], held: false }));
+    const objects = this.objects ?? this.world.objects.map((o) => ({ x: o.at[0], y: o.at[1], held: false }));
     const size = Math.max(6, 24 * this.scale);
     for (const o of objects) {
       const [cx, cy] = this.toCanvas(o.x, o.y);
-      ctx.fillStyle = o.held ? INK.held : INK.object;
+      ctx.fillStyle = o.held ? (this.#holder(o)?.colour ?? INK.held) : INK.object;
       ctx.strokeStyle = "#ffffff";
       ctx.lineWidth = 1.5;
       ctx.fillRect(cx - size / 2, cy - size / 2, size, size);
@@ -264,13 +289,23 @@ export class OfficeMap {
     }
   }
 
-  #drawRoute() {
-    if (this.route.length === 0) return;
+  /** The robot nearest a held object (the one carrying it). */
+  #holder(o) {
+    let best = null;
+    for (const r of this.robots.values()) {
+      const d = Math.hypot(r.target.x - o.x, r.target.y - o.y);
+      if (!best || d < best.d) best = { d, r };
+    }
+    return best?.r ?? null;
+  }
+
+  #drawRoute(route, robot) {
+    if (route.length === 0) return;
     const ctx = this.ctx;
-    const robot = this.robots.values().next().value;
-    const pending = this.route.filter((p) => p.state !== "done");
+    const ink = robot && this.robots.size > 1 ? robot.colour : INK.route;
+    const pending = route.filter((p) => p.state !== "done");
     ctx.save();
-    ctx.strokeStyle = INK.route;
+    ctx.strokeStyle = ink;
     ctx.lineWidth = 2;
     ctx.setLineDash([7, 6]);
     ctx.beginPath();
@@ -284,18 +319,18 @@ export class OfficeMap {
     ctx.setLineDash([]);
     ctx.font = "600 11px system-ui, sans-serif";
     ctx.textBaseline = "middle";
-    for (const [i, p] of this.route.entries()) {
+    for (const [i, p] of route.entries()) {
       if (p.via) continue; // a door passed on the way, not a module's place
       // Points are numbered like the module list in the robot panel.
       const [x, y] = this.toCanvas(p.x, p.y);
-      ctx.fillStyle = p.state === "done" ? "#a0aec0" : p.state === "current" ? INK.route : "#ffffff";
-      ctx.strokeStyle = p.state === "done" ? "#a0aec0" : INK.route;
+      ctx.fillStyle = p.state === "done" ? "#a0aec0" : p.state === "current" ? ink : "#ffffff";
+      ctx.strokeStyle = p.state === "done" ? "#a0aec0" : ink;
       ctx.lineWidth = 2;
       ctx.beginPath();
       ctx.arc(x, y, 9, 0, 2 * Math.PI);
       ctx.fill();
       ctx.stroke();
-      ctx.fillStyle = p.state === "current" ? "#ffffff" : p.state === "done" ? "#ffffff" : INK.route;
+      ctx.fillStyle = p.state === "current" ? "#ffffff" : p.state === "done" ? "#ffffff" : ink;
       ctx.textAlign = "center";
       ctx.fillText(String(p.n ?? i + 1), x, y + 0.5);
     }
@@ -313,7 +348,7 @@ export class OfficeMap {
     const chunk = 8;
     for (let start = 0; start < n - 1; start += chunk) {
       const end = Math.min(n - 1, start + chunk);
-      ctx.strokeStyle = `rgba(107, 70, 193, ${(0.05 + 0.55 * (end / n) ** 2).toFixed(3)})`;
+      ctx.strokeStyle = withAlpha(r.colour, 0.05 + 0.55 * (end / n) ** 2);
       ctx.beginPath();
       ctx.moveTo(...this.toCanvas(r.trail[start].x, r.trail[start].y));
       for (let i = start + 1; i <= end; i += 1) ctx.lineTo(...this.toCanvas(r.trail[i].x, r.trail[i].y));
@@ -325,13 +360,22 @@ export class OfficeMap {
     const ctx = this.ctx;
     const [cx, cy] = this.toCanvas(r.shown.x, r.shown.y);
     const radius = Math.max(7, 35 * this.scale); // Khepera II: 70 mm across
-    ctx.fillStyle = INK.robot;
-    ctx.strokeStyle = INK.robotEdge;
+    ctx.fillStyle = r.colour;
+    ctx.strokeStyle = "#1a202c";
     ctx.lineWidth = 2;
     ctx.beginPath();
     ctx.arc(cx, cy, radius, 0, 2 * Math.PI);
     ctx.fill();
     ctx.stroke();
+    // Its id, above the marker, in its colour on a white halo.
+    ctx.font = "700 12px system-ui, sans-serif";
+    ctx.textAlign = "center";
+    ctx.textBaseline = "bottom";
+    ctx.lineWidth = 3;
+    ctx.strokeStyle = "#ffffff";
+    ctx.strokeText(r.id, cx, cy - radius - 3);
+    ctx.fillStyle = r.colour;
+    ctx.fillText(r.id, cx, cy - radius - 3);
     // Heading: counter-clockwise from +x in the world; the canvas y axis points down.
     const hx = Math.cos(r.shown.heading);
     const hy = -Math.sin(r.shown.heading);

@@ -1,6 +1,6 @@
 // The live queue and "my deliveries" kept fresh (debounced: a burst of queue events
-// becomes one request), the rooms' doors, and the active delivery's route on the map
-// and in the robot panel.
+// becomes one request), the rooms' doors, and each robot's active delivery: its route on
+// the map, and the chosen robot's in the robot panel.
 
 import { api } from "./api.js";
 import { routeOf } from "./map.js";
@@ -59,31 +59,42 @@ export function setupQueuePanel(page) {
     return state.me?.role === "operator" || page.mineView.items.has(id) || state.queue.some((q) => q.id === id && q.mine);
   }
 
+  /** Each robot's active delivery: its route on the map; the chosen robot's in the panel. */
   async function updateActive() {
-    const robot = state.robots.values().next().value;
-    const active =
-      (robot?.delivery_id && state.queue.find((q) => q.id === robot.delivery_id)) ||
-      state.queue.find((q) => q.dispatch === "in_progress") ||
-      null;
-    state.activeDelivery = active?.id ?? null;
-    if (!active) {
-      routeFor = null;
-      page.map.setRoute([]);
-      page.robotPanel.setRoute([]);
-      return;
+    const robots = [...state.robots.values()];
+    const selected = page.robotPanel.selected;
+    let shown = false;
+    for (const robot of robots.length ? robots : [null]) {
+      const id = robot ? (robot.robot_id ?? robot.id) : "";
+      const active =
+        (robot?.delivery_id && state.queue.find((q) => q.id === robot.delivery_id)) ||
+        state.queue.find((q) => q.dispatch === "in_progress" && (robots.length <= 1 || q.robot_id === id)) ||
+        null;
+      const sequence = active ? await sequenceOf(active) : null;
+      page.map.setRoute(sequence ? routeOf(sequence, state.world, robot?.true_room) : [], id);
+      if (id !== (selected ?? "")) continue;
+      shown = true;
+      state.activeDelivery = active?.id ?? null;
+      routeFor = active?.id ?? null;
+      const modules = sequence ? sequence.flatMap((s) => s.modules) : [];
+      page.robotPanel.setRoute(modules);
+      if (sequence && !sequence.some((s) => s.modules.some((m) => m.state === "current"))) markCurrentModule(robot?.module);
     }
+    if (!shown) {
+      state.activeDelivery = null;
+      routeFor = null;
+      page.robotPanel.setRoute([]);
+    }
+  }
+
+  async function sequenceOf(active) {
     let sequence = null;
     if (mayRead(active.id)) {
       const detail = await api.delivery(active.id).catch(() => null);
       sequence = detail?.sequence ?? null;
     }
     // Others' deliveries: what their command runs for their rooms, as the server expands it.
-    sequence ??= await libraryRoute(active);
-    routeFor = active.id;
-    const modules = sequence.flatMap((s) => s.modules);
-    page.map.setRoute(routeOf(sequence, state.world, robot?.true_room));
-    page.robotPanel.setRoute(modules);
-    if (!sequence.some((s) => s.modules.some((m) => m.state === "current"))) markCurrentModule(robot?.module);
+    return sequence ?? (await libraryRoute(active));
   }
 
   async function libraryRoute(item) {
@@ -108,6 +119,12 @@ export function setupQueuePanel(page) {
       found ||= isIt;
     }
   }
+
+  // Choosing another robot in the panel shows its state and its delivery's modules.
+  page.robotPanel.onSelect = (id) => {
+    page.robotPanel.select(id, state.robots.get(id));
+    updateActive();
+  };
 
   return { refreshQueue, refreshMine, refreshRooms, setRooms, mayRead, updateActive, markCurrentModule };
 }

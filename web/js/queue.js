@@ -1,6 +1,7 @@
 // The live queue: every open delivery in dispatch order, with its priority and, on
 // demand, why it sits where it does (the Eq. 3–4 terms and the event history).
 
+import { robotColour } from "./colours.js";
 import { fmtClock, fmtDue, fmtNum, fmtTime, h, KeyedList, route } from "./util.js";
 
 const TERMS = [
@@ -139,6 +140,10 @@ export function statusBadges(item) {
     h("span", { class: `badge st-${item.status}` }, item.status.replace("_", " ")),
     item.feedback ? h("span", { class: `badge fb-${item.feedback}` }, item.feedback) : null,
     item.late ? h("span", { class: "badge late" }, "late") : null,
+    // which robot holds it, in that robot's colour
+    item.robot_id && item.status === "active"
+      ? h("span", { class: "badge robot", dataset: { robot: item.robot_id }, style: `background:${robotColour(item.robot_id)}`, title: `held by robot ${item.robot_id}` }, item.robot_id)
+      : null,
   ];
 }
 

@@ -1,7 +1,9 @@
 // The robot panel: the active task, module and behaviour, and the behaviour network's
-// activation levels as bars against the selection threshold θ. Telemetry arrives at up
-// to 10 Hz; the panel redraws at most once per animation frame, reusing its elements.
+// activation levels as bars against the selection threshold θ, for the robot chosen in
+// its selector (the first one seen until someone chooses). Telemetry arrives at up to
+// 10 Hz a robot; the panel redraws at most once per animation frame, reusing its elements.
 
+import { robotColour } from "./colours.js";
 import { fmtNum, h } from "./util.js";
 
 export class RobotPanel {
@@ -17,14 +19,44 @@ export class RobotPanel {
       threshold: document.getElementById("robot-threshold"),
       bars: document.getElementById("robot-bars"),
       route: document.getElementById("robot-route"),
+      select: document.getElementById("robot-select"),
     };
+    this.selected = null; // the robot shown
+    this.onSelect = () => {};
+    this.el.select.addEventListener("change", () => this.onSelect(this.el.select.value));
     this.latest = null;
     this.bars = new Map(); // behaviour -> {row, fill, value}
     this.pending = false;
     this.describeTask = (id) => (id ? `#${id}` : "—");
   }
 
+  /** A robot was seen: offer it in the selector; the first one is shown. */
+  offer(id) {
+    const select = this.el.select;
+    if (![...select.options].some((o) => o.value === id)) {
+      const option = h("option", { value: id }, id);
+      option.style.color = robotColour(id);
+      select.append(option);
+      select.hidden = select.options.length < 2;
+    }
+    if (this.selected === null) this.#choose(id);
+  }
+
+  /** Show robot `id`, from its latest telemetry `t` when there is one. */
+  select(id, t) {
+    this.#choose(id);
+    if (t) this.update(t);
+  }
+
+  #choose(id) {
+    this.selected = id;
+    this.el.select.value = id;
+    this.el.select.style.borderColor = robotColour(id);
+    this.el.select.dataset.robot = id;
+  }
+
   update(t) {
+    if ((t.robot_id ?? t.id) !== this.selected) return;
     this.latest = t;
     if (this.pending) return;
     this.pending = true;
