@@ -33,8 +33,10 @@ export function setupFeed(page) {
     const previous = state.robots.get(id);
     state.robots.set(id, t);
     page.map.updateRobot(t);
-    // One robot in the panel: the first one seen (the office has one by default).
-    if (id !== state.robots.keys().next().value) return;
+    page.robotPanel.offer(id);
+    if (previous?.delivery_id !== t.delivery_id) page.updateActive();
+    // The panel shows the robot chosen in its selector (the first one seen by default).
+    if (id !== page.robotPanel.selected) return;
     page.robotPanel.update(t);
     // One line when the module at work changes; the obstacle reflex, which takes the
     // wheels for a few steps at a time, is not a change of work.
@@ -44,8 +46,7 @@ export function setupFeed(page) {
     } else if (!t.module && t.status === "parked") {
       loggedModule.set(id, null);
     }
-    if (previous?.delivery_id !== t.delivery_id) page.updateActive();
-    else if (previous?.module !== t.module) page.markCurrentModule(t.module);
+    if (previous?.delivery_id === t.delivery_id && previous?.module !== t.module) page.markCurrentModule(t.module);
   }
 
   function onWorld(w) {
