@@ -135,8 +135,9 @@ def over_limit_png(ours: Sequence[float], paper: Sequence[float], path: Path) ->
     """Generalisation: ours/limit per task set, optimise and paper mode (1 = the limit)."""
     xs = range(1, len(ours) + 1)
     fig, ax = plt.subplots(figsize=(9, 3.6))
-    ax.plot(xs, ours, "o-", lw=1, color="#3b6ea8", label="optimise")
-    ax.plot(xs, paper, "s--", lw=1, color="#c2553a", label="paper")
+    # paper as large hollow squares under optimise's dots: both stay visible where equal
+    ax.plot(xs, paper, "s--", lw=1, ms=9, mfc="none", color="#c2553a", label="paper")
+    ax.plot(xs, ours, "o-", lw=1, ms=5, color="#3b6ea8", label="optimise")
     ax.axhline(1.0, color="black", lw=0.8)
     ax.axhline(1.05, color="grey", lw=0.8, ls=":")
     ax.set_xticks(list(xs))
