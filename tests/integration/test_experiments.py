@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 from sqlalchemy import create_engine, text
 
+from app.accounts.passwords import PasswordHasher
 from app.cli import main
 from app.core.config import PlannerMode
 from app.experiments.limit import (
@@ -17,7 +18,13 @@ from app.experiments.limit import (
     measure_travel,
     order_cost,
 )
-from app.experiments.runner import Scenario, TaskSpec, run_scenario, warm_database
+from app.experiments.runner import (
+    Scenario,
+    TaskSpec,
+    run_scenario,
+    template_database,
+    warm_database,
+)
 from app.experiments.suite import changing
 from app.robot.world import load_world
 
@@ -196,3 +203,25 @@ def test_bad_experiment_arguments_are_usage_errors_that_name_the_option(
     assert exited.value.code == 2
     assert argv[2] in capsys.readouterr().err  # the option, with the reason
     assert not (tmp_path / "out").exists()  # nothing ran
+
+
+async def test_runs_copy_the_template_and_hash_no_password_of_their_own(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    await template_database()  # made once per process, with its operator
+    hashed: list[str] = []
+    real = PasswordHasher.hash
+
+    async def counting(self: PasswordHasher, password: str) -> str:
+        hashed.append(password)
+        return await real(self, password)
+
+    monkeypatch.setattr(PasswordHasher, "hash", counting)
+    scenario = Scenario("corridor", (TaskSpec(1, "room4", "room3", 3000),))
+    first = await run_scenario(scenario, seed=5)
+    second = await run_scenario(scenario, seed=5)
+    assert hashed == []
+    # each run had its own fresh database: the same task, the same ids, the same steps
+    assert first.delivered == second.delivered == 1
+    assert first.total_steps == second.total_steps
+    assert first.tasks[0].delivery_id == second.tasks[0].delivery_id == 1
