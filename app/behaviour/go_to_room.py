@@ -315,6 +315,8 @@ class GoToRoomModule(BehaviourModule):
         self._colours_seen: set[str] = set()
         self._colours_counted = 0
         self._best_width = 0.0
+        self._best_closed_width = 0.0
+        self._closed_now: DoorSighting | None = None
         self._last_room: str | None = None
         self._seen_any_room = False
         self._slide_side = 0
@@ -440,6 +442,7 @@ class GoToRoomModule(BehaviourModule):
                 self._last_target_step = self._t
                 self._last_target_bearing = closed.bearing
                 self._last_near_step = None
+        self._closed_now = closed
         if closed is None:
             self._update_slide(percept, target)
         else:
@@ -493,5 +496,13 @@ class GoToRoomModule(BehaviourModule):
             and target.width > self._best_width + self.config.progress_width_margin
         ):
             self._best_width = target.width
+            progressed = True
+        closed = self._closed_now
+        if (
+            closed is not None
+            and closed.width > self._best_closed_width + self.config.progress_width_margin
+        ):
+            # Nearing the target's closed door is progress too (the wait comes next).
+            self._best_closed_width = closed.width
             progressed = True
         return progressed

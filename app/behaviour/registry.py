@@ -28,6 +28,7 @@ from app.behaviour.find_object import (
 from app.behaviour.go_to_room import DEFAULT_DOOR_COLOURS, GoToRoomConfig, GoToRoomModule
 from app.behaviour.module import BehaviourModule
 from app.behaviour.navigate import NavigateConfig, NavigateModule
+from app.behaviour.recover import RecoverModule
 from app.core.modules import ModuleName
 
 
@@ -111,6 +112,7 @@ MODULE_FACTORIES: Mapping[str, Callable[..., BehaviourModule]] = MappingProxyTyp
         ModuleName.FIND_OBJECT: find_object,
         ModuleName.RELEASE_OBJECT: release_object,
         ModuleName.AVOID_OBSTACLES: avoid_obstacles,
+        ModuleName.RECOVER: RecoverModule,
     }
 )
 """Module name → factory (keyword parameters only); one entry per catalogue module."""
@@ -154,11 +156,12 @@ def create_controller(
     ``door_colours`` (room → colour) is what the robot knows of its office; the modules
     that find doors by colour (go_to_room) get it, the others do not need it.
 
-    Every module gets ``avoid_obstacles`` as its safety helper (except avoid_obstacles
-    itself); ``go_to_room`` also gets ``navigate`` as its fallback, which searches the
-    corridor and leaves wrong rooms while the target door is out of sight.  The other
-    modules get no fallback: navigate would lead the robot out of the room that
-    find_object must search or release_object must deliver to.  find_object's
+    Every module gets ``recover`` (watching it: back off and turn aside when it makes
+    no progress) and ``avoid_obstacles`` as its safety helpers, in that order (except
+    avoid_obstacles and recover themselves); ``go_to_room`` also gets ``navigate`` as its
+    fallback, which searches the corridor and leaves wrong rooms while the target door
+    is out of sight.  The other modules get no fallback: navigate would lead the robot
+    out of the room that find_object must search or release_object must deliver to.  find_object's
     avoid_obstacles uses :data:`GRIPPING_AVOID`, so it lets the robot close in on the
     object.
     """
@@ -168,10 +171,13 @@ def create_controller(
         params["door_colours"] = door_colours
     specific = create_module(name, **params)
     avoid_config = GRIPPING_AVOID if name == ModuleName.FIND_OBJECT else None
-    safety = (
+    safety: tuple[BehaviourModule, ...] = (
         ()
-        if name == ModuleName.AVOID_OBSTACLES
-        else (avoid_obstacles(config=avoid_config, engine_config=engine_config),)
+        if name in (ModuleName.AVOID_OBSTACLES, ModuleName.RECOVER)
+        else (
+            RecoverModule(specific, engine_config=engine_config),
+            avoid_obstacles(config=avoid_config, engine_config=engine_config),
+        )
     )
     fallback = (navigate(engine_config=engine_config),) if name == ModuleName.GO_TO_ROOM else ()
     return ModuleController(specific, safety=safety, fallback=fallback)

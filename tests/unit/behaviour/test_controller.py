@@ -116,6 +116,7 @@ def test_the_registry_has_exactly_the_planners_names() -> None:
         "find_object",
         "release_object",
         "avoid_obstacles",
+        "recover",
     }
     assert set(MODULE_NAMES) == set(CATALOGUE)  # one factory per catalogue module
     for name in MODULE_NAMES:
