@@ -33,6 +33,7 @@ import asyncio
 from collections.abc import AsyncIterator, Awaitable, Callable, Mapping
 from contextlib import AbstractAsyncContextManager, asynccontextmanager
 from enum import Enum
+from functools import partial
 from pathlib import Path
 from typing import Literal
 
@@ -58,8 +59,10 @@ from app.robot.worker import RobotWorker, WorkerConfig
 from app.robot.world import World, load_world
 from app.scheduler.batcher import SubmitBatcher
 from app.scheduler.model import EventRecord
+from app.scheduler.notices import DeliveryBrief
 from app.scheduler.ports import QueueStore, QueueUnit
 from app.scheduler.service import QueueService
+from app.scheduler.stalls import record_stall
 
 
 class _Default(Enum):
@@ -129,10 +132,10 @@ def build(
     async def events_since(after: int) -> list[EventRecord]:
         return await users_queue.events_since(after, limit=1000)
 
-    async def owners(ids: set[int]) -> dict[int, int]:
-        return await feed.owners(db, ids)
+    async def briefs(ids: set[int]) -> dict[int, DeliveryBrief]:
+        return await feed.briefs(db, ids)
 
-    queue_feed = QueueFeed(hub, events_since, owners)
+    queue_feed = QueueFeed(hub, events_since, briefs)
 
     def wake() -> None:
         work_available.set()
@@ -196,7 +199,9 @@ def build_worker(
     settings = container.settings
     hub = container.hub
 
-    worker_config = config or WorkerConfig(robot_id=robot_id or settings.robot_id)
+    worker_config = config or WorkerConfig(
+        robot_id=robot_id or settings.robot_id, stall_notice_s=settings.stall_notice_s
+    )
 
     def publish(telemetry: RobotTelemetry) -> None:
         hub.publish(LiveEvent(ROBOT, telemetry.to_json()))
@@ -218,6 +223,7 @@ def build_worker(
         wake=container.work_available,
         sim=sim,
         outage=is_outage,
+        on_stall=partial(record_stall, container.robot_queue.store),
     )
 
 

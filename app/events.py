@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator, Awaitable, Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
+
+from app.scheduler.notices import NOTICE_EVENTS, DeliveryBrief, Notice, notice_for
 
 QUEUE = "queue"
 """A delivery changed (submitted, reprioritised, claimed, checkpointed, finished…)."""
@@ -31,12 +33,18 @@ class LiveEvent:
 
     ``id`` is set for queue events (the ``delivery_events`` row id) and None otherwise.
     ``user_id`` restricts the event to one user (notices); None means everyone.
+    ``operators`` lets every operator have it too (a delivery's notices).
     """
 
     kind: str
     data: dict[str, Any]
     id: int | None = None
     user_id: int | None = None
+    operators: bool = False
+
+    def for_user(self, user_id: int, is_operator: bool) -> bool:
+        """Whether this user's streams receive the event."""
+        return self.user_id is None or self.user_id == user_id or (self.operators and is_operator)
 
 
 @dataclass(eq=False)  # identity, not value: subscriptions live in a set
@@ -105,19 +113,25 @@ class QueueFeed:
     The database is the truth; a wake-up (:meth:`poke`, called after local writes, or a
     PostgreSQL NOTIFY from another process) makes it read at once, and it also reads
     every ``poll_s`` seconds so that nothing depends on a wake-up arriving.
+
+    ``briefs(ids)`` gives the deliveries' :class:`~app.scheduler.notices.DeliveryBrief`;
+    each :class:`~app.scheduler.notices.Notice` an event gives goes to its owner and the
+    operators on the hub, and to ``on_notice`` (awaited; e.g. the webhook outbox).
     """
 
     def __init__(
         self,
         hub: EventHub,
         events_since: Callable[[int], Any],
-        owners: Callable[[set[int]], Any],
+        briefs: Callable[[set[int]], Awaitable[Mapping[int, DeliveryBrief]]],
         *,
         poll_s: float = 1.0,
+        on_notice: Callable[[Notice], Awaitable[object]] | None = None,
     ) -> None:
         self._hub = hub
         self._events_since = events_since
-        self._owners = owners
+        self._briefs = briefs
+        self._on_notice = on_notice
         self._poll_s = poll_s
         self._wake = asyncio.Event()
         self.cursor = 0
@@ -146,10 +160,23 @@ class QueueFeed:
         records = await self._events_since(self.cursor)
         if not records:
             return 0
-        needing = {r.delivery_id for r in records if r.kind == "needs_input" and r.delivery_id}
-        owners: dict[int, int] = await self._owners(needing) if needing else {}
+        needing = {
+            r.delivery_id
+            for r in records
+            if r.delivery_id and (r.kind == "needs_input" or r.kind in NOTICE_EVENTS)
+        }
+        briefs = await self._briefs(needing) if needing else {}
+        owners = {i: b.user_id for i, b in briefs.items()}
         for record in records:
             self._hub.publish(queue_event(record))
+            brief = briefs.get(record.delivery_id) if record.delivery_id else None
+            notice = notice_for(record, brief) if brief is not None else None
+            if notice is not None:
+                self._hub.publish(
+                    LiveEvent(NOTICE, notice.to_json(), user_id=notice.user_id, operators=True)
+                )
+                if self._on_notice is not None:
+                    await self._on_notice(notice)
             if record.kind == "needs_input" and record.delivery_id in owners:
                 self._hub.publish(
                     LiveEvent(

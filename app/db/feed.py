@@ -1,4 +1,4 @@
-"""Small reads the live feed needs: who owns which delivery, and the newest event id."""
+"""Small reads the live feed needs: what notices need of a delivery, the newest event id."""
 
 from __future__ import annotations
 
@@ -6,15 +6,22 @@ from sqlalchemy import func, select
 
 from app.db.engine import Database
 from app.db.tables import DeliveryEventRow, DeliveryRow
+from app.scheduler.notices import DeliveryBrief
 
 
-async def owners(db: Database, delivery_ids: set[int]) -> dict[int, int]:
-    """The owner (user id) of each delivery id."""
+async def briefs(db: Database, delivery_ids: set[int]) -> dict[int, DeliveryBrief]:
+    """What the notices need of each delivery (owner, rooms, deadline)."""
     async with db.read_session() as session:
         rows = await session.execute(
-            select(DeliveryRow.id, DeliveryRow.user_id).where(DeliveryRow.id.in_(delivery_ids))
+            select(
+                DeliveryRow.id,
+                DeliveryRow.user_id,
+                DeliveryRow.from_room,
+                DeliveryRow.to_room,
+                DeliveryRow.deadline,
+            ).where(DeliveryRow.id.in_(delivery_ids))
         )
-        return {int(r[0]): int(r[1]) for r in rows}
+        return {int(r[0]): DeliveryBrief(int(r[0]), int(r[1]), r[2], r[3], r[4]) for r in rows}
 
 
 async def latest_event_id(db: Database) -> int:

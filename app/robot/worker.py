@@ -81,6 +81,11 @@ class RobotStatePort(Protocol):
     async def snapshot(self, robot_id: str) -> dict[str, Any] | None: ...
 
 
+StallReporter = Callable[[str, int, str | None, datetime, datetime], Awaitable[object]]
+"""``(robot_id, delivery_id, room, since, now)``: the robot has waited at a closed door
+since ``since`` (called once per wait, past ``WorkerConfig.stall_notice_s``)."""
+
+
 @dataclass
 class WorkerConfig:
     """Tunables of the loop (all have sensible defaults)."""
@@ -108,6 +113,8 @@ class WorkerConfig:
     """Wall seconds between writes of the robot's row (pose, module) for other processes."""
     yield_every: int = 8
     """At speed 0, steps between yields to the event loop (the API's requests run then)."""
+    stall_notice_s: float = 30.0
+    """Seconds (planner's clock) at a closed door before ``on_stall`` is called, once."""
 
 
 @dataclass
@@ -220,6 +227,7 @@ class RobotWorker:
         wake: asyncio.Event | None = None,
         sim: RobotBody | None = None,
         outage: Callable[[BaseException], bool] | None = None,
+        on_stall: StallReporter | None = None,
     ) -> None:
         self.world = world
         self.queue = queue
@@ -235,6 +243,9 @@ class RobotWorker:
         self._advance_time = advance_time
         self._on_step = on_step
         self._outage = outage or _connection_lost
+        self._on_stall = on_stall
+        self._door_wait_since: datetime | None = None
+        self._door_wait_told = False
         self.wake = wake or asyncio.Event()
         self.sim: RobotBody | None = sim
         self._given_sim = sim is not None
@@ -348,6 +359,7 @@ class RobotWorker:
             if drive.status is ModuleStatus.BLOCKED
             else RobotStatus.WORKING
         )
+        await self._watch_door_wait(drive.status is ModuleStatus.BLOCKED)
         self._telemetry(sim, drive)
         believed = drive.result.percept.believed_room
         if drive.result.grip and self.assignment is not None:
@@ -400,6 +412,24 @@ class RobotWorker:
                 self.stats.modules.append((sim.step_count, *pair))
         if self._on_step is not None:
             self._on_step(sim, sim.step_count)
+
+    async def _watch_door_wait(self, waiting: bool) -> None:
+        """Time a wait at a closed door; past ``stall_notice_s``, tell ``on_stall`` once."""
+        if not waiting:
+            self._door_wait_since, self._door_wait_told = None, False
+            return
+        now = self.clock.now()
+        if self._door_wait_since is None:
+            self._door_wait_since = now
+            return
+        if self._door_wait_told or self._on_stall is None or self.assignment is None:
+            return
+        if (now - self._door_wait_since).total_seconds() >= self.config.stall_notice_s:
+            self._door_wait_told = True
+            a = self.assignment
+            await self._on_stall(
+                self.robot_id, a.delivery_id, a.params.get("room"), self._door_wait_since, now
+            )
 
     # ----------------------------------------------------------------------------------
     # check events

@@ -109,6 +109,9 @@ class EventKind(StrEnum):
     """Cancelled by its user or an operator."""
     RELEASED = "released"
     """A robot gave the task back to the queue (shutdown); the checkpoint is kept."""
+    STALLED = "stalled"
+    """The robot has waited at a closed door longer than ``ERRAND_STALL_NOTICE_S`` (room,
+    since, waited_s); once per wait."""
 
 
 # ---------------------------------------------------------------------------------------

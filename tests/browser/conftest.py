@@ -82,6 +82,8 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
         "ERRAND_SIM_SPEED": "1",
         # one member submits hundreds at once here; the open limit is tested elsewhere
         "ERRAND_MAX_OPEN_PER_USER": "100000",
+        # a robot held up at a closed door is announced after 3 s here (30 s by default)
+        "ERRAND_STALL_NOTICE_S": "3",
     }
     subprocess.run(
         [*_errand(), "db", "upgrade"], env=env, cwd=ROOT, check=True, capture_output=True

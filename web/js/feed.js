@@ -66,6 +66,8 @@ export function setupFeed(page) {
     if (n.type === "needs_input") {
       page.log("notice", `#${n.delivery_id} needs input`, n.message ?? "");
       page.refreshMine.now().then(page.showPendingNotices);
+    } else if (n.message) {
+      page.notify(n);
     }
   }
 

@@ -1,13 +1,15 @@
 // The dashboard: builds the page's state and views, then sets up its parts, each in its
 // own module — session (sign in/out), feed (live events), queue-panel (refreshes and the
 // active route), submit (new deliveries, my actions, needs_input), operator (doors,
-// speed, users, library), history (filters, CSV), account (password, users) and log. The parts call each other only through `page`.
+// speed, users, library), history (filters, CSV), account (password, users), notices
+// (toasts, browser notifications) and log. The parts call each other only through `page`.
 
 import { setupAccount } from "./account.js";
 import { api } from "./api.js";
 import { setupFeed } from "./feed.js";
 import { clearErrorsOnLaterActions } from "./forms.js";
 import { setupHistory } from "./history.js";
+import { setupNotices } from "./notices.js";
 import { setupLog } from "./log.js";
 import { OfficeMap } from "./map.js";
 import { MineView } from "./mine.js";
@@ -55,7 +57,7 @@ page.mineView = new MineView(page.$("mine-list"), {
   onSequence: (item) => page.openSequenceDialog(item),
 });
 
-for (const setup of [setupLog, setupQueuePanel, setupSubmit, setupOperator, setupHistory, setupAccount, setupFeed, setupSession]) {
+for (const setup of [setupLog, setupQueuePanel, setupSubmit, setupOperator, setupHistory, setupAccount, setupNotices, setupFeed, setupSession]) {
   Object.assign(page, setup(page));
 }
 

@@ -173,7 +173,7 @@ async def events(
 
     async def stream() -> AsyncIterator[ServerSentEvent]:
         def accepts(event: LiveEvent) -> bool:
-            return event.user_id is None or event.user_id == user.id
+            return event.for_user(user.id, user.is_operator)
 
         try:
             async with container.hub.subscribe(accepts) as subscription:
