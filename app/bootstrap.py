@@ -38,6 +38,7 @@ import asyncio
 from collections.abc import AsyncIterator, Awaitable, Callable, Mapping
 from contextlib import AbstractAsyncContextManager, asynccontextmanager
 from enum import Enum
+from functools import partial
 from pathlib import Path
 from typing import Literal
 
@@ -64,8 +65,10 @@ from app.robot.worker import RobotWorker, WorkerConfig
 from app.robot.world import World, load_world
 from app.scheduler.batcher import SubmitBatcher
 from app.scheduler.model import EventRecord
+from app.scheduler.notices import DeliveryBrief
 from app.scheduler.ports import QueueStore, QueueUnit
 from app.scheduler.service import QueueService
+from app.scheduler.stalls import record_stall
 from app.world.remote import RemoteBody, WorldObserver, robot_telemetry
 from app.world.server import DEFAULT_WORLD_URL, WorldConfig, WorldServer
 
@@ -137,10 +140,10 @@ def build(
     async def events_since(after: int) -> list[EventRecord]:
         return await users_queue.events_since(after, limit=1000)
 
-    async def owners(ids: set[int]) -> dict[int, int]:
-        return await feed.owners(db, ids)
+    async def briefs(ids: set[int]) -> dict[int, DeliveryBrief]:
+        return await feed.briefs(db, ids)
 
-    queue_feed = QueueFeed(hub, events_since, owners)
+    queue_feed = QueueFeed(hub, events_since, briefs)
 
     def wake() -> None:
         work_available.set()
@@ -211,7 +214,9 @@ def build_worker(
         speed = 0.0  # the world paces its ticks; the worker answers as fast as it can
     body = sim
 
-    worker_config = config or WorkerConfig(robot_id=robot_id)
+    worker_config = config or WorkerConfig(
+        robot_id=robot_id, stall_notice_s=settings.stall_notice_s
+    )
 
     def publish(telemetry: RobotTelemetry) -> None:
         data = telemetry.to_json()
@@ -236,6 +241,7 @@ def build_worker(
         wake=container.work_available,
         sim=sim,
         outage=is_outage,
+        on_stall=partial(record_stall, container.robot_queue.store),
     )
 
 
