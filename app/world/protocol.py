@@ -9,13 +9,13 @@ Controller (one robot's software, at most one per robot)::
     → {"t": "cmd", "seq": 7, "l": 0.5, "r": 0.4, "g": "none"}   wheel speeds for the next tick
     → {"t": "release"}                         do not wait for me (parked); I hold still
     → {"t": "door", "room": "room1", "open": false}      office actions, applied on receipt
-    → {"t": "place", "room": "room2"}   /   {"t": "collect", "id": "parcel3"}
+    → {"t": "place", "room": "room2", "claim": "d7"}   /   {"t": "collect", "id": "parcel3"}
     → {"t": "telemetry", "data": {...}}        the worker's display record, for observers
     ← TICK after every tick (only the newest is delivered to a slow reader)
 
 ``TICK`` is the robot's percept after the tick — exactly what its sensors give the
 behaviours: eight IR and eight light readings, the recognised doors, gripper state,
-believed room — plus its ground truth for display (pose, region, held object, energy,
+believed room, odometry — plus its ground truth for display (pose, region, held object, energy,
 collisions) and ``seq``, the last command of this robot the world has executed
 (``grip`` is that tick's gripper outcome when its command ran in it).  ``objects`` and
 ``doors`` come only when they changed since this client's last message.
@@ -110,6 +110,7 @@ def tick_message(
         "h": p.holding,
         "re": p.object_in_reach,
         "br": p.believed_room,
+        "od": list(p.odometry),
         "g": grip,
         "bu": result.bumped,
         "pose": [pose.x, pose.y, pose.heading],
@@ -131,7 +132,15 @@ def percept_from(message: Mapping[str, Any]) -> Percept:
         holding=bool(message["h"]),
         object_in_reach=bool(message["re"]),
         believed_room=message["br"],
+        odometry=_odometry(message.get("od")),
     )
+
+
+def _odometry(value: Any) -> tuple[float, float, float]:
+    if value is None:
+        return (0.0, 0.0, 0.0)
+    x, y, heading = value
+    return (float(x), float(y), float(heading))
 
 
 def step_result_from(message: Mapping[str, Any], percept: Percept) -> StepResult:

@@ -94,20 +94,15 @@ async def test_a_stalled_controller_holds_its_robot_still_and_the_other_goes_on(
     two: World,
 ) -> None:
     server = world_server(two)
-    loop = asyncio.get_running_loop()
     async with running(server) as url, bodies(url, two, "r1", "r2") as (r1, r2):
         await asyncio.gather(r1.step_async(COMMANDS["r1"]), r2.step_async(COMMANDS["r2"]))
         still = r2.pose()
         # r2 goes silent (engaged: it sent a command before): each of r1's ticks waits
         # one deadline for it at most, then r1 goes on alone.
-        gaps = []
+        # (The world's own count, not wall-clock gaps: a loaded machine must not fail it.)
         for _ in range(8):
-            t0 = loop.time()
             await r1.step_async(MotorCommand(1.0, 1.0))
-            gaps.append(loop.time() - t0)
-        assert max(gaps) < DEADLINE + 0.15, gaps
         assert server.late == {"r2": 1}  # waited out once; not waited for again
-        assert sum(g > DEADLINE / 2 for g in gaps) <= 1, gaps
         held = server.fleet.pose("r2")  # wheels stopped: it only settles from its last move
         assert math.dist((held.x, held.y), (still.x, still.y)) < 1.0
         assert r1.step_count == 9 and r1.ground_truth().energy > 8 * 2 - 1e-9
@@ -155,16 +150,19 @@ async def test_refused_controllers(two: World) -> None:
 
 async def test_a_parked_robot_is_not_waited_for(two: World) -> None:
     server = world_server(two)
-    loop = asyncio.get_running_loop()
     async with running(server) as url, bodies(url, two, "r1", "r2") as (r1, r2):
         await asyncio.gather(r1.step_async(COMMANDS["r1"]), r2.step_async(COMMANDS["r2"]))
         r2.release()
-        await asyncio.sleep(0.05)
-        t0 = loop.time()
+        # wait until the world has read the release (bounded), then tick without r2
+        for _ in range(200):
+            if not server._controllers["r2"].engaged:
+                break
+            await asyncio.sleep(0.01)
+        assert not server._controllers["r2"].engaged
         for _ in range(20):
             await r1.step_async(COMMANDS["r1"])
-        assert loop.time() - t0 < DEADLINE  # twenty ticks in less than one deadline
-        assert server.late == {}
+        assert server.late == {}  # no tick waited out a deadline for the parked robot
+        assert r1.step_count == 21
 
 
 async def test_checkpoints_resume_a_restarted_world_and_controllers_reconnect(
