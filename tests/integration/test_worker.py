@@ -118,9 +118,15 @@ async def start_worker(db: Database) -> tuple[Live, asyncio.Task[object], asynci
     return Live(queue, worker, clock, poses, Actor(user.id, user.role), paused_steps), task, stop
 
 
-async def wait_for(condition: Callable[[], bool], *, steps: int = 20_000) -> None:
-    """Yield to the worker until ``condition()`` holds (bounded by a number of yields)."""
-    for _ in range(steps):
+async def wait_for(condition: Callable[[], bool], *, within_s: float = 300.0) -> None:
+    """Yield to the worker until ``condition()`` holds.
+
+    Bounded by wall time, not by a count of yields: the worker's database calls run in
+    threads, so how many yields they take depends on how loaded the machine is.
+    """
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + within_s
+    while loop.time() < deadline:
         if condition():
             return
         await asyncio.sleep(0)
@@ -261,7 +267,9 @@ async def test_the_api_gets_a_turn_every_few_steps_while_the_robot_runs_at_speed
             deadline=live.clock.now() + timedelta(minutes=30),
         )
         live.worker.wake.set()
-        for _ in range(100_000):  # bounded: the delivery takes a few hundred steps
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + 300.0  # bounded: the delivery takes a few hundred steps
+        while loop.time() < deadline:
             sim = live.worker.sim
             turns.append(sim.step_count if sim is not None else 0)
             if live.worker.stats.finished == [view.id]:
