@@ -28,6 +28,9 @@ from app.experiments.runner import (
 from app.experiments.suite import changing
 from app.robot.world import load_world
 
+LONG_RUN_S = 900
+"""Wall-clock bound for the slow experiments: 1–1.5 CPU minutes each, on shared cores."""
+
 CHAIN = Scenario(
     "corridor",
     (
@@ -100,6 +103,7 @@ def test_exhaustive_search_finds_the_chain_with_hand_made_costs() -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(LONG_RUN_S)
 def test_seven_tasks_adjustment_cuts_steps_near_the_limit(tmp_path: Path) -> None:
     code = main(["experiment", "seven", "--out", str(tmp_path)])
     assert code == 0
@@ -116,6 +120,7 @@ def test_seven_tasks_adjustment_cuts_steps_near_the_limit(tmp_path: Path) -> Non
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(LONG_RUN_S)
 def test_more_noise_samples_only_lower_the_measured_legs() -> None:
     world = load_world()
     one = cached_travel(world, 3, samples=1)
@@ -137,6 +142,7 @@ def test_more_noise_samples_only_lower_the_measured_legs() -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(LONG_RUN_S)
 def test_generalise_runs_two_sets_in_three_modes_against_their_limit(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
