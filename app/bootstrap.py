@@ -52,10 +52,12 @@ from app.events import ROBOT, EventHub, LiveEvent, QueueFeed
 from app.office.service import OfficeService
 from app.robot.body import RobotBody
 from app.robot.fleet import FLEET_SNAPSHOT_FORMAT, Fleet
+from app.robot.legs import leg_lengths
 from app.robot.sim import Pose
 from app.robot.worker import RobotWorker, WorkerConfig
 from app.robot.world import World, load_world
 from app.scheduler.batcher import SubmitBatcher
+from app.scheduler.estimates import MapPrior
 from app.scheduler.model import EventRecord
 from app.scheduler.ports import QueueStore, QueueUnit
 from app.scheduler.service import QueueService
@@ -137,8 +139,10 @@ def build(
         work_available.set()
         queue_feed.poke()
 
+    prior = MapPrior.from_lengths(leg_lengths(world))
+
     def queue_service(store: QueueStore) -> QueueService:
-        return QueueService(store, clock, settings.planner, rooms=world.rooms)
+        return QueueService(store, clock, settings.planner, rooms=world.rooms, prior=prior)
 
     users_queue = queue_service(WakingStore(queue_store, wake))
     return Container(

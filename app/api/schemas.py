@@ -327,6 +327,13 @@ class EventPublic(BaseModel):
     robot_id: str | None
 
 
+class EtaPublic(BaseModel):
+    """When the planner expects the delivery's steps (RFC 3339; null when unknown)."""
+
+    pickup_at: datetime | None = Field(description="its parcel picked up (null: unknown or done)")
+    delivered_at: datetime | None = Field(description="delivered (null: unknown)")
+
+
 class DeliveryPublic(BaseModel):
     """A delivery as its owner or an operator sees it."""
 
@@ -354,6 +361,7 @@ class DeliveryPublic(BaseModel):
     dispatch: str | None = Field(description="in_progress, ready, held or needs_input")
     priority: PriorityPublic | None
     sequence: list[SubtaskPublic]
+    eta: EtaPublic = Field(description="the optimiser's estimates (optimise mode)")
     events: list[EventPublic] = Field(
         default_factory=list, description="the newest events, oldest first (see events_older)"
     )

@@ -63,6 +63,9 @@ class PlannerSettings(BaseSettings):
     mode: PlannerMode = Field(
         PlannerMode.OPTIMISE, description="optimise | paper (Eq 5 as published) | off (baseline)"
     )
+    switch_margin_steps: float = Field(
+        60.0, ge=0, description="optimise: the estimated gain an order must have over going on"
+    )
     step_s: float = Field(0.064, gt=0, description="seconds per control step (estimates)")
     lease_s: float = Field(30.0, gt=0, description="how long a robot's claim lasts unrenewed")
     max_attempts: int = Field(3, ge=1, description="stuck reports before a task fails")

@@ -17,7 +17,7 @@ from datetime import datetime
 from itertools import starmap
 from typing import Any, cast
 
-from sqlalchemy import Select, Table, and_, func, insert, or_, select
+from sqlalchemy import Select, Table, and_, bindparam, func, insert, or_, select, update
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncSession
@@ -131,8 +131,6 @@ def _management_fields(d: Delivery) -> dict[str, Any]:
         "lease_token": d.lease_token,
         "lease_expires_at": d.lease_expires_at,
         "suspended": d.suspended,
-        "eta_pickup_at": d.eta_pickup_at,
-        "eta_delivered_at": d.eta_delivered_at,
         "updated_at": d.updated_at,
     }
 
@@ -424,6 +422,31 @@ class SqlQueueUnit:
             .values(id=robot_id, status="parked", step=0, updated_at=now)
             .on_conflict_do_nothing(index_elements=[RobotRow.id])
         )
+
+    async def record_etas(
+        self, etas: Mapping[int, tuple[datetime | None, datetime | None]]
+    ) -> None:
+        columns = _DELIVERIES.c
+        await self.session.execute(
+            update(_DELIVERIES)
+            .where(
+                columns.status.in_(_OPEN),
+                columns.eta_delivered_at.is_not(None) | columns.eta_pickup_at.is_not(None),
+                columns.id.not_in(list(etas)),
+            )
+            .values(eta_pickup_at=None, eta_delivered_at=None)
+        )
+        if etas:
+            await self.session.execute(
+                update(_DELIVERIES)
+                .where(columns.id == bindparam("delivery_id"))
+                .values(eta_pickup_at=bindparam("pickup"), eta_delivered_at=bindparam("delivered"))
+                .execution_options(synchronize_session=False),
+                [
+                    {"delivery_id": i, "pickup": pickup, "delivered": delivered}
+                    for i, (pickup, delivered) in etas.items()
+                ],
+            )
 
     async def robot_rooms(self) -> dict[str, str | None]:
         result = await self.session.execute(select(RobotRow.id, RobotRow.believed_room))

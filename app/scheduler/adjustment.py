@@ -64,9 +64,15 @@ class SwitchReason(StrEnum):
     """The active task picked up an object within its current subtask: finish that first."""
     CRITICAL = "critical"
     """The active or next-up task is Critical: a normal task does not delay it."""
+    PLANNED = "planned"
+    """Optimise mode: the optimiser's order gains more than the margin over going on."""
+    GOING_ON = "going_on"
+    """Optimise mode: the robot's own plan is kept (no order gains more than the margin)."""
 
 
-SWITCHING_REASONS = frozenset({SwitchReason.SWITCH, SwitchReason.NATURAL_NEXT})
+SWITCHING_REASONS = frozenset(
+    {SwitchReason.SWITCH, SwitchReason.NATURAL_NEXT, SwitchReason.PLANNED}
+)
 """The reasons with which a decision changes what the robot does."""
 
 

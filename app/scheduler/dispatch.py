@@ -19,21 +19,22 @@ Every delivery the decision changes is saved; its events are appended to ``event
 from __future__ import annotations
 
 from collections.abc import Collection, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import datetime, timedelta
 
-from app.core.config import PlannerSettings
+from app.core.config import PlannerMode, PlannerSettings
 from app.scheduler import library as lib
 from app.scheduler.adjustment import (
     Candidate,
     HeldTask,
     SwitchDecision,
+    SwitchReason,
     decide_next,
     decide_switch,
     pick_resume,
     robot_load,
 )
-from app.scheduler.estimates import TravelCosts
+from app.scheduler.estimates import MapPrior, TravelCosts
 from app.scheduler.model import (
     Delivery,
     DeliveryStatus,
@@ -46,7 +47,20 @@ from app.scheduler.model import (
 from app.scheduler.ports import QueueUnit
 from app.scheduler.priority import DispatchClass, PriorityComponents, PriorityWeights
 from app.scheduler.ranking import Ranking, entry_of
+from app.scheduler.sequencing import (
+    EXACT_LIMIT,
+    HORIZON,
+    OpenTask,
+    SequencePlan,
+    gains_over,
+    plan_of_order,
+    plan_sequence,
+)
 from app.scheduler.views import Assignment
+
+LOOKAHEAD = max(EXACT_LIMIT, HORIZON) + 1
+"""Optimise mode: at most this many tasks (the robot's and the top ready ones) are planned;
+one more than the exact limit, so a longer queue is planned with the horizon."""
 
 
 def held_task(d: Delivery, *, current: bool) -> HeldTask:
@@ -116,6 +130,7 @@ class Dispatch:
     now: datetime
     lease: timedelta
     events: list[NewEvent]
+    prior: MapPrior = field(default_factory=MapPrior)
     _ranking: Ranking | None = None
     _positions: dict[int, tuple[int, PriorityComponents, DispatchClass]] | None = None
     _ranked: dict[int, QueueEntry] | None = None
@@ -174,6 +189,8 @@ class Dispatch:
         if current is not None and current.status is DeliveryStatus.WAITING:
             # A held task pauses where it is; nothing else is decided until it resumes.
             return None, assignment_of(current, "continued")
+        if self.settings.mode is PlannerMode.OPTIMISE:
+            return await self._optimised(held, current, continue_reason)
         if evaluate and current is not None:
             decision = await self._evaluate_switch(held)
             if decision.switch and decision.to_task is not None:
@@ -432,6 +449,160 @@ class Dispatch:
                 decision_event(EventKind.SWITCH_DECLINED, task, why, self.now, self.robot_id)
             )
         return decision, None
+
+    # -----------------------------------------------------------------------------------
+    # Optimise mode: the optimiser's order, adopted when it gains more than the margin
+
+    def _open_task(
+        self,
+        d: Delivery,
+        rank: int,
+        *,
+        current: bool,
+    ) -> OpenTask:
+        assert d.sequence is not None
+        return OpenTask(
+            id=d.id,
+            plan=d.sequence,
+            checkpoint=d.checkpoint,
+            module_index=d.module_index if current else 0,
+            deadline_steps=(d.deadline - self.now).total_seconds() / self.settings.step_s,
+            rank=rank,
+            critical=d.feedback is FeedbackKind.CRITICAL,
+            minor=d.feedback is FeedbackKind.MINOR,
+            current=current,
+        )
+
+    async def _plans(
+        self, held: list[Delivery], current: Delivery | None
+    ) -> tuple[SequencePlan, SequencePlan, dict[int, Delivery]] | None:
+        """The optimiser's plan and going on with the robot's own, over the same tasks."""
+        ranking = await self.ranking()
+        positions = await self.positions()
+        mine = [d for d in self._suspended(held, current) if d.sequence is not None]
+        if current is not None:
+            mine.insert(0, current)
+        known = {d.id: d for d in mine}
+        for delivery_id in ranking.ready():
+            if len(known) >= LOOKAHEAD:
+                break
+            if delivery_id in known:
+                continue
+            d = await self.unit.get_delivery(delivery_id)
+            if d is not None and d.sequence is not None:
+                known[d.id] = d
+        if not known:
+            return None
+        last = len(positions) + 1
+        tasks = [
+            self._open_task(d, positions.get(d.id, (last, None, None))[0], current=d is current)
+            for d in known.values()
+        ]
+        costs = TravelCosts(await self.unit.travel_costs(), self.prior)
+        plan = plan_sequence(tasks, self.robot_room, costs)
+        # Going on: the current task first, then the order of the robot's last plan (its
+        # estimates say when each is delivered), new tasks after in Eq (3)-(4) order —
+        # with the hard rules (parcel aboard, Critical, Minor) applied.
+        far = datetime.max.replace(tzinfo=self.now.tzinfo)
+        going = sorted(
+            (t for t in tasks if not t.held),
+            key=lambda t: (
+                t.tier,
+                not t.current,
+                known[t.id].eta_delivered_at or far,
+                t.rank,
+            ),
+        )
+        going_on = plan_of_order(tasks, [t.id for t in going], self.robot_room, costs)
+        return plan, going_on, known
+
+    async def _optimised(
+        self, held: list[Delivery], current: Delivery | None, continue_reason: str
+    ) -> tuple[SwitchDecision | None, Assignment | None]:
+        """Optimise mode's decision: go on with the robot's plan, or adopt a better one."""
+        plans = await self._plans(held, current)
+        if plans is None:
+            return None, None
+        plan, going_on, known = plans
+        margin = self.settings.switch_margin_steps
+        adopt = gains_over(plan.objective, going_on.objective, margin)
+        chosen = plan if adopt else going_on
+        if not chosen.tasks:
+            return None, None
+        first = known[chosen.tasks[0].id]
+        switch = first is not current
+        decision = SwitchDecision(
+            switch=switch,
+            reason=SwitchReason.PLANNED if switch else SwitchReason.GOING_ON,
+            message=(
+                f"plan {plan.objective.to_json()} against going on "
+                f"{going_on.objective.to_json()} (margin {margin:g} steps)"
+            ),
+            robot_room=self.robot_room,
+            threshold_s=margin * self.settings.step_s,
+            from_task=None if current is None else current.id,
+            to_task=first.id,
+        )
+        why = {**decision.to_json(), "plan": plan.to_json(), "going_on": going_on.to_json()}
+        await self._record_etas(chosen)
+        if not switch:
+            assert current is not None
+            assignment = self.enter(current, continue_reason)
+            await self.save([current])
+            if assignment is None:  # skipping finished it (the robot already was there)
+                return await self.next_work([d for d in held if d is not current], None)
+            return decision, assignment
+        if first.suspended:
+            if current is not None:
+                current.suspend(self.now)
+                self.events.append(
+                    decision_event(EventKind.SWITCHED_OUT, current.id, why, self.now, self.robot_id)
+                )
+            self.events.extend(
+                first.resume(self.now, self.robot_id, None if current is None else current.id)
+            )
+            assignment = self.take(first, "resumed")
+            self.renew(held)
+            await self.save(held)
+            if assignment is None:
+                rest = [d for d in held if not d.status.is_terminal]
+                return await self.next_work(rest, next((d for d in rest if not d.suspended), None))
+            return decision if current is not None else None, assignment
+        switched_in = decision_event(EventKind.SWITCHED_IN, first.id, why, self.now, self.robot_id)
+        claimed = await self.claim_fresh(
+            held,
+            only=(first.id,),
+            reason="planned" if current is not None else "claimed",
+            before=switched_in if current is not None else None,
+        )
+        if claimed is None:
+            # taken by another robot meanwhile: go on, or the next best claim
+            if current is not None:
+                assignment = self.enter(current, continue_reason)
+                await self.save([current])
+                return None, assignment
+            return None, await self.claim_fresh(held)
+        if current is not None:
+            current.suspend(self.now)
+            self.events.append(
+                decision_event(EventKind.SWITCHED_OUT, current.id, why, self.now, self.robot_id)
+            )
+            self.renew(held)
+            await self.save(held)
+            return decision, claimed
+        return None, claimed
+
+    async def _record_etas(self, plan: SequencePlan) -> None:
+        """Store when the plan expects each task picked up and delivered."""
+        step = timedelta(seconds=self.settings.step_s)
+        etas = {
+            t.id: (
+                None if t.pickup_steps is None else self.now + step * t.pickup_steps,
+                None if t.finish_steps is None else self.now + step * t.finish_steps,
+            )
+            for t in plan.tasks
+        }
+        await self.unit.record_etas(etas)
 
 
 __all__ = ["Dispatch", "assignment_of", "candidates", "held_task"]

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 from app.scheduler.library import skip_count
 from app.scheduler.model import ModuleCall, Plan, TravelStat
@@ -34,6 +35,54 @@ PRIOR_WEIGHT = 1.0
 
 CORRIDOR = "corridor"
 UNKNOWN_PLACE = "unknown"
+
+LEG_PRIOR_STEPS = PRIOR_STEPS["navigate"] + PRIOR_STEPS["go_to_room"]
+"""A leg (leave a room, go to another) when the map says nothing about it."""
+
+
+class LegKind(StrEnum):
+    """The kinds of travel the optimiser learns apart (docs/PLANNER.md)."""
+
+    EMPTY = "empty"
+    """Leave a room and go to another with nothing in the gripper (to a pick-up)."""
+    LOADED = "loaded"
+    """The same with a parcel aboard (to its drop-off)."""
+    CHAINED = "chained"
+    """A pick-up in the room the robot already is in (no leg: it finds the parcel)."""
+    FOUND = "found"
+    """A pick-up after a leg into the room (the robot starts at the door)."""
+
+
+def leg_key(kind: LegKind, came_from: str, room: str) -> tuple[str, str]:
+    """The learned-cost key of a leg from ``came_from`` to ``room``."""
+    return (f"{kind.value}:{came_from}", room)
+
+
+def find_key(room: str, *, chained: bool) -> tuple[str, str]:
+    """The learned-cost key of finding a parcel in ``room`` (chained or after a leg)."""
+    kind = LegKind.CHAINED if chained else LegKind.FOUND
+    return (f"{kind.value}:{room}", "find_object")
+
+
+@dataclass(frozen=True, slots=True)
+class MapPrior:
+    """What the map's geometry says a leg costs before the robot has run it.
+
+    ``legs`` maps ``(from, to)`` — from a room's door or the corridor start, to a room —
+    to prior steps of ``navigate`` + ``go_to_room``.  Built at the composition root from
+    the world file (door positions and corridor distances); the scheduler never reads
+    the world itself.
+    """
+
+    legs: Mapping[tuple[str, str], float] = field(default_factory=dict)
+
+    @staticmethod
+    def from_lengths(lengths: Mapping[tuple[str, str], float]) -> MapPrior:
+        """Scale leg lengths (any unit) so their mean is :data:`LEG_PRIOR_STEPS`."""
+        if not lengths:
+            return MapPrior()
+        mean = sum(lengths.values()) / len(lengths)
+        return MapPrior({k: LEG_PRIOR_STEPS * v / mean for k, v in lengths.items()})
 
 
 def cost_key(call: ModuleCall, origin: str | None) -> tuple[str, str]:
@@ -63,6 +112,34 @@ class TravelCosts:
     """A snapshot of the learned costs; ``stats`` maps ``(origin, target)`` to a mean."""
 
     stats: Mapping[tuple[str, str], TravelStat] = field(default_factory=dict)
+    prior: MapPrior = field(default_factory=MapPrior)
+
+    def _blend(self, prior: float, *keys: tuple[str, str]) -> float:
+        """The first learned key's mean blended with ``prior`` (the prior alone if none)."""
+        for key in keys:
+            stat = self.stats.get(key)
+            if stat is not None and stat.samples > 0:
+                return (PRIOR_WEIGHT * prior + stat.samples * stat.mean_steps) / (
+                    PRIOR_WEIGHT + stat.samples
+                )
+        return prior
+
+    def leg(self, kind: LegKind, came_from: str, room: str) -> float:
+        """Expected steps of leaving ``came_from`` (a room, or the corridor) for ``room``.
+
+        Learned per kind (empty, loaded); the other kind's runs count when this one has
+        none (the wheels do not know what the gripper holds); the map's prior first.
+        """
+        prior = self.prior.legs.get((came_from, room))
+        if prior is None:
+            prior = PRIOR_STEPS["go_to_room"] if came_from == CORRIDOR else LEG_PRIOR_STEPS
+        other = LegKind.LOADED if kind is LegKind.EMPTY else LegKind.EMPTY
+        return self._blend(prior, leg_key(kind, came_from, room), leg_key(other, came_from, room))
+
+    def find(self, room: str, *, chained: bool) -> float:
+        """Expected steps of finding a parcel in ``room`` (chained: already inside)."""
+        prior = PRIOR_STEPS["find_object"]
+        return self._blend(prior, find_key(room, chained=chained), (room, "find_object"))
 
     def estimate(self, call: ModuleCall, origin: str | None) -> float:
         """Expected steps of ``call`` started at ``origin`` (prior blended with the mean)."""

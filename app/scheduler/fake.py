@@ -111,7 +111,22 @@ class InMemoryQueueUnit:
         self._writable()
         if delivery.id not in self._s.deliveries:
             raise KeyError(f"delivery {delivery.id} was never added")
-        self._s.deliveries[delivery.id] = replace(delivery)
+        stored = self._s.deliveries[delivery.id]
+        # the estimates are written by record_etas only
+        self._s.deliveries[delivery.id] = replace(
+            delivery, eta_pickup_at=stored.eta_pickup_at, eta_delivered_at=stored.eta_delivered_at
+        )
+
+    async def record_etas(
+        self, etas: Mapping[int, tuple[datetime | None, datetime | None]]
+    ) -> None:
+        self._writable()
+        for delivery_id, d in list(self._s.deliveries.items()):
+            if d.status in OPEN_STATUSES:
+                pickup, delivered = etas.get(delivery_id, (None, None))
+                self._s.deliveries[delivery_id] = replace(
+                    d, eta_pickup_at=pickup, eta_delivered_at=delivered
+                )
 
     async def list_deliveries(
         self,
@@ -147,6 +162,7 @@ class InMemoryQueueUnit:
                 lease_expires_at=d.lease_expires_at,
                 checkpoint=d.checkpoint,
                 late=d.late,
+                eta_delivered_at=d.eta_delivered_at,
             )
             for d in sorted(self._s.deliveries.values(), key=lambda d: d.id)
             if d.status in OPEN_STATUSES

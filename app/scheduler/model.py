@@ -752,7 +752,13 @@ class Delivery:
             events.extend(self.finish(DeliveryStatus.DONE, now))
         return events
 
-    def module_done(self, now: datetime, steps: int, robot_room: str | None) -> list[NewEvent]:
+    def module_done(
+        self,
+        now: datetime,
+        steps: int,
+        robot_room: str | None,
+        started_in: str | None = None,
+    ) -> list[NewEvent]:
         """The current module reached its goal in ``steps``; a finished subtask checkpoints."""
         assert self.sequence is not None
         subtask = self.sequence.subtasks[self.checkpoint + 1]
@@ -769,6 +775,7 @@ class Delivery:
                     "params": dict(call.params),
                     "steps": steps,
                     "robot_room": robot_room,
+                    "started_in": started_in,
                 },
                 robot_id=self.robot_id,
             )
@@ -834,6 +841,8 @@ class QueueEntry:
     lease_expires_at: datetime | None
     checkpoint: int
     late: bool
+    eta_delivered_at: datetime | None = None
+    """When the optimiser's plan says it is delivered (its place in the robot's plan)."""
 
 
 @dataclass(frozen=True, slots=True)

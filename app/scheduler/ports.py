@@ -132,6 +132,14 @@ class QueueUnit(Protocol):
         """Fold one observation into the running mean of ``(origin, target)``."""
         ...
 
+    async def record_etas(
+        self, etas: Mapping[int, tuple[datetime | None, datetime | None]]
+    ) -> None:
+        """Store the optimiser's (pick-up, delivery) estimates of these open deliveries and
+        clear them on every other open one.  Only this writes them (``save_delivery``
+        leaves them as they are)."""
+        ...
+
     async def ensure_robot(self, robot_id: str, now: datetime) -> None:
         """Make sure the robot exists (a parked robot if it is new)."""
         ...

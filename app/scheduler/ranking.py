@@ -52,6 +52,7 @@ def entry_of(d: Delivery) -> QueueEntry:
         lease_expires_at=d.lease_expires_at,
         checkpoint=d.checkpoint,
         late=d.late,
+        eta_delivered_at=d.eta_delivered_at,
     )
 
 

@@ -39,8 +39,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from app.scheduler.estimates import TravelCosts, place_after
-from app.scheduler.model import Plan, load_after, skip_count
+from app.scheduler.estimates import CORRIDOR, LegKind, TravelCosts, place_after
+from app.scheduler.model import GRIP_DELTA, ModuleCall, Plan, load_after, skip_count
 
 EXACT_LIMIT = 10
 """Up to this many tasks the order is exact."""
@@ -69,6 +69,8 @@ class SequenceReason(StrEnum):
     """Too many tasks for the exact search: the top ones ordered by local search."""
     BUDGET = "budget"
     """The exact search ran out of its node budget: the best order found so far."""
+    GIVEN = "given"
+    """An order the caller gave (e.g. going on with the robot's own plan), estimated."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -181,22 +183,66 @@ class Leg:
 def estimate_task(
     task: OpenTask, origin: str | None, costs: TravelCosts, *, keep_progress: bool
 ) -> Leg:
-    """The task's remaining work started at ``origin`` (modules the robot skips skipped)."""
+    """The task's remaining work started at ``origin`` (modules the robot skips skipped).
+
+    A ``navigate`` followed by a ``go_to_room`` is one leg, estimated by where it starts
+    and whether a parcel is aboard (:meth:`TravelCosts.leg`); a ``find_object`` by
+    whether the robot came into the room for it or already was there (chained).
+    """
     plan = task.plan
     place = origin
     total = 0.0
     pickup: float | None = None
+    load = load_after(plan, task.checkpoint, task.module_index if keep_progress else 0)
     for s_index in range(task.checkpoint + 1, len(plan.subtasks)):
-        subtask = plan.subtasks[s_index]
-        start = task.module_index if keep_progress and s_index == task.checkpoint + 1 else 0
+        modules = plan.subtasks[s_index].modules
+        first = s_index == task.checkpoint + 1
+        start = task.module_index if keep_progress and first else 0
+        skipped = False
         if start == 0:
-            start = skip_count(subtask, place)
-        for call in subtask.modules[start:]:
-            total += costs.estimate(call, place)
+            start = skip_count(plan.subtasks[s_index], place)
+            skipped = start > 0
+        ran_leg = False
+        i = start
+        while i < len(modules):
+            call = modules[i]
+            in_progress = keep_progress and first and i == task.module_index and i > 0
+            follows = modules[i + 1] if i + 1 < len(modules) else None
+            if (
+                call.module == "navigate"
+                and follows is not None
+                and follows.module == "go_to_room"
+                and place is not None
+                and not in_progress
+            ):
+                kind = LegKind.LOADED if load > 0 else LegKind.EMPTY
+                room = follows.params["room"]
+                total += costs.leg(kind, place, room)
+                place = room
+                ran_leg = True
+                i += 2
+                continue
+            if in_progress and _arrived(call, place):
+                pass  # the robot is already where this module leads
+            elif call.module == "find_object" and place is not None:
+                total += costs.find(place, chained=skipped or not (ran_leg or i > 0))
+            else:
+                total += costs.estimate(call, place)
             place = place_after(call, place)
+            load += GRIP_DELTA.get(call.module, 0)
             if pickup is None and call.module == "find_object":
                 pickup = total
+            i += 1
     return Leg(total, pickup, place)
+
+
+def _arrived(call: ModuleCall, place: str | None) -> bool:
+    """True when the robot already is where the module it is running leads (it has
+    recognised the room a ``go_to_room`` goes to, or left the room it ``navigate``s out
+    of): what is left of that module costs next to nothing."""
+    if call.module == "go_to_room":
+        return call.params.get("room") == place
+    return call.module == "navigate" and place == CORRIDOR
 
 
 class _Table:
@@ -521,15 +567,40 @@ def plan_sequence(
     return SequencePlan((*planned, *rest), Objective(*key), SequenceReason.HORIZON)
 
 
-def evaluate_order(
+def plan_of_order(
     tasks: Sequence[OpenTask], order: Sequence[int], robot_room: str | None, costs: TravelCosts
-) -> Objective:
-    """The objective of doing ``tasks`` in the order of the ids ``order`` (for callers
-    comparing an order of their own, e.g. going on with the current plan)."""
+) -> SequencePlan:
+    """The estimates of doing ``tasks`` in the order of the ids ``order`` (for callers
+    comparing an order of their own, e.g. going on with the robot's current plan)."""
     by_id = {t.id: t for t in tasks}
     chosen = [by_id[i] for i in order]
     table = _Table(chosen, robot_room, costs)
-    return Objective(*table.key(list(range(len(chosen)))))
+    key, planned = table.evaluate(list(range(len(chosen))))
+    return SequencePlan(tuple(planned), Objective(*key), SequenceReason.GIVEN)
+
+
+def evaluate_order(
+    tasks: Sequence[OpenTask], order: Sequence[int], robot_room: str | None, costs: TravelCosts
+) -> Objective:
+    """The objective of doing ``tasks`` in the order of the ids ``order``."""
+    return plan_of_order(tasks, order, robot_room, costs).objective
+
+
+def gains_over(plan: Objective, going_on: Objective, margin_steps: float) -> bool:
+    """True when ``plan`` is better than ``going_on`` by more than the margin (hysteresis).
+
+    A deadline more met always counts; otherwise less lateness, or (lateness equal
+    within the margin) fewer steps, by more than ``margin_steps``.
+    """
+    if plan.missed != going_on.missed:
+        return plan.missed < going_on.missed
+    if plan.lateness_steps < going_on.lateness_steps - margin_steps:
+        return True
+    if plan.lateness_steps > going_on.lateness_steps + margin_steps:
+        return False
+    if plan.lateness_steps > going_on.lateness_steps:
+        return False  # more lateness: never adopted for fewer steps
+    return plan.total_steps < going_on.total_steps - margin_steps
 
 
 __all__ = [
@@ -544,6 +615,8 @@ __all__ = [
     "SequenceReason",
     "estimate_task",
     "evaluate_order",
+    "gains_over",
+    "plan_of_order",
     "plan_sequence",
     "rank_order",
 ]

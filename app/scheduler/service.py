@@ -44,15 +44,17 @@ from app.scheduler.errors import (
     ReportMismatch,
     ValidationFailed,
 )
-from app.scheduler.estimates import cost_key
+from app.scheduler.estimates import LegKind, MapPrior, cost_key, find_key, leg_key
 from app.scheduler.model import (
     Actor,
     Delivery,
     DeliveryStatus,
+    EventKind,
     EventRecord,
     FeedbackKind,
     HoldLimits,
     LibraryEntry,
+    ModuleCall,
     NewEvent,
     QueueEntry,
 )
@@ -87,7 +89,8 @@ DEFAULT_ROOMS: tuple[str, ...] = ("room1", "room2", "room3", "room4", "corridor"
 class QueueService:
     """Submit, steer and dispatch deliveries; see the module docstring for who calls what.
 
-    ``rooms`` are the world's places (valid ``from_room``/``to_room`` and library rooms).
+    ``rooms`` are the world's places (valid ``from_room``/``to_room`` and library rooms);
+    ``prior`` is what the map says legs cost (optimise mode's estimates start from it).
     """
 
     def __init__(
@@ -96,8 +99,10 @@ class QueueService:
         clock: Clock,
         settings: PlannerSettings | None = None,
         rooms: Collection[str] = DEFAULT_ROOMS,
+        prior: MapPrior | None = None,
     ) -> None:
         self.store = store
+        self.prior = prior or MapPrior()
         self.clock = clock
         self.settings = settings or PlannerSettings()
         self.rooms = frozenset(rooms)
@@ -618,16 +623,58 @@ class QueueService:
         lease: timedelta,
         events: list[NewEvent],
     ) -> Dispatch:
-        return Dispatch(unit, self.settings, self.weights, robot_id, robot_room, now, lease, events)
+        return Dispatch(
+            unit, self.settings, self.weights, robot_id, robot_room, now, lease, events, self.prior
+        )
 
     async def _module_succeeded(
         self, unit: QueueUnit, d: Delivery, event: ModuleSucceeded, now: datetime
     ) -> list[NewEvent]:
         """Learn the module's travel cost and advance ``d`` past it."""
         if event.started_in is not None and event.steps >= 0:
-            origin, target = cost_key(d.current_call(), event.started_in)
+            call = d.current_call()
+            origin, target = cost_key(call, event.started_in)
             await unit.record_travel(origin, target, float(event.steps))
-        return d.module_done(now, event.steps, event.robot_room)
+            for key, steps in await self._legs_learned(unit, d, call, event):
+                await unit.record_travel(*key, steps)
+        return d.module_done(now, event.steps, event.robot_room, event.started_in)
+
+    @staticmethod
+    async def _legs_learned(
+        unit: QueueUnit, d: Delivery, call: ModuleCall, event: ModuleSucceeded
+    ) -> list[tuple[tuple[str, str], float]]:
+        """What a module run teaches the optimiser, by leg kind (see ``estimates``).
+
+        A ``go_to_room`` right after a ``navigate`` of the same subtask completes a leg
+        from the room that ``navigate`` left (empty or loaded); a ``find_object`` is
+        chained when no module of its subtask ran before it.
+        """
+        if call.module not in ("go_to_room", "find_object") or d.sequence is None:
+            return []
+        subtask = d.checkpoint + 1
+        before = None
+        for record in reversed(await unit.events_for(d.id, limit=8)):
+            if record.kind == EventKind.MODULE_DONE.value:
+                before = record.data
+                break
+        ran_before = (
+            before is not None
+            and before.get("subtask") == subtask
+            and before.get("module_index") == d.module_index - 1
+        )
+        if call.module == "find_object":
+            room = event.started_in
+            assert room is not None
+            return [(find_key(room, chained=not ran_before), float(event.steps))]
+        came_from = None if before is None else before.get("started_in")
+        if not ran_before or before is None or before.get("module") != "navigate":
+            return []
+        if not isinstance(came_from, str):
+            return []
+        carrying = lib.load_after(d.sequence, d.checkpoint, d.module_index) > 0
+        kind = LegKind.LOADED if carrying else LegKind.EMPTY
+        steps = float(before.get("steps", 0)) + float(event.steps)
+        return [(leg_key(kind, came_from, call.params["room"]), steps)]
 
     def _fenced(
         self, held: list[Delivery], robot_id: str, delivery_id: int, token: int, now: datetime
@@ -791,6 +838,8 @@ class QueueService:
             position=None if ranked is None else ranked[0],
             dispatch=None if ranked is None else ranked[2],
             events=tuple(events),
+            eta_pickup_at=None if d.status.is_terminal else d.eta_pickup_at,
+            eta_delivered_at=None if d.status.is_terminal else d.eta_delivered_at,
         )
 
     @staticmethod

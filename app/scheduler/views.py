@@ -98,6 +98,10 @@ class DeliveryView:
     position: int | None
     dispatch: DispatchClass | None
     events: tuple[EventRecord, ...] = ()
+    eta_pickup_at: datetime | None = None
+    """When the optimiser's plan expects its parcel picked up (None: unknown, or done)."""
+    eta_delivered_at: datetime | None = None
+    """When the optimiser's plan expects it delivered (None: unknown)."""
 
 
 @dataclass(frozen=True, slots=True)

@@ -15,6 +15,7 @@ from app.api.schemas import (
     DeliveriesPublic,
     DeliveryCreate,
     DeliveryPublic,
+    EtaPublic,
     EventPublic,
     FeedbackCreate,
     ModulePublic,
@@ -91,6 +92,7 @@ def delivery_public(view: DeliveryView, owner: str) -> DeliveryPublic:
             )
             for s in view.sequence
         ],
+        eta=EtaPublic(pickup_at=view.eta_pickup_at, delivered_at=view.eta_delivered_at),
         events=[event_public(e) for e in view.events],
     )
 

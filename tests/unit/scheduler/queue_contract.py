@@ -512,6 +512,87 @@ class QueueContract:
         claimed = await service.claim("r1", "corridor")
         assert claimed is not None and claimed.delivery_id == view.id
 
+    # ---------------------------------------------------------------- optimise mode
+
+    async def test_optimise_chains_work_and_stores_when_each_delivery_is_expected(
+        self, store_factory: StoreFactory, clock: ManualClock
+    ) -> None:
+        service = make_service(store_factory(), clock, mode=PlannerMode.OPTIMISE)
+        first = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 600)
+        )
+        # Eq (3)-(4) would take far (due sooner) after first; chained starts where first
+        # ends and ends where far starts: 690 estimated steps against 1,170.
+        far = await service.submit(
+            MEMBER_B, from_room="room3", to_room="room4", deadline=in_(clock, 3600)
+        )
+        chained = await service.submit(
+            MEMBER_B, from_room="room1", to_room="room3", deadline=in_(clock, 7200)
+        )
+        a = await service.claim("r1", "corridor")
+        assert a is not None and a.delivery_id == first.id
+        views = {v.id: v for v in await service.list_deliveries(OPERATOR)}
+        etas = [views[i].eta_delivered_at for i in (first.id, chained.id, far.id)]
+        assert all(e is not None for e in etas)
+        assert etas == sorted(etas)  # type: ignore[type-var]
+        pickup = views[far.id].eta_pickup_at
+        assert pickup is not None and clock.now() < pickup < views[far.id].eta_delivered_at  # type: ignore[operator]
+        room: str | None = "corridor"
+        while a is not None and a.delivery_id == first.id:
+            a, room = await run_module(service, a, room)
+        assert room == "room1"
+        assert a is not None and a.delivery_id == chained.id and a.module == "find_object"
+        done = await service.get(OPERATOR, first.id)
+        assert done.eta_delivered_at is None and done.eta_pickup_at is None
+
+    async def _optimise_passing_room3(
+        self, store_factory: StoreFactory, clock: ManualClock, margin: float
+    ) -> tuple[QueueService, int, int, Assignment]:
+        """r1 goes room2→room1 for A; B (room3→room4) arrives; r1 recognises room3."""
+        service = make_service(
+            store_factory(), clock, mode=PlannerMode.OPTIMISE, switch_margin_steps=margin
+        )
+        a_view = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 3600)
+        )
+        a = await service.claim("r1", "corridor")
+        assert a is not None
+        a, _ = await run_module(service, a, "corridor")  # navigate
+        assert a is not None and a.module == "go_to_room"
+        b_view = await service.submit(
+            MEMBER_B, from_room="room3", to_room="room4", deadline=in_(clock, 3600)
+        )
+        return service, a_view.id, b_view.id, a
+
+    async def test_optimise_switches_when_the_gain_exceeds_the_margin(
+        self, store_factory: StoreFactory, clock: ManualClock
+    ) -> None:
+        # B from room3 and then A from room4: 930 estimated steps; going on: 1,110.
+        service, first, second, a = await self._optimise_passing_room3(store_factory, clock, 60)
+        directive = await service.report(
+            "r1", a.delivery_id, a.lease_token, RoomRecognised("room3")
+        )
+        b = directive.assignment
+        assert b is not None and b.delivery_id == second and b.reason == "planned"
+        assert directive.decision is not None and directive.decision.reason is SwitchReason.PLANNED
+        assert b.module == "find_object"  # the moves into room3 are skipped
+        left = await service.get(OPERATOR, first)
+        assert left.status is DeliveryStatus.ACTIVE and left.checkpoint == -1
+        history = await kinds(service, first)
+        assert "switched_out" in history
+
+    async def test_optimise_goes_on_when_the_gain_is_within_the_margin(
+        self, store_factory: StoreFactory, clock: ManualClock
+    ) -> None:
+        service, first, _, a = await self._optimise_passing_room3(store_factory, clock, 200)
+        directive = await service.report(
+            "r1", a.delivery_id, a.lease_token, RoomRecognised("room3")
+        )
+        b = directive.assignment
+        assert b is not None and b.delivery_id == first and b.reason == "continued"
+        assert directive.decision is not None and not directive.decision.switch
+        assert directive.decision.reason is SwitchReason.GOING_ON
+
     async def test_overdue_delivery_is_flagged_late_and_still_delivered(
         self, service: QueueService, clock: ManualClock
     ) -> None:

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from app.core.clock import ManualClock
-from app.core.config import PlannerSettings
+from app.core.config import PlannerMode, PlannerSettings
 from app.core.roles import Role
 from app.scheduler.model import Actor
 from app.scheduler.ports import QueueStore
@@ -40,7 +40,9 @@ def in_(clock: ManualClock, seconds: float) -> datetime:
 
 
 def make_service(store: QueueStore, clock: ManualClock, **planner: Any) -> QueueService:
-    """A service with the default planner (α=1, β=0.5, λ=0.3, f=+10/−2) unless overridden."""
+    """A service with the default planner (α=1, β=0.5, λ=0.3, f=+10/−2) unless overridden,
+    in paper mode (Eq 5's rules, which most of the contract pins down) unless ``mode``."""
+    planner.setdefault("mode", PlannerMode.PAPER)
     return QueueService(store, clock, PlannerSettings(**planner))
 
 

@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, invariant, precondition, rule
 
 from app.core.clock import ManualClock
+from app.core.config import PlannerMode
 from app.scheduler.errors import DomainError, LeaseLost
 from app.scheduler.fake import InMemoryQueueStore
 from app.scheduler.model import DeliveryStatus, FeedbackKind
@@ -37,6 +38,9 @@ ROBOTS = ["r1", "r2"]
 
 
 class QueueMachine(RuleBasedStateMachine):
+    mode = PlannerMode.PAPER
+    """Paper mode claims by Eq (3)-(4) and gives a robot its own tasks back first."""
+
     def __init__(self) -> None:
         super().__init__()
         self.loop = asyncio.new_event_loop()
@@ -51,7 +55,7 @@ class QueueMachine(RuleBasedStateMachine):
         self.zombie: dict[str, Assignment | None] = dict.fromkeys(ROBOTS)
 
     def _new_service(self) -> QueueService:
-        return make_service(self.store, self.clock, lease_s=20, hold_timeout_s=30)
+        return make_service(self.store, self.clock, lease_s=20, hold_timeout_s=30, mode=self.mode)
 
     def run(self, coro: Any) -> Any:
         return self.loop.run_until_complete(coro)
@@ -127,6 +131,8 @@ class QueueMachine(RuleBasedStateMachine):
             expected = order[0] if order else None
         a = self.run(self.service.claim(robot, self.room[robot]))
         self.assignment[robot] = a
+        if self.mode is PlannerMode.OPTIMISE:
+            return  # its own order (the invariants below still hold)
         if not holds:
             assert (a.delivery_id if a else None) == expected
         elif a is not None:
@@ -249,3 +255,13 @@ QueueMachine.TestCase.settings = settings(
     suppress_health_check=[HealthCheck.too_slow],
 )
 TestQueueInvariants = QueueMachine.TestCase
+
+
+class OptimisedQueueMachine(QueueMachine):
+    """The same invariants with the optimiser ordering the work."""
+
+    mode = PlannerMode.OPTIMISE
+
+
+OptimisedQueueMachine.TestCase.settings = QueueMachine.TestCase.settings
+TestOptimisedQueueInvariants = OptimisedQueueMachine.TestCase

@@ -1,0 +1,115 @@
+"""Optimise mode against no adjustment and paper mode, on generated seven-task sets.
+
+Each set: seven deliveries between distinct random room pairs (each pair at most once),
+deadlines uniform in 3,000–12,500 steps, the robot starting in the corridor — generated
+from ``--seed``; each set is run at noise seed ``--noise`` with ``off`` (no adjustment,
+the baseline measured in the same run), ``paper`` (Eq 5) and ``optimise``.  ``--shared``
+runs the shared seven tasks instead (``app/experiments/tasks/seven_tasks.json``).
+Prints a table and a progress line per set, then one line of JSON (last stdout line).
+
+    .venv/bin/python bench/optimise_sets.py [--sets 6] [--seed 101] [--noise 11]
+    .venv/bin/python bench/optimise_sets.py --shared --noise 1
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import random
+import statistics
+import sys
+from typing import Any
+
+from app.core.config import PlannerMode, PlannerSettings
+from app.experiments.runner import Scenario, TaskSpec, load_scenario, run_scenario
+from app.experiments.suite import SEVEN_FILE
+from app.robot.world import load_world
+
+ROOMS = ("room1", "room2", "room3", "room4")
+MODES = (PlannerMode.OFF, PlannerMode.PAPER, PlannerMode.OPTIMISE)
+
+
+def generated_set(rng: random.Random) -> Scenario:
+    """Seven deliveries: distinct random room pairs, deadlines uniform 3,000–12,500 steps."""
+    pairs = [(a, b) for a in ROOMS for b in ROOMS if a != b]
+    chosen = rng.sample(pairs, 7)
+    tasks = tuple(
+        TaskSpec(i + 1, a, b, int(rng.uniform(3000, 12500))) for i, (a, b) in enumerate(chosen)
+    )
+    return Scenario("corridor", tasks, description="generated")
+
+
+def run(scenario: Scenario, noise: int, mode: PlannerMode, planner: PlannerSettings) -> Any:
+    return asyncio.run(run_scenario(scenario, seed=noise, mode=mode, planner=planner))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--sets", type=int, default=6)
+    parser.add_argument("--seed", type=int, default=101)
+    parser.add_argument("--noise", type=int, default=11)
+    parser.add_argument("--shared", action="store_true")
+    parser.add_argument("--margin", type=float, default=None, help="switch margin in steps")
+    parser.add_argument("--modes", default="off,paper,optimise")
+    args = parser.parse_args()
+    world = load_world()
+    planner = PlannerSettings()
+    if args.margin is not None:
+        planner = planner.model_copy(update={"switch_margin_steps": args.margin})
+    modes = [PlannerMode(m) for m in args.modes.split(",")]
+    rng = random.Random(args.seed)
+    scenarios = (
+        [load_scenario(SEVEN_FILE, world)]
+        if args.shared
+        else [generated_set(rng) for _ in range(args.sets)]
+    )
+    rows: list[dict[str, Any]] = []
+    for index, scenario in enumerate(scenarios):
+        row: dict[str, Any] = {
+            "tasks": [[t.from_room, t.to_room, t.deadline_steps] for t in scenario.tasks]
+        }
+        for mode in modes:
+            result = run(scenario, args.noise, mode, planner)
+            row[f"{mode.value}_steps"] = result.total_steps
+            row[f"{mode.value}_met"] = result.deadlines_met
+            row[f"{mode.value}_delivered"] = result.delivered
+            done = sorted((t for t in result.tasks if t.done_step), key=lambda t: t.done_step)
+            row[f"{mode.value}_order"] = [t.order for t in done]
+        if "off_steps" in row:
+            for mode in modes:
+                row[f"{mode.value}_gain_pct"] = round(
+                    100.0 * (row["off_steps"] - row[f"{mode.value}_steps"]) / row["off_steps"], 2
+                )
+        rows.append(row)
+        print(
+            f"set {index + 1}/{len(scenarios)}: "
+            + ", ".join(f"{m.value} {row[f'{m.value}_steps']}" for m in modes),
+            file=sys.stderr,
+            flush=True,
+        )
+    print(f"{'set':>4} " + " ".join(f"{m.value:>9} {'met':>3} {'gain%':>6}" for m in modes))
+    for i, row in enumerate(rows, start=1):
+        print(
+            f"{i:>4} "
+            + " ".join(
+                f"{row[f'{m.value}_steps']:>9} {row[f'{m.value}_met']:>3} "
+                f"{row.get(f'{m.value}_gain_pct', 0):>6}"
+                for m in modes
+            )
+        )
+    summary: dict[str, Any] = {"bench": "optimise_sets", "seed": args.seed, "noise": args.noise}
+    summary["shared"] = args.shared
+    summary["margin_steps"] = planner.switch_margin_steps
+    for m in modes:
+        if "off_steps" in rows[0]:
+            gains = [r[f"{m.value}_gain_pct"] for r in rows]
+            summary[f"{m.value}_mean_gain_pct"] = round(statistics.mean(gains), 2)
+            summary[f"{m.value}_worst_gain_pct"] = min(gains)
+        summary[f"{m.value}_met"] = sum(r[f"{m.value}_met"] for r in rows)
+    summary["sets"] = rows
+    print(json.dumps(summary))
+
+
+if __name__ == "__main__":
+    main()
