@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from datetime import timedelta
+from datetime import datetime, timedelta
 from typing import Any
 
 import pytest
@@ -276,3 +276,28 @@ async def test_mine_and_status_filters(api: Api, alice: Headers, operator: Heade
     assert [d["id"] for d in cancelled["data"]] == [a["id"]]
     bad = await api.client.get("/api/deliveries?status=lost", headers=operator)
     assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["query", "status"]
+
+
+async def test_eta_is_unknown_until_planned_then_rfc3339_in_plan_order(
+    api: Api, alice: Headers
+) -> None:
+    first = await submit(api, alice, from_room="room2", to_room="room1", due_in_s=600)
+    later = await submit(api, alice, from_room="room1", to_room="room3", due_in_s=7200)
+    assert first["eta"] == {"pickup_at": None, "delivered_at": None}
+    # a robot in the corridor claims: optimise mode plans the open work
+    assignment = await api.container.robot_queue.claim("r1", "corridor")
+    assert assignment is not None and assignment.delivery_id == first["id"]
+    etas = {}
+    for d in (first, later):
+        response = await api.client.get(f"/api/deliveries/{d['id']}", headers=alice)
+        assert response.status_code == 200
+        eta = response.json()["eta"]
+        pickup = datetime.fromisoformat(eta["pickup_at"])
+        delivered = datetime.fromisoformat(eta["delivered_at"])
+        assert "T" in eta["delivered_at"] and pickup.tzinfo is not None
+        assert api.clock.now() < pickup < delivered
+        etas[d["id"]] = delivered
+    assert etas[first["id"]] < etas[later["id"]]
+    listed = await api.client.get("/api/deliveries?mine=true", headers=alice)
+    by_id = {d["id"]: d["eta"] for d in listed.json()["data"]}
+    assert datetime.fromisoformat(by_id[later["id"]]["delivered_at"]) == etas[later["id"]]

@@ -27,7 +27,7 @@ export class MineView {
     this.items = new Map();
     this.rows = new KeyedList(list, {
       key: (d) => String(d.id),
-      signature: (d) => JSON.stringify([d.status, d.position, d.feedback, d.late, d.deadline, d.dispatch, d.note, d.busy]),
+      signature: (d) => JSON.stringify([d.status, d.position, d.feedback, d.late, d.deadline, d.dispatch, d.note, d.busy, d.eta]),
       render: (d, el) => this.#render(d, el),
     });
   }
@@ -96,6 +96,9 @@ export class MineView {
       open && d.position ? h("strong", { class: "mine-pos" }, `position ${d.position}`) : null,
       open && d.position ? " · " : "",
       `due ${fmtTime(d.deadline)} (${fmtDue(d.deadline)})`,
+      open && d.eta?.delivered_at
+        ? h("span", { class: "mine-eta", title: "when the planner expects it delivered, by its own estimates" }, ` · expected ${fmtTime(d.eta.delivered_at)}`)
+        : null,
       d.failure_reason ? ` · ${d.failure_reason}` : "",
     );
     const note = d.note ? h("p", { class: "mine-note small" }, h("span", { class: "sr-only" }, "Note: "), d.note) : null;
