@@ -99,6 +99,10 @@ class DeliveryView:
     position: int | None
     dispatch: DispatchClass | None
     events: tuple[EventRecord, ...] = ()
+    eta_pickup_at: datetime | None = None
+    """When the optimiser's plan expects its parcel picked up (None: unknown, or done)."""
+    eta_delivered_at: datetime | None = None
+    """When the optimiser's plan expects it delivered (None: unknown)."""
     picked_up_at: datetime | None = None
     """When the robot finished the first subtask of a delivery with a departure room
     (it holds the object from then on); None before that, and for ``go``."""

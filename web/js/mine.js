@@ -29,7 +29,7 @@ export class MineView {
     this.items = new Map();
     this.rows = new KeyedList(list, {
       key: (d) => String(d.id),
-      signature: (d) => JSON.stringify([d.status, d.position, d.feedback, d.late, d.deadline, d.dispatch, d.note, d.busy, d.delivered_at]),
+      signature: (d) => JSON.stringify([d.status, d.position, d.feedback, d.late, d.deadline, d.dispatch, d.note, d.busy, d.delivered_at, d.eta]),
       render: (d, el) => this.#render(d, el),
     });
   }
@@ -103,6 +103,9 @@ export class MineView {
         : open
           ? `due ${fmtTime(d.deadline)} (${fmtDue(d.deadline)})`
           : `${d.status} ${fmtTime(d.finished_at ?? d.updated_at)} · was due ${fmtTime(d.deadline)}`,
+      open && d.eta?.delivered_at
+        ? h("span", { class: "mine-eta", title: "when the planner expects it delivered, by its own estimates" }, ` · expected ${fmtTime(d.eta.delivered_at)}`)
+        : null,
       d.failure_reason ? ` · ${d.failure_reason}` : "",
     );
     const note = d.note ? h("p", { class: "mine-note small" }, h("span", { class: "sr-only" }, "Note: "), d.note) : null;
