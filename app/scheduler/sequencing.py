@@ -274,6 +274,15 @@ class _Table:
                 if leg.end not in places:
                     places.append(leg.end)
                     pending.append(leg.end)
+        # Progress never costs more than starting the task over from where the robot is:
+        # the robot could always redo the subtask.  Without this, a learned cost of the
+        # module in progress (e.g. go_to_room from the corridor, a mean over every door
+        # the robot came out of) could price the current task above the same task
+        # claimed afresh, and every re-plan would swap two tasks back and forth.
+        self.first = [
+            None if f is None or legs[robot_room][j].steps < f.steps - _EPSILON else f
+            for j, f in enumerate(self.first)
+        ]
         self.places = places
         self.place_index = {p: i for i, p in enumerate(places)}
         self.legs = [[legs[p][j] for p in places] for j in range(n)]
