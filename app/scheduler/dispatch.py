@@ -19,8 +19,9 @@ Every delivery the decision changes is saved; its events are appended to ``event
 from __future__ import annotations
 
 from collections.abc import Collection, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import datetime, timedelta
+from typing import Any
 
 from app.core.config import PlannerMode, PlannerSettings
 from app.scheduler import library as lib
@@ -34,7 +35,7 @@ from app.scheduler.adjustment import (
     pick_resume,
     robot_load,
 )
-from app.scheduler.estimates import MapPrior, TravelCosts
+from app.scheduler.estimates import CORRIDOR, MapPrior, TravelCosts
 from app.scheduler.model import (
     Delivery,
     DeliveryStatus,
@@ -498,8 +499,20 @@ class Dispatch:
             self._open_task(d, positions.get(d.id, (last, None, None))[0], current=d is current)
             for d in known.values()
         ]
+        place = self.robot_room
+        left = None if current is None else await self._left_room(current)
+        if left is not None and current is not None:
+            # On a leg in the corridor: every task is estimated from the room the robot
+            # left, the current one as if its leg had not begun (the way out is spent
+            # whatever comes next), not from "the corridor" as if from the start.
+            place, navigated = left
+            if navigated:
+                tasks = [
+                    replace(t, module_index=t.module_index - 1) if t.id == current.id else t
+                    for t in tasks
+                ]
         costs = TravelCosts(await self.unit.travel_costs(), self.prior)
-        plan = plan_sequence(tasks, self.robot_room, costs)
+        plan = plan_sequence(tasks, place, costs)
         # Going on: the current task first, then the order of the robot's last plan (its
         # estimates say when each is delivered), new tasks after in Eq (3)-(4) order —
         # with the hard rules (parcel aboard, Critical, Minor) applied.
@@ -513,8 +526,45 @@ class Dispatch:
                 t.rank,
             ),
         )
-        going_on = plan_of_order(tasks, [t.id for t in going], self.robot_room, costs)
+        going_on = plan_of_order(tasks, [t.id for t in going], place, costs)
         return plan, going_on, known
+
+    async def _left_room(self, current: Delivery) -> tuple[str, bool] | None:
+        """The room the robot left for the current task's leg, while it is in the corridor
+        on that leg (its ``navigate`` running, or done with the ``go_to_room`` next); and
+        whether that ``navigate`` is done.  None otherwise."""
+        if self.robot_room != CORRIDOR or current.sequence is None:
+            return None
+        modules = current.sequence.subtasks[current.checkpoint + 1].modules
+        i = current.module_index
+        running = (
+            modules[i].module == "navigate"
+            and i + 1 < len(modules)
+            and modules[i + 1].module == "go_to_room"
+        )
+        done = i >= 1 and modules[i].module == "go_to_room" and modules[i - 1].module == "navigate"
+        if not (running or done):
+            return None
+        stored = await self.unit.events_for(current.id, limit=8)
+        history: list[tuple[str, Mapping[str, Any]]] = [(r.kind, r.data) for r in stored]
+        history += [(e.kind.value, e.data) for e in self.events if e.delivery_id == current.id]
+        for kind, data in reversed(history):
+            if kind == EventKind.MODULE_DONE.value:
+                if done:
+                    ok = data.get("module") == "navigate" and data.get("module_index") == i - 1
+                    room = data.get("started_in") if ok else None
+                else:
+                    room = data.get("robot_room")
+            elif kind in (EventKind.CLAIMED.value, EventKind.MODULES_SKIPPED.value):
+                room = None if done else data.get("robot_room")
+            elif kind in (EventKind.RESUMED.value, EventKind.TAKEN_OVER.value):
+                return None  # where the robot was then is not known here
+            else:
+                continue
+            if isinstance(room, str) and room != CORRIDOR:
+                return room, done
+            return None
+        return None
 
     async def _optimised(
         self, held: list[Delivery], current: Delivery | None, continue_reason: str
