@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from itertools import permutations
 
 from hypothesis import given, settings
@@ -188,3 +189,29 @@ def test_critical_first_minor_last_held_not_scheduled_carried_before_all() -> No
     plan = plan_sequence(tasks, "room4", TravelCosts())
     assert plan.order == (9, 3, 2, 1)
     assert plan.tasks[0].pickup_steps is None  # its parcel is already aboard
+
+
+def test_progress_never_costs_more_than_starting_the_task_over() -> None:
+    # The robot has navigated out for task 1 and stands in the corridor.  The learned
+    # go_to_room(room1) from the corridor is a mean over every door it came out of
+    # (500 steps); the leg from the corridor into room1 is 180.  Going on with task 1
+    # must not look 320 steps dearer than claiming task 1 afresh from the same place,
+    # or every re-plan would swap task 1 for task 2 and back.
+    costs = TravelCosts({("corridor", "room1"): TravelStat(500.0, 1000)})
+    current = OpenTask(
+        id=1,
+        plan=deliver("room1", "room2"),
+        checkpoint=-1,
+        module_index=1,
+        deadline_steps=9000,
+        rank=0,
+        current=True,
+    )
+    afresh = replace(current, module_index=0, current=False)
+    other = task(2, "room3", "room4", 9500)
+    going = evaluate_order([current, other], [1, 2], "corridor", costs)
+    restart = evaluate_order([afresh, other], [1, 2], "corridor", costs)
+    assert going.total_steps <= restart.total_steps
+    switched = evaluate_order([current, other], [2, 1], "corridor", costs)
+    plan = plan_sequence([current, other], "corridor", costs)
+    assert plan.objective.total_steps <= min(going.total_steps, switched.total_steps)
