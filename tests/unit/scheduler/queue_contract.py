@@ -15,7 +15,7 @@ from datetime import UTC, datetime, timedelta
 import pytest
 
 from app.core.clock import ManualClock
-from app.core.config import PlannerMode
+from app.core.config import PlannerMode, PlannerSettings
 from app.scheduler.adjustment import SwitchReason
 from app.scheduler.errors import (
     InvalidTransition,
@@ -25,6 +25,7 @@ from app.scheduler.errors import (
     ReportMismatch,
     ValidationFailed,
 )
+from app.scheduler.estimates import MapPrior
 from app.scheduler.history import HistoryFilter
 from app.scheduler.model import DeliveryStatus, FeedbackKind
 from app.scheduler.ports import QueueStore
@@ -709,6 +710,36 @@ class QueueContract:
         assert b is not None and b.delivery_id == first and b.reason == "continued"
         assert directive.decision is not None and not directive.decision.switch
         assert directive.decision.reason is SwitchReason.GOING_ON
+
+    async def test_optimise_on_a_leg_plans_from_the_room_it_left_not_the_corridor_start(
+        self, store_factory: StoreFactory, clock: ManualClock
+    ) -> None:
+        # r1 leaves room1 for A (room3→room2).  From room1's door room3 is 100 steps and
+        # room4 500; from the corridor's start room3 is 200 and room4 only 50.  Priced
+        # from the start, B (room4→room2) first would look 130 steps cheaper: a switch.
+        prior = MapPrior(
+            {("room1", "room3"): 100.0, ("room1", "room4"): 500.0}
+            | {("corridor", "room3"): 200.0, ("corridor", "room4"): 50.0}
+        )
+        settings = PlannerSettings(mode=PlannerMode.OPTIMISE, switch_margin_steps=60)
+        service = QueueService(store_factory(), clock, settings, prior=prior)
+        a_view = await service.submit(
+            MEMBER_A, from_room="room3", to_room="room2", deadline=in_(clock, 3600)
+        )
+        await service.submit(
+            MEMBER_B, from_room="room4", to_room="room2", deadline=in_(clock, 7200)
+        )
+        a = await service.claim("r1", "room1")
+        assert a is not None and a.delivery_id == a_view.id and a.module == "navigate"
+        directive = await service.report(
+            "r1", a.delivery_id, a.lease_token, RoomRecognised("corridor")
+        )
+        assert directive.assignment is not None
+        assert directive.assignment.delivery_id == a_view.id
+        nxt, room = await run_module(service, directive.assignment, "room1")  # out of room1
+        assert room == "corridor"
+        assert nxt is not None and nxt.delivery_id == a_view.id and nxt.module == "go_to_room"
+        assert "switched_out" not in await kinds(service, a_view.id)
 
     async def test_overdue_delivery_is_flagged_late_and_still_delivered(
         self, service: QueueService, clock: ManualClock
