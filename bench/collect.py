@@ -32,6 +32,7 @@ QUICK: dict[str, list[str]] = {
     "driving": ["--random", "5"],
     "fleet": ["--random", "4"],
     "fleet_sim": ["--steps", "300", "--rounds", "2"],
+    "optimise_sets": ["--sets", "1"],
     "planner": ["--repeat", "5"],
     "run_setup": ["--rounds", "3"],
     "sign_in_flood": ["--rounds", "1"],

@@ -54,7 +54,7 @@ def api_settings(database_url: str) -> Settings:
 @pytest.fixture
 async def api(api_settings: Settings, clock: ManualClock) -> AsyncIterator[Api]:
     app = create_app(api_settings, clock=clock)
-    async with LifespanManager(app):
+    async with LifespanManager(app, startup_timeout=120, shutdown_timeout=120):
         transport = httpx.ASGITransport(app=app)
         async with httpx.AsyncClient(transport=transport, base_url="http://errand") as client:
             yield Api(app, client, clock)

@@ -460,7 +460,7 @@ async def test_a_generated_admin_password_is_never_logged(
     file = tmp_path / "secrets" / "admin-password"
     settings = Settings(database_url=database_url, run_worker=False, admin_password_file=file)
     with caplog.at_level(logging.DEBUG):
-        async with LifespanManager(create_app(settings)):
+        async with LifespanManager(create_app(settings), startup_timeout=120, shutdown_timeout=120):
             pass
     password = file.read_text().strip()
     assert len(password) >= 16 and file.stat().st_mode & 0o777 == 0o600

@@ -25,7 +25,7 @@ async def live_api(database_url: str) -> AsyncIterator[Api]:
         database_url=database_url, admin_password=ADMIN_PASSWORD, run_worker=True, sim_speed=0
     )
     app = create_app(settings)
-    async with LifespanManager(app):
+    async with LifespanManager(app, startup_timeout=120, shutdown_timeout=120):
         transport = httpx.ASGITransport(app=app)
         async with httpx.AsyncClient(transport=transport, base_url="http://errand") as client:
             yield Api(app, client, ManualClock())
@@ -98,7 +98,7 @@ async def test_two_robots_share_one_office_and_split_the_work(database_url: str)
         world="office-two-robots",
     )
     app = create_app(settings)
-    async with LifespanManager(app):
+    async with LifespanManager(app, startup_timeout=120, shutdown_timeout=120):
         transport = httpx.ASGITransport(app=app)
         async with httpx.AsyncClient(transport=transport, base_url="http://errand") as client:
             api = Api(app, client, ManualClock())

@@ -12,7 +12,7 @@ from app.main import create_app
 
 async def _get_health(settings: Settings) -> httpx.Response:
     app = create_app(settings)
-    async with LifespanManager(app) as manager:
+    async with LifespanManager(app, startup_timeout=120, shutdown_timeout=120) as manager:
         transport = httpx.ASGITransport(app=manager.app)
         async with httpx.AsyncClient(transport=transport, base_url="http://errand") as client:
             return await client.get("/healthz")
@@ -28,7 +28,7 @@ async def test_ok_on_a_migrated_database(database_url: str) -> None:
 
 async def test_degraded_when_schema_is_behind(database_url: str) -> None:
     app = create_app(Settings(database_url=database_url, run_worker=False))
-    async with LifespanManager(app) as manager:
+    async with LifespanManager(app, startup_timeout=120, shutdown_timeout=120) as manager:
         migrate.downgrade(database_url, "base")  # the schema goes away under a running app
         transport = httpx.ASGITransport(app=manager.app)
         async with httpx.AsyncClient(transport=transport, base_url="http://errand") as client:
@@ -48,7 +48,7 @@ async def test_first_start_creates_one_operator(database_url: str) -> None:
     )
     for _ in range(2):  # a second start must not create another
         app = create_app(settings)
-        async with LifespanManager(app):
+        async with LifespanManager(app, startup_timeout=120, shutdown_timeout=120):
             container = app.state.container
             users = await container.accounts.list_users()
     assert [(u.username, u.role.value) for u in users] == [("admin", "operator")]

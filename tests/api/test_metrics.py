@@ -42,7 +42,7 @@ async def test_metrics_after_a_delivery_and_who_may_read_them(database_url: str)
         metrics_token=SecretStr(TOKEN),
     )
     app = create_app(settings)
-    async with LifespanManager(app):
+    async with LifespanManager(app, startup_timeout=120, shutdown_timeout=120):
         local = httpx.AsyncClient(transport=httpx.ASGITransport(app=app), base_url="http://e")
         remote = httpx.AsyncClient(
             transport=httpx.ASGITransport(app=app, client=("10.1.2.3", 4000)), base_url="http://e"

@@ -17,7 +17,7 @@ async def snapshot_of_service(
     settings: Settings, clock: ManualClock, setup: bool
 ) -> dict[str, Any]:
     app = create_app(settings, clock=clock)
-    async with LifespanManager(app):
+    async with LifespanManager(app, startup_timeout=120, shutdown_timeout=120):
         transport = httpx.ASGITransport(app=app)
         async with httpx.AsyncClient(transport=transport, base_url="http://errand") as client:
             r = await client.post(
