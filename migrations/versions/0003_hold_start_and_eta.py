@@ -11,6 +11,7 @@ Create Date: 2026-12-15 04:00:00
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 
 import sqlalchemy as sa
@@ -31,6 +32,12 @@ def upgrade() -> None:
 
 
 def downgrade() -> None:
-    with op.batch_alter_table("deliveries", schema=None) as batch_op:
-        for name in reversed(COLUMNS):
-            batch_op.drop_column(name)
+    # SQLite rebuilds the table, reflecting it and the users table it refers to, whose
+    # lower(username) index (0004) SQLAlchemy cannot reflect and need not: it stays.
+    with warnings.catch_warnings():
+        warnings.filterwarnings(
+            "ignore", "Skipped unsupported reflection of expression-based index", sa.exc.SAWarning
+        )
+        with op.batch_alter_table("deliveries", schema=None) as batch_op:
+            for name in reversed(COLUMNS):
+                batch_op.drop_column(name)
