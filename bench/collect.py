@@ -32,6 +32,7 @@ QUICK: dict[str, list[str]] = {
     "driving": ["--random", "5"],
     "fleet": ["--random", "4"],
     "fleet_sim": ["--steps", "300", "--rounds", "2"],
+    "optimise_sets": ["--sets", "1", "--modes", "off,optimise"],
     "planner": ["--repeat", "5"],
     "sign_in_flood": ["--rounds", "1"],
     "simulator": ["--steps", "500", "--rounds", "2"],

@@ -22,6 +22,7 @@ import sys
 from typing import Any
 
 from app.core.config import PlannerMode, PlannerSettings
+from app.experiments.limit import best_order, measure_travel
 from app.experiments.runner import Scenario, TaskSpec, load_scenario, run_scenario
 from app.experiments.suite import SEVEN_FILE
 from app.robot.world import load_world
@@ -52,6 +53,9 @@ def main() -> None:
     parser.add_argument("--shared", action="store_true")
     parser.add_argument("--margin", type=float, default=None, help="switch margin in steps")
     parser.add_argument("--modes", default="off,paper,optimise")
+    parser.add_argument(
+        "--limit", action="store_true", help="also the exhaustive-order limit on measured legs"
+    )
     args = parser.parse_args()
     world = load_world()
     planner = PlannerSettings()
@@ -64,6 +68,7 @@ def main() -> None:
         if args.shared
         else [generated_set(rng) for _ in range(args.sets)]
     )
+    table = measure_travel(world, args.noise) if args.limit else None
     rows: list[dict[str, Any]] = []
     for index, scenario in enumerate(scenarios):
         row: dict[str, Any] = {
@@ -76,6 +81,13 @@ def main() -> None:
             row[f"{mode.value}_delivered"] = result.delivered
             done = sorted((t for t in result.tasks if t.done_step), key=lambda t: t.done_step)
             row[f"{mode.value}_order"] = [t.order for t in done]
+        if table is not None:
+            best, on_time, _ = best_order(scenario.tasks, table, "corridor")
+            row["limit_steps"] = (on_time or best).steps
+            for mode in modes:
+                row[f"{mode.value}_over_limit"] = round(
+                    row[f"{mode.value}_steps"] / row["limit_steps"], 3
+                )
         if "off_steps" in row:
             for mode in modes:
                 row[f"{mode.value}_gain_pct"] = round(
@@ -107,6 +119,10 @@ def main() -> None:
             summary[f"{m.value}_mean_gain_pct"] = round(statistics.mean(gains), 2)
             summary[f"{m.value}_worst_gain_pct"] = min(gains)
         summary[f"{m.value}_met"] = sum(r[f"{m.value}_met"] for r in rows)
+        if table is not None:
+            ratios = [r[f"{m.value}_over_limit"] for r in rows]
+            summary[f"{m.value}_median_over_limit"] = statistics.median(ratios)
+            summary[f"{m.value}_max_over_limit"] = max(ratios)
     summary["sets"] = rows
     print(json.dumps(summary))
 

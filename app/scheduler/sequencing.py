@@ -213,6 +213,7 @@ def estimate_task(
                 and follows is not None
                 and follows.module == "go_to_room"
                 and place is not None
+                and place != CORRIDOR  # where in the corridor is not known
                 and not in_progress
             ):
                 kind = LegKind.LOADED if load > 0 else LegKind.EMPTY
