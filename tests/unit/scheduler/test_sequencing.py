@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from app.scheduler import library as lib
-from app.scheduler.estimates import TravelCosts
+from app.scheduler.estimates import MapPrior, TravelCosts
 from app.scheduler.model import Plan, TravelStat
 from app.scheduler.sequencing import (
     OpenTask,
@@ -188,3 +188,23 @@ def test_critical_first_minor_last_held_not_scheduled_carried_before_all() -> No
     plan = plan_sequence(tasks, "room4", TravelCosts())
     assert plan.order == (9, 3, 2, 1)
     assert plan.tasks[0].pickup_steps is None  # its parcel is already aboard
+
+
+def test_twin_tasks_do_not_trade_places_mid_leg() -> None:
+    # The robot left room1 for room3 (go_to_room under way) for task 1; task 2 goes
+    # the same way.  Going on must stay at least as good as switching to the twin.
+    prior = MapPrior.from_lengths({("corridor", "room3"): 100.0, ("room1", "room3"): 300.0})
+    current = OpenTask(
+        id=1,
+        plan=deliver("room3", "room1"),
+        checkpoint=-1,
+        module_index=1,
+        deadline_steps=9000,
+        rank=0,
+        current=True,
+    )
+    twin = OpenTask(
+        id=2, plan=deliver("room3", "room1"), checkpoint=-1, deadline_steps=9000, rank=1
+    )
+    plan = plan_sequence([current, twin], "corridor", TravelCosts(prior=prior))
+    assert plan.order == (1, 2)
