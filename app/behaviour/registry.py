@@ -28,6 +28,7 @@ from app.behaviour.find_object import (
 from app.behaviour.go_to_room import DEFAULT_DOOR_COLOURS, GoToRoomConfig, GoToRoomModule
 from app.behaviour.module import BehaviourModule
 from app.behaviour.navigate import NavigateConfig, NavigateModule
+from app.behaviour.park import ParkModule
 from app.behaviour.recover import RecoverModule
 from app.core.modules import ModuleName
 
@@ -112,6 +113,7 @@ MODULE_FACTORIES: Mapping[str, Callable[..., BehaviourModule]] = MappingProxyTyp
         ModuleName.FIND_OBJECT: find_object,
         ModuleName.RELEASE_OBJECT: release_object,
         ModuleName.AVOID_OBSTACLES: avoid_obstacles,
+        ModuleName.PARK: ParkModule,
         ModuleName.RECOVER: RecoverModule,
     }
 )

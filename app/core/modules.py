@@ -30,6 +30,8 @@ class ModuleName(StrEnum):
     """Specific: carry the held object on to the room's lamp and put it down."""
     AVOID_OBSTACLES = "avoid_obstacles"
     """Common: keep clear of walls and obstacles from the IR sensors (never planned alone)."""
+    PARK = "park"
+    """Specific: a robot with no work leaves the lamp and the doorways and stops by a wall."""
     RECOVER = "recover"
     """Common: back off and turn aside when a module makes no progress (never planned alone)."""
 
@@ -79,6 +81,7 @@ CATALOGUE: Mapping[ModuleName, ModuleSpec] = MappingProxyType(
         ModuleName.AVOID_OBSTACLES: ModuleSpec(
             ModuleName.AVOID_OBSTACLES, (), 0, Ends.SAME_PLACE, plannable=False
         ),
+        ModuleName.PARK: ModuleSpec(ModuleName.PARK, (), 0, Ends.SAME_PLACE, plannable=False),
         ModuleName.RECOVER: ModuleSpec(ModuleName.RECOVER, (), 0, Ends.SAME_PLACE, plannable=False),
     }
 )

@@ -100,6 +100,11 @@ class WorkerConfig:
     """Steps a module may run (not counting waiting at a closed door) before it is stuck."""
     idle_poll_s: float = 0.5
     """How often a parked robot looks at the queue when nothing wakes it."""
+    park: bool = False
+    """With no work, first drive to a parking place (the *park* module: out of the lamp's
+    light and the doorways, by a wall), so idle robots stand out of the others' way."""
+    park_budget: int = 400
+    """Steps the park module may take before the robot stops where it is."""
     doors_poll_s: float | None = 0.25
     """Seconds (planner's clock) between reads of the door wishes; None: every step."""
     retry_s: float = 1.0
@@ -248,6 +253,8 @@ class RobotWorker:
         self.status: RobotStatus = RobotStatus.STARTING
         self._module_steps = 0
         self._module_started_in: str | None = None
+        self._needs_parking = False
+        self._parking: ModuleSession | None = None
         self._believed: str | None = None
         self._last_pair: tuple[str, str | None] | None = None
         self._last_telemetry = 0.0
@@ -307,6 +314,8 @@ class RobotWorker:
                 if self.assignment is None:
                     await self._take(await self.queue.claim(self.robot_id, self._believed))
                     if self.assignment is None:
+                        if await self._drive_to_parking(sim):
+                            continue
                         await self._park(sim)
                         if until_idle:
                             break
@@ -535,6 +544,8 @@ class RobotWorker:
         if assignment is None:
             self.session = None
             return
+        self._needs_parking = True  # when this work runs out, park first
+        self._parking = None
         if assignment.continues(previous) and self.session is not None:
             return  # same module: keep running it, with the new lease token
         # A new module, or a retry after STUCK: a fresh controller (its stuck count and
@@ -572,6 +583,31 @@ class RobotWorker:
 
     # ----------------------------------------------------------------------------------
     # parking, saving, telemetry
+
+    async def _drive_to_parking(self, sim: RobotBody) -> bool:
+        """One step of the park module after the robot's work ran out; False when done.
+
+        Runs only with ``config.park``, once per spell without work (a new assignment
+        starts the next spell), for at most ``config.park_budget`` steps.
+        """
+        if not self.config.park or not self._needs_parking:
+            return False
+        if self._parking is None:
+            self._parking = ModuleSession(
+                sim, ModuleName.PARK, record=False, door_colours=self.world.room_colours()
+            )
+        session = self._parking
+        control = session.decide()
+        drive = session.apply(control, await self._sim_step(sim, control.command))
+        self._after_step(sim, drive)
+        self.status = RobotStatus.PARKED
+        if drive.status in (ModuleStatus.SUCCEEDED, ModuleStatus.STUCK) or (
+            session.steps >= self.config.park_budget
+        ):
+            self._needs_parking = False
+            self._parking = None
+        await self._pacer.tick(self.wake)
+        return True
 
     async def _park(self, sim: RobotBody) -> None:
         sim.release()

@@ -117,6 +117,7 @@ def test_the_registry_has_exactly_the_planners_names() -> None:
         "release_object",
         "avoid_obstacles",
         "recover",
+        "park",
     }
     assert set(MODULE_NAMES) == set(CATALOGUE)  # one factory per catalogue module
     for name in MODULE_NAMES:
