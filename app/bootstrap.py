@@ -47,6 +47,7 @@ from app.core.telemetry import RobotTelemetry
 from app.db import feed
 from app.db.engine import Database
 from app.db.outage import is_outage
+from app.db.outbox import SqlWebhookOutbox
 from app.db.queue_repository import SqlQueueStore
 from app.db.robot_repository import SqlRobotStore
 from app.events import ROBOT, EventHub, LiveEvent, QueueFeed
@@ -63,6 +64,7 @@ from app.scheduler.notices import DeliveryBrief
 from app.scheduler.ports import QueueStore, QueueUnit
 from app.scheduler.service import QueueService
 from app.scheduler.stalls import record_stall
+from app.webhooks import WebhookSender
 
 
 class _Default(Enum):
@@ -135,7 +137,19 @@ def build(
     async def briefs(ids: set[int]) -> dict[int, DeliveryBrief]:
         return await feed.briefs(db, ids)
 
-    queue_feed = QueueFeed(hub, events_since, briefs)
+    webhooks = (
+        WebhookSender(
+            SqlWebhookOutbox(db),
+            settings.webhook_url,
+            settings.webhook_secret.get_secret_value(),
+            clock,
+        )
+        if settings.webhook_url is not None and settings.webhook_secret is not None
+        else None
+    )
+    queue_feed = QueueFeed(
+        hub, events_since, briefs, on_notice=webhooks.enqueue if webhooks else None
+    )
 
     def wake() -> None:
         work_available.set()
@@ -170,6 +184,7 @@ def build(
         batcher=SubmitBatcher(users_queue),
         work_available=work_available,
         wake_workers=wake,
+        webhooks=webhooks,
     )
 
 

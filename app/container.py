@@ -26,6 +26,7 @@ from app.scheduler.batcher import SubmitBatcher
 from app.scheduler.model import Actor
 from app.scheduler.service import QueueService
 from app.scheduler.views import DeliveryView, SubmitRequest
+from app.webhooks import WebhookSender
 
 
 @dataclass
@@ -58,6 +59,8 @@ class Container:
     wake_workers: Callable[[], None]
     """Something changed: parked workers in this process look again, the feed reads."""
     streams: dict[int, int] = field(default_factory=dict)
+    webhooks: WebhookSender | None = None
+    """Sends notices to ``ERRAND_WEBHOOK_URL`` when it is set (a task of the API process)."""
     """Live-feed connections open in this process, per user id."""
 
     @property

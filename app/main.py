@@ -53,6 +53,8 @@ def create_app(settings: Settings | None = None, clock: Clock | None = None) -> 
                 name="change-listener",
             )
         )
+        if container.webhooks is not None:
+            tasks.append(asyncio.create_task(container.webhooks.run(stop), name="webhooks"))
         if settings.run_worker:
             for worker in await bootstrap.build_workers(container):
                 tasks.append(asyncio.create_task(worker.run(stop), name=f"robot-{worker.robot_id}"))

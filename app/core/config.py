@@ -9,8 +9,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pydantic import AliasChoices, Field, SecretStr, field_validator
+from pydantic import AliasChoices, Field, SecretStr, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from app.core.security import webhook_key
 
 
 def _checkout_var_dir() -> Path:
@@ -155,6 +157,17 @@ class Settings(BaseSettings):
                 f"(got {value.split('://', 1)[0]!r})"
             )
         return value
+
+    @model_validator(mode="after")
+    def _webhook_needs_a_secret(self) -> Settings:
+        if self.webhook_secret is not None:
+            webhook_key(self.webhook_secret.get_secret_value())  # ValueError says why
+        if self.webhook_url is not None:
+            if self.webhook_secret is None:
+                raise ValueError("ERRAND_WEBHOOK_URL needs ERRAND_WEBHOOK_SECRET (whsec_…)")
+            if not self.webhook_url.startswith(("http://", "https://")):
+                raise ValueError("ERRAND_WEBHOOK_URL must be an http:// or https:// URL")
+        return self
 
     @property
     def is_sqlite(self) -> bool:

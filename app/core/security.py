@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import base64
+import binascii
 import hashlib
 import secrets
 
@@ -41,3 +43,20 @@ def token_digest(token: str) -> str:
 def new_password() -> str:
     """A readable random password for generated accounts."""
     return secrets.token_urlsafe(12)
+
+
+WEBHOOK_SECRET_PREFIX = "whsec_"
+
+
+def webhook_key(secret: str) -> bytes:
+    """The HMAC key of a Standard Webhooks secret (``whsec_`` + base64, at least 16
+    bytes); ValueError saying what is wrong otherwise."""
+    if not secret.startswith(WEBHOOK_SECRET_PREFIX):
+        raise ValueError(f"must start with {WEBHOOK_SECRET_PREFIX}")
+    try:
+        key = base64.b64decode(secret[len(WEBHOOK_SECRET_PREFIX) :], validate=True)
+    except binascii.Error as exc:
+        raise ValueError(f"must be {WEBHOOK_SECRET_PREFIX} followed by base64") from exc
+    if len(key) < 16:
+        raise ValueError("the key must be at least 16 bytes")
+    return key

@@ -33,6 +33,7 @@ EXPECTED_TABLES = {
     "door_states",
     "runtime_settings",
     "stream_tickets",
+    "webhook_outbox",
 }
 
 
