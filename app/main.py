@@ -22,7 +22,18 @@ from app.api.errors import allow_table, install_error_handlers
 from app.api.headers import SecurityHeaders, mount_docs
 from app.api.limits import BodySizeLimit
 from app.api.queue_cache import QueueCache
-from app.api.routes import auth, deliveries, events, health, metrics, queue, robots, users, world
+from app.api.routes import (
+    auth,
+    deliveries,
+    events,
+    health,
+    metrics,
+    queue,
+    robots,
+    stats,
+    users,
+    world,
+)
 from app.api.routes.web import mount_dashboard
 from app.container import Container
 from app.core.clock import Clock
@@ -94,6 +105,7 @@ def create_app(settings: Settings | None = None, clock: Clock | None = None) -> 
         world.router,
         events.router,
         metrics.router,
+        stats.router,
     )
     for router in routers:
         app.include_router(router)

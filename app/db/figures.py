@@ -1,11 +1,15 @@
-"""Counts over the deliveries table for operators' metrics (one grouped query each)."""
+"""Counts and records over the deliveries and robot status tables: operators' metrics
+and the statistics of a time window."""
 
 from __future__ import annotations
+
+from datetime import datetime
 
 from sqlalchemy import func, select
 
 from app.db.engine import Database
-from app.db.tables import DeliveryRow
+from app.db.tables import DeliveryRow, RobotStatusRow
+from app.scheduler.stats import DeliveryRecord, StatusChange
 
 
 async def delivery_counts(db: Database) -> tuple[dict[str, int], int, int]:
@@ -25,3 +29,45 @@ async def delivery_counts(db: Database) -> tuple[dict[str, int], int, int]:
                 delivered += int(count)
                 on_time += 0 if late else int(count)
     return by_status, delivered, on_time
+
+
+async def window_records(
+    db: Database, since: datetime, until: datetime
+) -> tuple[list[DeliveryRecord], list[StatusChange]]:
+    """Deliveries submitted in ``[since, until)``, and the robots' status changes that
+    tell their state in it (the last change before ``since`` of each robot included)."""
+    async with db.read_session() as session:
+        rows = await session.execute(
+            select(
+                DeliveryRow.from_room,
+                DeliveryRow.to_room,
+                DeliveryRow.created_at,
+                DeliveryRow.deadline,
+                DeliveryRow.status,
+                DeliveryRow.finished_at,
+                DeliveryRow.late,
+            ).where(DeliveryRow.created_at >= since, DeliveryRow.created_at < until)
+        )
+        deliveries = [
+            DeliveryRecord(a, b, c, d, str(getattr(s, "value", s)), f, bool(late))
+            for a, b, c, d, s, f, late in rows
+        ]
+        before = (
+            select(RobotStatusRow.robot_id, func.max(RobotStatusRow.at).label("at"))
+            .where(RobotStatusRow.at < since)
+            .group_by(RobotStatusRow.robot_id)
+            .subquery()
+        )
+        starts = await session.execute(
+            select(RobotStatusRow.robot_id, RobotStatusRow.status, RobotStatusRow.at).join(
+                before,
+                (RobotStatusRow.robot_id == before.c.robot_id) & (RobotStatusRow.at == before.c.at),
+            )
+        )
+        inside = await session.execute(
+            select(RobotStatusRow.robot_id, RobotStatusRow.status, RobotStatusRow.at).where(
+                RobotStatusRow.at >= since, RobotStatusRow.at < until
+            )
+        )
+        changes = [StatusChange(r, s, at) for r, s, at in [*starts, *inside]]
+    return deliveries, changes

@@ -9,7 +9,7 @@ from sqlalchemy import select
 
 from app.core.robot_state import RobotState
 from app.db.engine import Database
-from app.db.tables import RobotRow
+from app.db.tables import RobotRow, RobotStatusRow
 
 
 def _state(row: RobotRow) -> RobotState:
@@ -41,6 +41,9 @@ class SqlRobotStore:
         """Write the robot's state (and, when given, its simulator snapshot)."""
         async with self._db.session.begin() as session:
             row = await session.get(RobotRow, state.id)
+            if row is None or row.status != state.status:
+                # a change of status: the statistics' time shares come from these rows
+                session.add(RobotStatusRow(robot_id=state.id, status=str(state.status), at=now))
             if row is None:
                 row = RobotRow(id=state.id, updated_at=now, step=0, status=state.status)
                 session.add(row)

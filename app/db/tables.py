@@ -254,3 +254,15 @@ class WebhookOutboxRow(Base):
     attempts: Mapped[int] = mapped_column(Integer, default=0)
     delivered_at: Mapped[datetime | None]
     last_error: Mapped[str | None] = mapped_column(String(200))
+
+
+class RobotStatusRow(Base):
+    """A robot's status from ``at`` on (a row per change, as its worker saves it): the
+    statistics' share of time working, waiting and parked."""
+
+    __tablename__ = "robot_status_log"
+
+    id: Mapped[int] = mapped_column(BigId, primary_key=True)
+    robot_id: Mapped[str] = mapped_column(String(32), index=True)
+    status: Mapped[str] = mapped_column(String(32))
+    at: Mapped[datetime] = mapped_column(index=True)

@@ -1,4 +1,4 @@
-"""webhook outbox: notices waiting to be POSTed, retried with backoff
+"""webhook outbox (notices waiting to be POSTed, retried with backoff); robot status log
 
 Revision ID: 0005
 Revises: 0004
@@ -41,6 +41,23 @@ def upgrade() -> None:
     )
 
 
+    op.create_table(
+        "robot_status_log",
+        sa.Column("id", sa.BigInteger().with_variant(sa.Integer(), "sqlite"), nullable=False),
+        sa.Column("robot_id", sa.String(length=32), nullable=False),
+        sa.Column("status", sa.String(length=32), nullable=False),
+        sa.Column("at", sa.DateTime(timezone=True), nullable=False),
+        sa.PrimaryKeyConstraint("id", name=op.f("pk_robot_status_log")),
+    )
+    op.create_index(
+        op.f("ix_robot_status_log_robot_id"), "robot_status_log", ["robot_id"], unique=False
+    )
+    op.create_index(op.f("ix_robot_status_log_at"), "robot_status_log", ["at"], unique=False)
+
+
 def downgrade() -> None:
+    op.drop_index(op.f("ix_robot_status_log_at"), table_name="robot_status_log")
+    op.drop_index(op.f("ix_robot_status_log_robot_id"), table_name="robot_status_log")
+    op.drop_table("robot_status_log")
     op.drop_index(op.f("ix_webhook_outbox_next_attempt_at"), table_name="webhook_outbox")
     op.drop_table("webhook_outbox")

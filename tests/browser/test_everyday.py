@@ -206,3 +206,32 @@ def test_toasts_tell_of_a_door_that_holds_the_robot_up_and_of_the_delivery(
         pytest.skip("the mapless robot failed this go; the notice part is shown above")
     delivered = page.locator(f".toast[data-type=delivered][data-id='{delivery_id}']")
     expect(delivered).to_contain_text("delivered to room3")
+
+
+def test_the_statistics_view_draws_its_charts_from_the_data(
+    pages: Pages, make_user: Callable[..., tuple[str, str]], api: Api
+) -> None:
+    member = make_user()
+    for to_room in ("room3", "room3", "room4"):
+        api.call(
+            "POST",
+            "/api/deliveries",
+            member,
+            json={"command": "go", "to_room": to_room, "due_in_s": 900},
+        )
+    page = pages.signed_in(member)
+    page.locator("#stats-form").get_by_role("button", name="Refresh").click()
+    stats = api.call("GET", "/api/stats", member).json()
+    expect(page.locator("#stat-counts")).to_have_text(
+        f"{stats['submitted']} / {stats['delivered']} / {stats['failed']}"
+    )
+    bars = page.locator("#stats-pairs svg rect.chart-bar")
+    expect(bars).to_have_count(min(8, len(stats["room_pairs"])))
+    # the longest bar is the most frequent pair, and the bars are drawn to scale
+    widths = [float(bars.nth(i).get_attribute("width") or 0) for i in range(bars.count())]
+    counts = [p["count"] for p in stats["room_pairs"][: len(widths)]]
+    assert widths == sorted(widths, reverse=True) and widths[0] > 0
+    assert abs(widths[-1] / widths[0] - counts[-1] / counts[0]) < 0.02
+    expect(page.locator("#stats-robots svg rect").first).to_be_visible()
+    page.locator("#stats-title").scroll_into_view_if_needed()
+    screenshot(page, "statistics-view", full_page=False)

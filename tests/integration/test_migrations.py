@@ -34,6 +34,7 @@ EXPECTED_TABLES = {
     "runtime_settings",
     "stream_tickets",
     "webhook_outbox",
+    "robot_status_log",
 }
 
 

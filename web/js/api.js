@@ -87,6 +87,7 @@ export const api = {
   setSpeed: (speed) => request("PUT", "/api/world/speed", { json: { speed } }),
   addUser: (body) => request("POST", "/api/users", { json: body }),
   users: () => request("GET", "/api/users"),
+  stats: (window) => request("GET", `/api/stats?${new URLSearchParams(window)}`),
   updateUser: (name, change) => request("PATCH", `/api/users/${encodeURIComponent(name)}`, { json: change }),
   changePassword: (current, next) => request("PUT", "/api/me/password", { json: { current, new: next } }),
   putLibrary: (command, definition, reason) =>

@@ -18,6 +18,7 @@ import { setupQueuePanel } from "./queue-panel.js";
 import { QueueView } from "./queue.js";
 import { RobotPanel } from "./robot.js";
 import { setupSession } from "./session.js";
+import { setupStats } from "./stats.js";
 import { setupSubmit } from "./submit.js";
 import { route } from "./util.js";
 
@@ -57,7 +58,7 @@ page.mineView = new MineView(page.$("mine-list"), {
   onSequence: (item) => page.openSequenceDialog(item),
 });
 
-for (const setup of [setupLog, setupQueuePanel, setupSubmit, setupOperator, setupHistory, setupAccount, setupNotices, setupFeed, setupSession]) {
+for (const setup of [setupLog, setupQueuePanel, setupSubmit, setupOperator, setupHistory, setupStats, setupAccount, setupNotices, setupFeed, setupSession]) {
   Object.assign(page, setup(page));
 }
 

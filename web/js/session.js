@@ -100,7 +100,7 @@ export function setupSession(page) {
       page.fillLibraryEditor();
       page.refreshUsers();
     }
-    await Promise.all([page.refreshQueue.now(), page.refreshMine.now(), page.refreshHistory()]);
+    await Promise.all([page.refreshQueue.now(), page.refreshMine.now(), page.refreshHistory(), page.refreshStats()]);
     page.feed.start();
   }
 
