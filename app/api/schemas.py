@@ -393,6 +393,10 @@ class DeliveryPublic(BaseModel):
         None, description="seconds delivered after the deadline; negative: early"
     )
     robot_id: str | None
+    status_text: str = Field("", description="what it is doing now, in words")
+    position_reason: str | None = Field(
+        None, description="why it is where it is in the queue, in one sentence (open ones)"
+    )
     checkpoint: int = Field(description="index of the last finished subtask (-1: none)")
     module_index: int
     library_version: int | None
@@ -434,6 +438,7 @@ class QueueItemPublic(BaseModel):
     robot_id: str | None
     dispatch: str
     priority: PriorityPublic
+    position_reason: str = Field("", description="why it is where it is, in one sentence")
 
 
 class QueuePublic(BaseModel):

@@ -71,3 +71,20 @@ async def window_records(
         )
         changes = [StatusChange(r, s, at) for r, s, at in [*starts, *inside]]
     return deliveries, changes
+
+
+async def door_waits(db: Database) -> dict[str, datetime]:
+    """Since when each robot now waiting at a closed door has waited (its latest status
+    change, when that is ``waiting_at_door``)."""
+    async with db.read_session() as session:
+        latest = (
+            select(RobotStatusRow.robot_id, func.max(RobotStatusRow.id).label("id"))
+            .group_by(RobotStatusRow.robot_id)
+            .subquery()
+        )
+        rows = await session.execute(
+            select(RobotStatusRow.robot_id, RobotStatusRow.status, RobotStatusRow.at).join(
+                latest, RobotStatusRow.id == latest.c.id
+            )
+        )
+        return {r: at for r, status, at in rows if status == "waiting_at_door"}

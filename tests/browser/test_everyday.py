@@ -235,3 +235,42 @@ def test_the_statistics_view_draws_its_charts_from_the_data(
     expect(page.locator("#stats-robots svg rect").first).to_be_visible()
     page.locator("#stats-title").scroll_into_view_if_needed()
     screenshot(page, "statistics-view", full_page=False)
+
+
+def test_plain_language_status_and_why_with_the_formulas_behind_details(
+    pages: Pages, make_user: Callable[..., tuple[str, str]], api: Api
+) -> None:
+    member = make_user()
+    page = pages.signed_in(member)
+    first = api.call(
+        "POST",
+        "/api/deliveries",
+        member,
+        json={"from_room": "room2", "to_room": "room1", "due_in_s": 3000},
+    ).json()["id"]
+    second = api.call(
+        "POST",
+        "/api/deliveries",
+        member,
+        json={"from_room": "room4", "to_room": "room3", "due_in_s": 300},
+    ).json()["id"]
+    mine = page.locator(f"#mine-list li[data-id='{first}'] .mine-status")
+    expect(mine).to_have_text(
+        re.compile(
+            r"next for the robot|in the queue, \d+\w\w in line|on its way to room2 to pick up"
+        )
+    )
+    row = page.locator(f"#queue-list li[data-id='{second}']")
+    row.get_by_role("button").first.click()
+    sentence = row.locator(".why-sentence")
+    expect(sentence).to_have_text(re.compile(r"^\d+(st|nd|rd|th): "))
+    details = row.locator("details.why-details")
+    expect(details.locator("table.terms")).to_be_hidden()  # the formulas wait behind "details"
+    details.locator("summary").click()
+    expect(details.locator("table.terms")).to_be_visible()
+    expect(details).to_contain_text("Deadline")
+    # the sentence is the server's, word for word
+    queue = api.call("GET", "/api/queue", member).json()["data"]
+    expected = next(q["position_reason"] for q in queue if q["id"] == second)
+    expect(sentence).to_have_text(expected)
+    screenshot(page, "plain-language", full_page=False)

@@ -25,7 +25,8 @@ export function setupFeed(page) {
     }
     page.log("queue", id != null ? `#${id} ${event.kind}` : event.kind.replaceAll("_", " "), eventSummary(event.data), event.at);
     page.refreshQueue();
-    if (id == null || page.mineView.items.has(id)) page.refreshMine();
+    // a submission may be mine from another tab or client: the list is asked again
+    if (id == null || page.mineView.items.has(id) || event.kind === "submitted") page.refreshMine();
   }
 
   function onRobot(t) {

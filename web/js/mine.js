@@ -22,7 +22,7 @@ export class MineView {
     this.items = new Map();
     this.rows = new KeyedList(list, {
       key: (d) => String(d.id),
-      signature: (d) => JSON.stringify([d.status, d.position, d.feedback, d.late, d.deadline, d.dispatch, d.note, d.busy, d.delivered_at]),
+      signature: (d) => JSON.stringify([d.status, d.position, d.feedback, d.late, d.deadline, d.dispatch, d.note, d.busy, d.delivered_at, d.status_text]),
       render: (d, el) => this.#render(d, el),
     });
   }
@@ -98,6 +98,7 @@ export class MineView {
           : `${d.status} ${fmtTime(d.finished_at ?? d.updated_at)} · was due ${fmtTime(d.deadline)}`,
       d.failure_reason ? ` · ${d.failure_reason}` : "",
     );
+    const now = d.status_text && open ? h("p", { class: "mine-status small" }, d.status_text) : null;
     const note = d.note ? h("p", { class: "mine-note small" }, h("span", { class: "sr-only" }, "Note: "), d.note) : null;
     const buttons = open
       ? h(
@@ -128,7 +129,7 @@ export class MineView {
           ),
         )
       : null;
-    li.replaceChildren(head, meta, note ?? "", buttons ?? "");
+    li.replaceChildren(head, now ?? "", meta, note ?? "", buttons ?? "");
     return li;
   }
 }

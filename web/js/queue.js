@@ -21,6 +21,7 @@ export class QueueView {
     this.items = [];
     this.expanded = new Set();
     this.details = new Map(); // id -> detail (events with the owner's view)
+    this.formulas = new Set(); // ids whose "details" (the formulas) are open
     this.history = history;
     this.loadDetail = loadDetail;
     this.rows = new KeyedList(list, {
@@ -30,7 +31,7 @@ export class QueueView {
         JSON.stringify([
           item.position, item.status, item.dispatch, item.feedback, item.late, item.robot_id,
           item.deadline, fmtNum(item.priority.total, 3), this.expanded.has(item.id),
-          this.expanded.has(item.id) ? [item.priority, this.history(item.id).length, this.details.get(item.id)?.events?.length] : 0,
+          this.expanded.has(item.id) ? [item.priority, item.position_reason, this.history(item.id).length, this.details.get(item.id)?.events?.length] : 0,
         ]),
       render: (item, el) => this.#render(item, el),
     });
@@ -105,8 +106,17 @@ export class QueueView {
     );
     rows.push(h("tr", { class: "total" }, h("th", { scope: "row" }, "Total"), h("td", { class: "num" }, fmtNum(p.total, 3)), h("td", { class: "muted" }, dispatchText(item))));
     const events = detail?.events?.length ? detail.events : this.history(item.id);
+    const open = this.formulas.has(item.id);
     return [
-      h("table", { class: "terms" }, h("caption", { class: "sr-only" }, `Priority of delivery ${item.id}`), h("tbody", {}, rows)),
+      item.position_reason ? h("p", { class: "why-sentence" }, item.position_reason) : null,
+      detail?.status_text ? h("p", { class: "why-status muted" }, `Now: ${detail.status_text}`) : null,
+      h(
+        "details",
+        { class: "why-details", open, ontoggle: (e) => (e.currentTarget.open ? this.formulas.add(item.id) : this.formulas.delete(item.id)) },
+        h("summary", {}, "details"),
+        h("p", { class: "muted small" }, "Priority = deadline + order + location + feedback (Eq. 3–4)."),
+        h("table", { class: "terms" }, h("caption", { class: "sr-only" }, `Priority of delivery ${item.id}`), h("tbody", {}, rows)),
+      ),
       h("h4", { class: "small-head" }, "History"),
       events.length
         ? h("ol", { class: "history" }, events.slice(-12).map((e) => h("li", {}, h("time", { datetime: e.at }, fmtClock(e.at)), " ", h("strong", {}, e.kind), " ", eventSummary(e.data))))

@@ -25,10 +25,12 @@ from app.api.schemas import (
 )
 from app.container import Container
 from app.core.limits import MAX_NOTE_LENGTH
+from app.db.figures import door_waits
 from app.scheduler.history import HistoryFilter
 from app.scheduler.model import Actor, DeliveryStatus, EventRecord
 from app.scheduler.priority import PriorityComponents
 from app.scheduler.views import DeliveryView
+from app.scheduler.wording import position_reason, status_text
 
 router = APIRouter(prefix="/api/deliveries", tags=["deliveries"])
 
@@ -57,7 +59,13 @@ def event_public(e: EventRecord) -> EventPublic:
     return EventPublic(id=e.id, kind=e.kind, at=e.at, data=dict(e.data), robot_id=e.robot_id)
 
 
-def delivery_public(view: DeliveryView, owner: str) -> DeliveryPublic:
+def delivery_public(
+    view: DeliveryView,
+    owner: str,
+    *,
+    status: str = "",
+    reason: str | None = None,
+) -> DeliveryPublic:
     return DeliveryPublic(
         id=view.id,
         owner=owner,
@@ -79,6 +87,8 @@ def delivery_public(view: DeliveryView, owner: str) -> DeliveryPublic:
         delivered_at=view.delivered_at,
         lateness_s=view.lateness_s,
         robot_id=view.robot_id,
+        status_text=status,
+        position_reason=reason,
         checkpoint=view.checkpoint,
         module_index=view.module_index,
         library_version=view.library_version,
@@ -104,10 +114,27 @@ def delivery_public(view: DeliveryView, owner: str) -> DeliveryPublic:
 async def publish(
     container: Container, viewer: User, views: list[DeliveryView]
 ) -> list[DeliveryPublic]:
-    """The public form of ``views``; owners other than ``viewer`` are looked up by id."""
+    """The public form of ``views``: owners other than ``viewer`` looked up by id, and
+    each one's plain-language status and, for open ones, why it stands where it does."""
     names = await container.accounts.usernames({v.user_id for v in views} - {viewer.id})
     names[viewer.id] = viewer.username
-    return [delivery_public(v, names.get(v.user_id, "?")) for v in views]
+    reasons: dict[int, str] = {}
+    if any(not v.status.is_terminal for v in views):
+        items = await container.queue.queue()
+        reasons = {
+            item.delivery_id: position_reason(item, ahead)
+            for ahead, item in zip([None, *items], items, strict=False)
+        }
+    waits = await door_waits(container.db) if any(v.robot_id for v in views) else {}
+    return [
+        delivery_public(
+            v,
+            names.get(v.user_id, "?"),
+            status=status_text(v, door_wait_since=waits.get(v.robot_id or "")),
+            reason=reasons.get(v.id),
+        )
+        for v in views
+    ]
 
 
 @router.post(

@@ -26,6 +26,7 @@ from app.db.feed import latest_event_id
 from app.scheduler import library as lib
 from app.scheduler.errors import ValidationFailed
 from app.scheduler.model import LibraryEntry
+from app.scheduler.wording import position_reason
 
 router = APIRouter(prefix="/api", tags=["queue"])
 
@@ -74,7 +75,7 @@ async def build_queue(container: Container) -> ViewerQueue:
     items = await container.queue.queue()
     names = await container.accounts.usernames({i.user_id for i in items})
     data = []
-    for item in items:
+    for ahead, item in zip([None, *items], items, strict=False):
         priority = priority_public(item.priority)
         assert isinstance(priority, PriorityPublic)
         data.append(
@@ -93,6 +94,7 @@ async def build_queue(container: Container) -> ViewerQueue:
                 robot_id=item.robot_id,
                 dispatch=item.dispatch.name.lower(),
                 priority=priority,
+                position_reason=position_reason(item, ahead),
             )
         )
     return ViewerQueue(data, [item.user_id for item in items])
