@@ -34,6 +34,8 @@ EXPECTED_TABLES = {
     "runtime_settings",
     "stream_tickets",
     "world_checkpoints",
+    "webhook_outbox",
+    "robot_status_log",
 }
 
 
