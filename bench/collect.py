@@ -36,6 +36,7 @@ QUICK: dict[str, list[str]] = {
     "sign_in_flood": ["--rounds", "1"],
     "simulator": ["--steps", "500", "--rounds", "2"],
     "worker": ["--rounds", "1"],
+    "world": ["--ticks", "300", "--rounds", "1"],
 }
 """Arguments that keep each bench to well under a minute on an idle 2-core machine."""
 

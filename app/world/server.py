@@ -341,6 +341,10 @@ class WorldServer:
         for mailbox in self._observers:
             mailbox.put(text)
 
+    def controllers(self) -> dict[str, str]:
+        """Each connected controller's robot: ``"engaged"`` (waited for) or ``"idle"``."""
+        return {r: "engaged" if c.engaged else "idle" for r, c in self._controllers.items()}
+
     def observation(self) -> dict[str, Any]:
         """What observers are sent: every robot's truth and telemetry, doors, objects."""
         fleet = self.fleet
