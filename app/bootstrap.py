@@ -274,6 +274,7 @@ async def build_world(container: Container, *, url: str | None = None) -> WorldS
             checkpoint_every=settings.world_checkpoint_every,
         ),
         min_distance=None if state is None else state.get("min_distance"),
+        outage=is_outage,
     )
 
 

@@ -92,6 +92,8 @@ class WorldConfig:
     """Wall seconds between reads of the speed factor."""
     step_s: float = 0.064
     """Simulated seconds per tick (pacing)."""
+    retry_s: float = 1.0
+    """Wall seconds between tries of a checkpoint that must be stored (database outage)."""
 
 
 class _Mailbox:
@@ -145,8 +147,10 @@ class WorldServer:
         speed: float | Callable[[], Awaitable[float]] = 0.0,
         config: WorldConfig | None = None,
         min_distance: float | None = None,
+        outage: Callable[[BaseException], bool] | None = None,
     ) -> None:
         self.fleet = fleet
+        self._outage = outage or (lambda exc: isinstance(exc, ConnectionError | TimeoutError))
         self.url = url
         self.config = config or WorldConfig()
         self._checkpoints = checkpoints
@@ -175,12 +179,6 @@ class WorldServer:
         self.port: int | None = None
         """The port actually listened on (known once :attr:`ready` is set)."""
         self.ready = asyncio.Event()
-
-    @classmethod
-    def restored(cls, fleet: Fleet, state: dict[str, Any] | None, **kwargs: Any) -> WorldServer:
-        """A server on ``fleet`` (already restored from ``state["fleet"]`` by the caller)."""
-        kwargs.setdefault("min_distance", None if state is None else state.get("min_distance"))
-        return cls(fleet, **kwargs)
 
     # --- the loop -----------------------------------------------------------------------
 
@@ -216,7 +214,12 @@ class WorldServer:
                     await mailbox.close()
                 for mailbox in list(self._observers):
                     await mailbox.close()
-                await self._checkpoint()
+                try:
+                    await self._checkpoint()
+                except Exception as exc:
+                    if not self._outage(exc):
+                        raise
+                    log.warning("world: the last checkpoint failed (%s)", exc)
 
     async def _loop(self, stop: asyncio.Event) -> None:
         loop = asyncio.get_running_loop()
@@ -225,7 +228,7 @@ class WorldServer:
             if not await self._await_commands(stop):
                 break
             self._tick()
-            await self._checkpoint_if_due()
+            await self._checkpoint_if_due(stop)
             self._send_results()
             self._last_tick_end = loop.time()
             if self._speed > 0:
@@ -381,9 +384,33 @@ class WorldServer:
         """What a checkpoint stores: the whole office and the run's smallest distance."""
         return {"fleet": self.fleet.snapshot(), "min_distance": self.min_distance}
 
-    async def _checkpoint_if_due(self) -> None:
-        if self._dirty or self._since_checkpoint >= self.config.checkpoint_every:
-            await self._checkpoint()
+    async def _checkpoint_if_due(self, stop: asyncio.Event) -> None:
+        """Store the office when due.  A goal-state change must be stored before the
+        tick's results go out: during a database outage the world waits (retrying every
+        ``retry_s``) rather than let a controller report a state that is not stored; a
+        periodic checkpoint that fails is skipped until the next one."""
+        must = self._dirty
+        if not must and self._since_checkpoint < self.config.checkpoint_every:
+            return
+        while True:
+            try:
+                await self._checkpoint()
+                return
+            except Exception as exc:
+                if not self._outage(exc):
+                    raise  # a bug, not an outage
+                self._dirty = must
+                if not must:
+                    log.warning("world: checkpoint failed (%s); trying at the next one", exc)
+                    return
+                log.warning(
+                    "world: checkpoint failed (%s); the tick's results wait, retrying in %.1fs",
+                    exc,
+                    self.config.retry_s,
+                )
+                await _sleep_or_stop(stop, self.config.retry_s)
+                if stop.is_set():
+                    return
 
     async def _checkpoint(self) -> None:
         self._dirty = False

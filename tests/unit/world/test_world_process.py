@@ -215,6 +215,34 @@ async def test_a_goal_state_change_is_checkpointed_before_the_controller_hears_o
         assert store.saves == 1  # ordinary motion waits for the periodic checkpoint
 
 
+class FlakyCheckpoints(MemoryCheckpoints):
+    """A database that is away for the first ``failures`` writes."""
+
+    def __init__(self, failures: int) -> None:
+        super().__init__()
+        self.failures = failures
+
+    async def save(self, world: str, step: int, state: dict[str, Any]) -> None:
+        if self.failures > 0:
+            self.failures -= 1
+            raise ConnectionError("the database is away")
+        await super().save(world, step, state)
+
+
+async def test_during_an_outage_a_goal_state_change_waits_until_it_is_stored(
+    two: World,
+) -> None:
+    store = FlakyCheckpoints(failures=2)
+    config = WorldConfig(checkpoint_every=10**6, retry_s=0.05)
+    server = world_server(two, checkpoints=store, config=config)
+    async with running(server) as url, bodies(url, two, "r1") as (r1,):
+        r1.set_door("room2", False)
+        result = await asyncio.wait_for(r1.step_async(MotorCommand.stop()), timeout=10)
+        # the controller heard of the tick only once the office was stored
+        assert store.failures == 0 and store.saves == 1
+        assert store.saved[two.name]["fleet"]["step"] == result.step == 1
+
+
 async def test_observers_see_every_robot_its_telemetry_and_the_closest_approach(
     two: World,
 ) -> None:
