@@ -5,9 +5,9 @@ A :class:`RobotBody` is one robot in a running office, whatever runs the office:
 * :class:`~app.robot.sim.Simulator` — a solo robot with a one-robot office of its own;
 * :class:`~app.robot.fleet.FleetRobot` — one robot of an in-process
   :class:`~app.robot.fleet.Fleet`, whose ticks wait for every engaged robot;
-* a robot of a world in another process fits the same shape: every call that may
-  have to wait for the world is ``async`` (:meth:`RobotBody.step_async`), the others
-  answer from what the last tick reported.
+* :class:`~app.world.remote.RemoteBody` — a robot of a world in another process
+  (``errand world``): every call that may have to wait for the world is ``async``
+  (:meth:`RobotBody.step_async`), the others answer from what the last tick reported.
 
 Contract:
 

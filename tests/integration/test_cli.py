@@ -98,3 +98,19 @@ def test_serve_on_an_inherited_socket_answers_a_request_made_before_it_was_up(
         server.terminate()
         out, _ = server.communicate(timeout=20)
     assert f"http://127.0.0.1:{port}/" in out.decode()  # the start line names the real address
+
+
+def test_world_with_a_bad_url_or_a_taken_port_fails_in_one_line(tmp_path: Path) -> None:
+    env = {"ERRAND_DATABASE_URL": f"sqlite+aiosqlite:///{tmp_path / 'w.db'}"}
+    bad = run(["world"], {**env, "ERRAND_WORLD_URL": "http://127.0.0.1:1"})
+    assert bad.returncode == 2 and "ERRAND_WORLD_URL" in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1 and "Traceback" not in bad.stderr
+    assert run(["db", "upgrade"], env).returncode == 0
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen(1)
+        port = taken.getsockname()[1]
+        busy = run(["world"], {**env, "ERRAND_WORLD_URL": f"ws://127.0.0.1:{port}"})
+    assert busy.returncode == 3, busy.stderr
+    assert busy.stderr.strip().splitlines()[-1].startswith("errand: world: cannot listen")
+    assert "Traceback" not in busy.stderr
