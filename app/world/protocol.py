@@ -37,6 +37,7 @@ away decides on the very numbers a controller in the office's own process would.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -74,10 +75,15 @@ def command_message(seq: int, command: MotorCommand) -> dict[str, Any]:
 
 
 def command_from(message: Mapping[str, Any]) -> tuple[int, MotorCommand]:
-    """``(seq, command)``; ``ValueError``/``KeyError``/``TypeError`` when malformed."""
-    return int(message["seq"]), MotorCommand(
-        float(message["l"]), float(message["r"]), GripperAction(message.get("g", "none"))
-    )
+    """``(seq, command)``; ``ValueError``/``KeyError``/``TypeError`` when malformed.
+
+    Wheel speeds must be finite numbers (the robot clips them to [-1, 1]); a NaN or an
+    infinity would poison the shared physics, so it is refused.
+    """
+    left, right = float(message["l"]), float(message["r"])
+    if not (math.isfinite(left) and math.isfinite(right)):
+        raise ValueError(f"wheel speeds must be finite, got {left!r}, {right!r}")
+    return int(message["seq"]), MotorCommand(left, right, GripperAction(message.get("g", "none")))
 
 
 # --- percepts and truth ---------------------------------------------------------------

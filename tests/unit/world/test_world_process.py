@@ -13,6 +13,7 @@ import pytest
 from app.core.percept import GripperAction, MotorCommand
 from app.robot.fleet import Fleet
 from app.robot.world import World, load_world
+from app.world import protocol
 from app.world.remote import RemoteBody, WorldObserver, WorldRefused, robot_telemetry
 from app.world.server import WorldConfig, WorldServer
 
@@ -132,6 +133,15 @@ async def test_office_actions_reach_the_world_and_every_robot_sees_them(two: Wor
         # a grip with nothing in reach fails, and the step result says so
         result = await r1.step_async(MotorCommand(0.0, 0.0, GripperAction.GRIP))
         assert result.grip is False
+
+
+def test_a_command_with_a_non_finite_wheel_speed_is_refused() -> None:
+    with pytest.raises(ValueError, match="finite"):
+        protocol.command_from({"t": "cmd", "seq": 1, "l": float("nan"), "r": 0.0})
+    with pytest.raises(ValueError):
+        protocol.command_from({"t": "cmd", "seq": 1, "l": 0.5, "r": 0.5, "g": "throw"})
+    seq, command = protocol.command_from(protocol.command_message(3, MotorCommand(2.0, -0.5)))
+    assert (seq, command) == (3, MotorCommand(2.0, -0.5))
 
 
 async def test_refused_controllers(two: World) -> None:
