@@ -232,15 +232,12 @@ async def test_one_world_two_workers_two_apis_thirty_deliveries_through_kills_an
         try:
             first = await world.until("a tick after the stall", lambda o: True, 5)
             start = await world.until("r1 on", lambda o: o["ticks"] >= first["ticks"] + 2, 30)
-            loop = asyncio.get_running_loop()
-            t0 = loop.time()
             end = await world.until(
                 "r1's ticks during the stall", lambda o: o["ticks"] >= start["ticks"] + 50, 60
             )
-            elapsed = loop.time() - t0
-            # r2 is waited for one deadline at most, then not until it answers again:
-            # fifty ticks take far less than fifty deadlines
-            assert elapsed < 50 * DEADLINE_S / 2, elapsed
+            # r2 is waited for one deadline at most, then not until it answers again: over
+            # fifty of r1's ticks the world waited it out once at most (its own count)
+            assert end["robots"]["r2"]["late"] - start["robots"]["r2"]["late"] <= 1
             assert connected("r2")(end)  # stalled, not gone
             assert math.dist(xy(end, "r2"), xy(start, "r2")) < 1.0  # r2 holds still
             assert math.dist(xy(end, "r1"), xy(start, "r1")) > 10.0  # r1 drives on
