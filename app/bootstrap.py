@@ -38,6 +38,7 @@ import asyncio
 from collections.abc import AsyncIterator, Awaitable, Callable, Mapping
 from contextlib import AbstractAsyncContextManager, asynccontextmanager
 from enum import Enum
+from functools import partial
 from pathlib import Path
 from typing import Literal
 
@@ -55,16 +56,21 @@ from app.db.queue_repository import SqlQueueStore
 from app.db.robot_repository import SqlRobotStore
 from app.db.world_repository import SqlWorldStore
 from app.events import ROBOT, EventHub, LiveEvent, QueueFeed
+from app.metrics import Metrics, time_planner
 from app.office.service import OfficeService
 from app.robot.body import RobotBody
 from app.robot.fleet import FLEET_SNAPSHOT_FORMAT, Fleet
+from app.robot.legs import leg_lengths
 from app.robot.sim import Pose
 from app.robot.worker import RobotWorker, WorkerConfig
 from app.robot.world import World, load_world
 from app.scheduler.batcher import SubmitBatcher
+from app.scheduler.estimates import MapPrior
 from app.scheduler.model import EventRecord
+from app.scheduler.notices import DeliveryBrief
 from app.scheduler.ports import QueueStore, QueueUnit
 from app.scheduler.service import QueueService
+from app.scheduler.stalls import record_stall
 from app.world.remote import RemoteBody, WorldObserver, robot_telemetry
 from app.world.server import DEFAULT_WORLD_URL, WorldConfig, WorldServer
 
@@ -136,19 +142,24 @@ def build(
     async def events_since(after: int) -> list[EventRecord]:
         return await users_queue.events_since(after, limit=1000)
 
-    async def owners(ids: set[int]) -> dict[int, int]:
-        return await feed.owners(db, ids)
+    async def briefs(ids: set[int]) -> dict[int, DeliveryBrief]:
+        return await feed.briefs(db, ids)
 
-    queue_feed = QueueFeed(hub, events_since, owners)
+    queue_feed = QueueFeed(hub, events_since, briefs)
 
     def wake() -> None:
         work_available.set()
         queue_feed.poke()
 
+    prior = MapPrior.from_lengths(leg_lengths(world))
+
     def queue_service(store: QueueStore) -> QueueService:
-        return QueueService(store, clock, settings.planner, rooms=world.rooms)
+        return QueueService(store, clock, settings.planner, rooms=world.rooms, prior=prior)
 
     users_queue = queue_service(WakingStore(queue_store, wake))
+    robot_queue = queue_service(queue_store)
+    metrics = Metrics()
+    time_planner(metrics, robot_queue)
     return Container(
         settings=settings,
         clock=clock,
@@ -164,7 +175,8 @@ def build(
         hub=hub,
         office=OfficeService(db, clock, world, hub, settings.sim_speed, on_change=wake),
         queue=users_queue,
-        robot_queue=queue_service(queue_store),
+        robot_queue=robot_queue,
+        metrics=metrics,
         robots=SqlRobotStore(db),
         feed=queue_feed,
         batcher=SubmitBatcher(users_queue),
@@ -206,9 +218,14 @@ def build_worker(
         speed = 0.0  # the world paces its ticks; the worker answers as fast as it can
     body = sim
 
+    worker_config = config or WorkerConfig(
+        robot_id=robot_id, stall_notice_s=settings.stall_notice_s
+    )
+
     def publish(telemetry: RobotTelemetry) -> None:
         data = telemetry.to_json()
         hub.publish(LiveEvent(ROBOT, data))
+        container.metrics.observe_telemetry(telemetry, worker_config.step_s)
         if isinstance(body, RemoteBody):
             body.send_telemetry(data)  # the world hands it to every API process
 
@@ -217,7 +234,7 @@ def build_worker(
         container.robot_queue,
         container.robots,
         container.clock,
-        config=config or WorkerConfig(robot_id=robot_id),
+        config=worker_config,
         seed=settings.seed,
         start=start,
         speed=container.office.speed if speed is PROCESS else speed,
@@ -228,6 +245,7 @@ def build_worker(
         wake=container.work_available,
         sim=sim,
         outage=is_outage,
+        on_stall=partial(record_stall, container.robot_queue.store),
     )
 
 

@@ -17,12 +17,13 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from app.core.config import Settings
+from app.core.config import PlannerMode, Settings
 from app.core.logging import configure_logging
 from app.core.roles import Role
 
 EXIT_USAGE = 2
 EXIT_UNAVAILABLE = 3
+EXIT_NOT_FOUND = 4
 
 
 class CliError(Exception):
@@ -167,10 +168,9 @@ async def _add_user(settings: Settings, args: argparse.Namespace, password: str)
     return f"created {user.role.value} {user.username!r} (id {user.id})"
 
 
-def cmd_users_add(args: argparse.Namespace) -> None:
-    settings = load_settings()
-    asyncio.run(_require_database(settings))
-    password = args.password
+def _read_password(args: argparse.Namespace) -> str:
+    """``--password``, else one line of stdin when it is not a terminal, else prompted twice."""
+    password: str | None = args.password
     if password is None:
         if not sys.stdin.isatty():
             password = sys.stdin.readline().rstrip("\n")
@@ -178,7 +178,72 @@ def cmd_users_add(args: argparse.Namespace) -> None:
             password = getpass.getpass(f"password for {args.name}: ")
             if getpass.getpass("again: ") != password:
                 raise CliError("errand: the passwords differ", EXIT_USAGE)
+    return password
+
+
+def cmd_users_add(args: argparse.Namespace) -> None:
+    settings = load_settings()
+    asyncio.run(_require_database(settings))
+    password = _read_password(args)
     print(asyncio.run(_add_user(settings, args, password)))
+
+
+async def _list_users(settings: Settings) -> str:
+    from app import bootstrap
+
+    container = bootstrap.build(settings)
+    try:
+        users = await container.accounts.list_users()
+    finally:
+        await container.close()
+    width = max([len(u.username) for u in users] + [4])
+    lines = [f"{'name':<{width}}  role      state     home room  created"]
+    for u in users:
+        state = "active" if u.active else "disabled"
+        created = u.created_at.strftime("%Y-%m-%d %H:%M")
+        lines.append(
+            f"{u.username:<{width}}  {u.role.value:<8}  {state:<8}  {u.home_room or '-':<9}  "
+            f"{created}"
+        )
+    return "\n".join(lines)
+
+
+async def _update_user(settings: Settings, name: str, **change: Any) -> str:
+    from app import bootstrap
+    from app.accounts.service import AccountError, UnknownUser
+
+    container = bootstrap.build(settings)
+    try:
+        user, revoked = await container.accounts.update_user(name, **change)
+    except UnknownUser as exc:
+        raise CliError(f"errand: {exc}", EXIT_NOT_FOUND) from None
+    except AccountError as exc:
+        raise CliError(f"errand: {exc}", 1) from None
+    finally:
+        await container.close()
+    state = "enabled" if user.active else "disabled"
+    what = "password reset" if "password" in change else state
+    ended = f"; {revoked} session{'s' if revoked != 1 else ''} signed out" if revoked else ""
+    return f"{user.username}: {what}{ended}"
+
+
+def cmd_users_list(args: argparse.Namespace) -> None:
+    settings = load_settings()
+    asyncio.run(_require_database(settings))
+    print(asyncio.run(_list_users(settings)))
+
+
+def cmd_users_passwd(args: argparse.Namespace) -> None:
+    settings = load_settings()
+    asyncio.run(_require_database(settings))
+    password = _read_password(args)
+    print(asyncio.run(_update_user(settings, args.name, password=password)))
+
+
+def cmd_users_enable(args: argparse.Namespace) -> None:
+    settings = load_settings()
+    asyncio.run(_require_database(settings))
+    print(asyncio.run(_update_user(settings, args.name, active=args.users_command == "enable")))
 
 
 async def _run_worker(settings: Settings, robot_id: str | None) -> None:
@@ -276,7 +341,7 @@ def cmd_simulate(args: argparse.Namespace) -> None:
         run_scenario(
             scenario,
             seed=args.seed,
-            adjustment=not args.no_adjustment,
+            mode=PlannerMode.OFF if args.no_adjustment else PlannerMode(args.mode),
             world=world,
             step_limit=args.max_steps,
             speed=args.speed,
@@ -302,7 +367,9 @@ def cmd_experiment(args: argparse.Namespace) -> None:
     tasks = Path(args.tasks) if args.tasks else None
     started = time.perf_counter()
     try:
-        run_experiment(args.name, out, seed=args.seed, tasks=tasks)
+        run_experiment(
+            args.name, out, seed=args.seed, tasks=tasks, estimates=args.estimates, sets=args.sets
+        )
     except TaskFileError as exc:
         raise CliError(f"errand: {exc}", EXIT_USAGE) from None
     elapsed = time.perf_counter() - started
@@ -310,6 +377,17 @@ def cmd_experiment(args: argparse.Namespace) -> None:
     for report in reports:
         print(report.read_text(encoding="utf-8"))
     print(f"wrote {out} ({len(reports)} report(s)) in {elapsed:.0f} s")
+
+
+def _positive(text: str) -> int:
+    """An argparse type: a whole number of at least 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, not {value}")
+    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -345,17 +423,37 @@ def build_parser() -> argparse.ArgumentParser:
         "--speed", type=float, default=0.0, help="0 = as fast as possible (default), 1 = real time"
     )
     simulate.add_argument("--out", help="folder for summary.json, trajectory.png, timeline.png")
-    simulate.add_argument("--no-adjustment", action="store_true", help="turn Eq (5) off")
+    simulate.add_argument(
+        "--mode",
+        choices=[m.value for m in PlannerMode],
+        default=PlannerMode.OPTIMISE.value,
+        help="how the planner orders work (default optimise)",
+    )
+    simulate.add_argument(
+        "--no-adjustment", action="store_true", help="the same as --mode off (no adjustment)"
+    )
     simulate.add_argument("--max-steps", type=int, default=30_000)
     simulate.set_defaults(func=cmd_simulate)
 
     experiment = sub.add_parser(
         "experiment", help="reproduce the paper's experiments (results.json, report.md, PNGs)"
     )
-    experiment.add_argument("name", choices=["single", "seven", "changing", "random", "all"])
+    experiment.add_argument(
+        "name", choices=["single", "seven", "changing", "random", "all", "generalise"]
+    )
     experiment.add_argument("--seed", type=int, default=1)
     experiment.add_argument("--tasks", help="task file replacing the seven tasks (JSON)")
     experiment.add_argument("--out", help="output folder (default var/experiments/NAME)")
+    experiment.add_argument(
+        "--estimates",
+        choices=["warm", "cold"],
+        default="warm",
+        help="seven, generalise: travel costs learned from 30 earlier random deliveries "
+        "(warm, default) or the map prior only (cold)",
+    )
+    experiment.add_argument(
+        "--sets", type=_positive, default=20, help="generalise: how many task sets (default 20)"
+    )
     experiment.set_defaults(func=cmd_experiment)
 
     db = sub.add_parser("db", help="migrate the database (ERRAND_DATABASE_URL)")
@@ -371,6 +469,20 @@ def build_parser() -> argparse.ArgumentParser:
     add.add_argument("--password", help="prompted (or read from stdin) when absent")
     add.add_argument("--home-room", dest="home_room")
     add.set_defaults(func=cmd_users_add)
+    users_sub.add_parser("list", help="every account, its role and state").set_defaults(
+        func=cmd_users_list
+    )
+    passwd = users_sub.add_parser("passwd", help="set a new password (signs the user out)")
+    passwd.add_argument("name")
+    passwd.add_argument("--password", help="prompted (or read from stdin) when absent")
+    passwd.set_defaults(func=cmd_users_passwd)
+    for action, explain in (
+        ("disable", "refuse sign-in and end every session of the user"),
+        ("enable", "allow the user to sign in again"),
+    ):
+        toggle = users_sub.add_parser(action, help=explain)
+        toggle.add_argument("name")
+        toggle.set_defaults(func=cmd_users_enable)
     return parser
 
 

@@ -120,6 +120,42 @@ class UserCreate(BaseModel):
     home_room: Name | None = Field(None, max_length=32)
 
 
+class UserUpdate(BaseModel):
+    """``PATCH /api/users/{name}`` (operators only): any of the three, at least one."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    active: StrictBool | None = Field(
+        None, description="false disables the account: its tokens and live feeds end at once"
+    )
+    role: Role | None = None
+    password: Text | None = Field(
+        None,
+        min_length=10,
+        max_length=256,
+        description="a new password (a reset): every token of the account is revoked",
+    )
+
+    @model_validator(mode="after")
+    def _something(self) -> UserUpdate:
+        if self.active is None and self.role is None and self.password is None:
+            raise ValueError("give at least one of active, role, password")
+        return self
+
+
+class PasswordChange(BaseModel):
+    """``PUT /api/me/password``: one's own password, knowing the current one."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    current: Text = Field(min_length=1, max_length=256)
+    new: Text = Field(
+        min_length=10,
+        max_length=256,
+        description="the rules of a new account's password; other sessions are signed out",
+    )
+
+
 class UserPublic(BaseModel):
     """An account as others may see it."""
 
@@ -128,6 +164,7 @@ class UserPublic(BaseModel):
     role: Role
     home_room: str | None
     created_at: datetime
+    active: bool = True
 
 
 class UsersPublic(BaseModel):
@@ -139,6 +176,7 @@ class RoomPublic(BaseModel):
     """A room: its door's colour and whether the door is open."""
 
     name: str
+    display_name: str = Field(description="what people call it, e.g. 'Mail room' (else the id)")
     colour: str
     door_open: bool
     door_changed_at: datetime | None
@@ -176,6 +214,7 @@ class WallPublic(BaseModel):
 
 class RegionPublic(BaseModel):
     name: str
+    display_name: str = Field(description="what people call it (else the id)")
     kind: str = Field(description="room or corridor")
     rect: tuple[float, float, float, float] = Field(description="x0, y0, x1, y1 in mm")
 
@@ -327,6 +366,13 @@ class EventPublic(BaseModel):
     robot_id: str | None
 
 
+class EtaPublic(BaseModel):
+    """When the planner expects the delivery's steps (RFC 3339; null when unknown)."""
+
+    pickup_at: datetime | None = Field(description="its parcel picked up (null: unknown or done)")
+    delivered_at: datetime | None = Field(description="delivered (null: unknown)")
+
+
 class DeliveryPublic(BaseModel):
     """A delivery as its owner or an operator sees it."""
 
@@ -346,6 +392,13 @@ class DeliveryPublic(BaseModel):
     attempts: int
     failure_reason: str | None
     finished_at: datetime | None
+    picked_up_at: datetime | None = Field(
+        None, description="when the robot had the object (first subtask finished)"
+    )
+    delivered_at: datetime | None = Field(None, description="when it was delivered (done only)")
+    lateness_s: float | None = Field(
+        None, description="seconds delivered after the deadline; negative: early"
+    )
     robot_id: str | None
     checkpoint: int = Field(description="index of the last finished subtask (-1: none)")
     module_index: int
@@ -354,6 +407,7 @@ class DeliveryPublic(BaseModel):
     dispatch: str | None = Field(description="in_progress, ready, held or needs_input")
     priority: PriorityPublic | None
     sequence: list[SubtaskPublic]
+    eta: EtaPublic = Field(description="the optimiser's estimates (optimise mode)")
     events: list[EventPublic] = Field(
         default_factory=list, description="the newest events, oldest first (see events_older)"
     )
@@ -366,6 +420,9 @@ class DeliveryPublic(BaseModel):
 class DeliveriesPublic(BaseModel):
     data: list[DeliveryPublic]
     count: int
+    next_cursor: int | None = Field(
+        None, description="more match: pass this as cursor for the next (older) page"
+    )
 
 
 class QueueItemPublic(BaseModel):

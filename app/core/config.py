@@ -7,17 +7,37 @@ reads environment variables.
 
 from __future__ import annotations
 
+from enum import StrEnum
 from pathlib import Path
 
 from pydantic import AliasChoices, Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-DEFAULT_VAR_DIR = Path("var")
+
+def _checkout_var_dir() -> Path:
+    """``var/`` of the checkout this code runs from, wherever the command is started;
+    ``./var`` when the package is installed elsewhere (e.g. into an image)."""
+    root = Path(__file__).resolve().parents[2]
+    if (root / "pyproject.toml").is_file() and (root / "migrations").is_dir():
+        return root / "var"
+    return Path("var")
+
+
+DEFAULT_VAR_DIR = _checkout_var_dir()
+"""Where the default database and the first operator's password file live."""
 
 
 def default_database_url(var_dir: Path = DEFAULT_VAR_DIR) -> str:
-    """The embedded default: a SQLite file under ``./var/``."""
+    """The embedded default: ``errand.db`` in the checkout's ``var/`` (see above)."""
     return f"sqlite+aiosqlite:///{var_dir / 'errand.db'}"
+
+
+class PlannerMode(StrEnum):
+    """How the planner orders the open work (``ERRAND_PLANNER_MODE``)."""
+
+    OPTIMISE = "optimise"  #: by the planner's own travel-cost estimates, with a switch margin
+    PAPER = "paper"  #: Eq (5)'s rules as published, so the paper's experiment is reproducible
+    OFF = "off"  #: no adjustment: Eq (3)-(4) order only (the experiments' baseline)
 
 
 class PlannerSettings(BaseSettings):
@@ -32,7 +52,15 @@ class PlannerSettings(BaseSettings):
     minor_penalty: float = Field(
         -2.0, description="Eq (4) f(Minor): below all normal work (P + location <= 1.8)"
     )
-    hold_timeout_s: float = Field(600.0, gt=0, description="how long Wait holds a task")
+    hold_timeout_s: float = Field(
+        600.0, gt=0, description="how long Wait holds a task no robot carries"
+    )
+    wait_active_s: float = Field(
+        60.0, gt=0, description="the longest Wait holds a robot that carries the task's parcel"
+    )
+    wait_max_s: float = Field(
+        900.0, gt=0, description="repeated Wait never holds a task longer after the first"
+    )
     slack_threshold_s: float = Field(60.0, ge=0, description="Eq (5) slack needed to switch")
     gripper_capacity: int = Field(1, ge=1, description="objects a robot can hold at once")
     max_queue: int = Field(10_000, ge=1, description="open tasks the queue accepts")
@@ -43,13 +71,23 @@ class PlannerSettings(BaseSettings):
         validation_alias=AliasChoices("max_open_per_user", "ERRAND_MAX_OPEN_PER_USER"),
         description="open deliveries a member may have at once (operators exempt)",
     )
-    adjustment: bool = Field(True, description="Eq (5) sequence adjustment on (off: baseline)")
+    mode: PlannerMode = Field(
+        PlannerMode.OPTIMISE, description="optimise | paper (Eq 5 as published) | off (baseline)"
+    )
+    switch_margin_steps: float = Field(
+        60.0, ge=0, description="optimise: the estimated gain an order must have over going on"
+    )
     step_s: float = Field(0.064, gt=0, description="seconds per control step (estimates)")
     lease_s: float = Field(30.0, gt=0, description="how long a robot's claim lasts unrenewed")
     max_attempts: int = Field(3, ge=1, description="stuck reports before a task fails")
     max_deadline_horizon_s: float = Field(
         30 * 24 * 3600.0, gt=0, description="how far ahead a deadline may be"
     )
+
+    @property
+    def adjustment(self) -> bool:
+        """Whether the open work's order is adjusted at all (any mode but ``off``)."""
+        return self.mode is not PlannerMode.OFF
 
 
 class SignInSettings(BaseSettings):
@@ -129,6 +167,20 @@ class Settings(BaseSettings):
     )
     max_streams_per_user: int = Field(
         5, ge=1, description="live-feed connections a user may hold open at once"
+    )
+    metrics_token: SecretStr | None = Field(
+        None,
+        description="bearer token that opens GET /metrics to non-loopback clients "
+        "(unset: loopback only)",
+    )
+    stall_notice_s: float = Field(
+        30.0, gt=0, description="seconds a robot waits at a closed door before its users are told"
+    )
+    webhook_url: str | None = Field(
+        None, description="where notices are POSTed, signed as Standard Webhooks describe"
+    )
+    webhook_secret: SecretStr | None = Field(
+        None, description="the webhooks' signing secret, whsec_ followed by base64"
     )
     sign_in: SignInSettings = Field(default_factory=SignInSettings)
     planner: PlannerSettings = Field(default_factory=PlannerSettings)

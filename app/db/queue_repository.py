@@ -10,14 +10,14 @@ them.  On SQLite, write transactions begin with ``BEGIN IMMEDIATE`` (see
 
 from __future__ import annotations
 
-from collections.abc import AsyncIterator, Mapping, Sequence
+from collections.abc import AsyncIterator, Collection, Mapping, Sequence
 from contextlib import asynccontextmanager
 from dataclasses import replace
 from datetime import datetime
 from itertools import starmap
 from typing import Any, cast
 
-from sqlalchemy import Select, Table, and_, func, insert, or_, select
+from sqlalchemy import Select, Table, and_, bindparam, func, insert, or_, select, update
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncSession
@@ -31,10 +31,12 @@ from app.db.tables import (
     TravelCostRow,
 )
 from app.scheduler.errors import InvalidTransition
+from app.scheduler.history import ascii_lower
 from app.scheduler.model import (
     OPEN_STATUSES,
     Delivery,
     DeliveryStatus,
+    EventKind,
     EventRecord,
     LibraryEntry,
     NewEvent,
@@ -90,6 +92,7 @@ def _to_delivery(row: DeliveryRow) -> Delivery:
         feedback=row.feedback,
         feedback_at=row.feedback_at,
         hold_until=row.hold_until,
+        hold_started_at=row.hold_started_at,
         checkpoint=row.checkpoint,
         module_index=row.module_index,
         sequence=None if row.sequence is None else Plan.from_json(row.sequence),
@@ -103,6 +106,8 @@ def _to_delivery(row: DeliveryRow) -> Delivery:
         lease_token=row.lease_token,
         lease_expires_at=row.lease_expires_at,
         suspended=row.suspended,
+        eta_pickup_at=row.eta_pickup_at,
+        eta_delivered_at=row.eta_delivered_at,
     )
 
 
@@ -114,6 +119,7 @@ def _management_fields(d: Delivery) -> dict[str, Any]:
         "feedback": d.feedback,
         "feedback_at": d.feedback_at,
         "hold_until": d.hold_until,
+        "hold_started_at": d.hold_started_at,
         "checkpoint": d.checkpoint,
         "module_index": d.module_index,
         "sequence": None if d.sequence is None else d.sequence.to_json(),
@@ -217,6 +223,12 @@ class SqlQueueUnit:
         user_id: int | None = None,
         status: DeliveryStatus | None = None,
         command: str | None = None,
+        from_room: str | None = None,
+        to_room: str | None = None,
+        since: datetime | None = None,
+        until: datetime | None = None,
+        note_contains: str | None = None,
+        before_id: int | None = None,
         limit: int = 100,
         offset: int = 0,
     ) -> list[Delivery]:
@@ -227,8 +239,37 @@ class SqlQueueUnit:
             statement = statement.where(DeliveryRow.status == status)
         if command is not None:
             statement = statement.where(DeliveryRow.command == command)
+        if from_room is not None:
+            statement = statement.where(DeliveryRow.from_room == from_room)
+        if to_room is not None:
+            statement = statement.where(DeliveryRow.to_room == to_room)
+        if since is not None:
+            statement = statement.where(DeliveryRow.created_at >= since)
+        if until is not None:
+            statement = statement.where(DeliveryRow.created_at < until)
+        if note_contains is not None:
+            # lower() folds ASCII letters on both databases (PostgreSQL also others)
+            statement = statement.where(
+                func.lower(DeliveryRow.note).contains(ascii_lower(note_contains), autoescape=True)
+            )
+        if before_id is not None:
+            statement = statement.where(DeliveryRow.id < before_id)
         statement = statement.order_by(DeliveryRow.id.desc()).limit(limit).offset(offset)
         return [_to_delivery(r) for r in await self._rows(statement)]
+
+    async def pickup_times(self, delivery_ids: Collection[int]) -> dict[int, datetime]:
+        ids = sorted(set(delivery_ids))
+        if not ids:
+            return {}
+        result = await self.session.execute(
+            select(DeliveryEventRow.delivery_id, func.min(DeliveryEventRow.at))
+            .where(
+                DeliveryEventRow.kind == EventKind.CHECKPOINT.value,
+                DeliveryEventRow.delivery_id.in_(ids),
+            )
+            .group_by(DeliveryEventRow.delivery_id)
+        )
+        return {int(i): at for i, at in result if i is not None and at is not None}
 
     async def open_entries(self) -> list[QueueEntry]:
         # Only the ordering columns, selected from the table rather than the entity (no
@@ -418,6 +459,31 @@ class SqlQueueUnit:
             .values(id=robot_id, status="parked", step=0, updated_at=now)
             .on_conflict_do_nothing(index_elements=[RobotRow.id])
         )
+
+    async def record_etas(
+        self, etas: Mapping[int, tuple[datetime | None, datetime | None]]
+    ) -> None:
+        columns = _DELIVERIES.c
+        await self.session.execute(
+            update(_DELIVERIES)
+            .where(
+                columns.status.in_(_OPEN),
+                columns.eta_delivered_at.is_not(None) | columns.eta_pickup_at.is_not(None),
+                columns.id.not_in(list(etas)),
+            )
+            .values(eta_pickup_at=None, eta_delivered_at=None)
+        )
+        if etas:
+            await self.session.execute(
+                update(_DELIVERIES)
+                .where(columns.id == bindparam("delivery_id"))
+                .values(eta_pickup_at=bindparam("pickup"), eta_delivered_at=bindparam("delivered"))
+                .execution_options(synchronize_session=False),
+                [
+                    {"delivery_id": i, "pickup": pickup, "delivered": delivered}
+                    for i, (pickup, delivered) in etas.items()
+                ],
+            )
 
     async def robot_rooms(self) -> dict[str, str | None]:
         result = await self.session.execute(select(RobotRow.id, RobotRow.believed_room))

@@ -8,17 +8,19 @@ everything is lost with the process.
 from __future__ import annotations
 
 import asyncio
-from collections.abc import AsyncIterator, Mapping, Sequence
+from collections.abc import AsyncIterator, Collection, Mapping, Sequence
 from contextlib import asynccontextmanager
 from dataclasses import dataclass, field, replace
 from datetime import datetime
 from typing import Any
 
 from app.scheduler.estimates import observe
+from app.scheduler.history import ascii_lower
 from app.scheduler.model import (
     OPEN_STATUSES,
     Delivery,
     DeliveryStatus,
+    EventKind,
     EventRecord,
     LibraryEntry,
     NewEvent,
@@ -111,7 +113,22 @@ class InMemoryQueueUnit:
         self._writable()
         if delivery.id not in self._s.deliveries:
             raise KeyError(f"delivery {delivery.id} was never added")
-        self._s.deliveries[delivery.id] = replace(delivery)
+        stored = self._s.deliveries[delivery.id]
+        # the estimates are written by record_etas only
+        self._s.deliveries[delivery.id] = replace(
+            delivery, eta_pickup_at=stored.eta_pickup_at, eta_delivered_at=stored.eta_delivered_at
+        )
+
+    async def record_etas(
+        self, etas: Mapping[int, tuple[datetime | None, datetime | None]]
+    ) -> None:
+        self._writable()
+        for delivery_id, d in list(self._s.deliveries.items()):
+            if d.status in OPEN_STATUSES:
+                pickup, delivered = etas.get(delivery_id, (None, None))
+                self._s.deliveries[delivery_id] = replace(
+                    d, eta_pickup_at=pickup, eta_delivered_at=delivered
+                )
 
     async def list_deliveries(
         self,
@@ -119,17 +136,38 @@ class InMemoryQueueUnit:
         user_id: int | None = None,
         status: DeliveryStatus | None = None,
         command: str | None = None,
+        from_room: str | None = None,
+        to_room: str | None = None,
+        since: datetime | None = None,
+        until: datetime | None = None,
+        note_contains: str | None = None,
+        before_id: int | None = None,
         limit: int = 100,
         offset: int = 0,
     ) -> list[Delivery]:
+        needle = None if note_contains is None else ascii_lower(note_contains)
         found = [
             replace(d)
             for d in sorted(self._s.deliveries.values(), key=lambda d: -d.id)
             if (user_id is None or d.user_id == user_id)
             and (status is None or d.status is status)
             and (command is None or d.command == command)
+            and (from_room is None or d.from_room == from_room)
+            and (to_room is None or d.to_room == to_room)
+            and (since is None or d.created_at >= since)
+            and (until is None or d.created_at < until)
+            and (needle is None or (d.note is not None and needle in ascii_lower(d.note)))
+            and (before_id is None or d.id < before_id)
         ]
         return found[offset : offset + limit]
+
+    async def pickup_times(self, delivery_ids: Collection[int]) -> dict[int, datetime]:
+        wanted = set(delivery_ids)
+        first: dict[int, datetime] = {}
+        for e in self._s.events:
+            if e.kind == EventKind.CHECKPOINT and e.delivery_id in wanted:
+                first.setdefault(e.delivery_id, e.at)
+        return first
 
     async def open_entries(self) -> list[QueueEntry]:
         return [
@@ -147,6 +185,7 @@ class InMemoryQueueUnit:
                 lease_expires_at=d.lease_expires_at,
                 checkpoint=d.checkpoint,
                 late=d.late,
+                eta_delivered_at=d.eta_delivered_at,
             )
             for d in sorted(self._s.deliveries.values(), key=lambda d: d.id)
             if d.status in OPEN_STATUSES

@@ -18,7 +18,7 @@ Deliveries are returned as detached copies: changing one changes nothing until
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from contextlib import AbstractAsyncContextManager
 from datetime import datetime
 from typing import Any, Protocol
@@ -59,10 +59,27 @@ class QueueUnit(Protocol):
         user_id: int | None = None,
         status: DeliveryStatus | None = None,
         command: str | None = None,
+        from_room: str | None = None,
+        to_room: str | None = None,
+        since: datetime | None = None,
+        until: datetime | None = None,
+        note_contains: str | None = None,
+        before_id: int | None = None,
         limit: int = 100,
         offset: int = 0,
     ) -> list[Delivery]:
-        """Deliveries matching every given filter, newest (highest id) first."""
+        """Deliveries matching every given filter, newest (highest id) first.
+
+        ``since`` ≤ ``created_at`` < ``until``; ``note_contains`` is a substring of the
+        note, ASCII letters matched in any case (``%`` and ``_`` are plain characters);
+        ``before_id`` keeps only ids below it (the history's cursor).
+        """
+        ...
+
+    async def pickup_times(self, delivery_ids: Collection[int]) -> dict[int, datetime]:
+        """When each of these deliveries first finished a subtask (its first checkpoint
+        event), for those that have; for a ``deliver`` that is when the object was picked up.
+        """
         ...
 
     async def open_entries(self) -> list[QueueEntry]:
@@ -130,6 +147,14 @@ class QueueUnit(Protocol):
 
     async def record_travel(self, origin: str, target: str, steps: float) -> None:
         """Fold one observation into the running mean of ``(origin, target)``."""
+        ...
+
+    async def record_etas(
+        self, etas: Mapping[int, tuple[datetime | None, datetime | None]]
+    ) -> None:
+        """Store the optimiser's (pick-up, delivery) estimates of these open deliveries and
+        clear them on every other open one.  Only this writes them (``save_delivery``
+        leaves them as they are)."""
         ...
 
     async def ensure_robot(self, robot_id: str, now: datetime) -> None:

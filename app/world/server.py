@@ -530,7 +530,10 @@ class WorldServer:
                     self.fleet.set_door(room, open_)
                     self._dirty = True
             elif kind == "place":
-                self.fleet.place_parcel(str(message["room"]))
+                self.fleet.place_parcel(
+                    str(message["room"]),
+                    None if message.get("claim") is None else str(message["claim"]),
+                )
                 self._dirty = True
             elif kind == "collect":
                 self.fleet.collect(str(message["id"]))

@@ -118,9 +118,15 @@ async def start_worker(db: Database) -> tuple[Live, asyncio.Task[object], asynci
     return Live(queue, worker, clock, poses, Actor(user.id, user.role), paused_steps), task, stop
 
 
-async def wait_for(condition: Callable[[], bool], *, steps: int = 20_000) -> None:
-    """Yield to the worker until ``condition()`` holds (bounded by a number of yields)."""
-    for _ in range(steps):
+async def wait_for(condition: Callable[[], bool], *, within_s: float = 300.0) -> None:
+    """Yield to the worker until ``condition()`` holds.
+
+    Bounded by wall time, not by a count of yields: the worker's database calls run in
+    threads, so how many yields they take depends on how loaded the machine is.
+    """
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + within_s
+    while loop.time() < deadline:
         if condition():
             return
         await asyncio.sleep(0)
@@ -128,7 +134,42 @@ async def wait_for(condition: Callable[[], bool], *, steps: int = 20_000) -> Non
 
 
 @pytest.mark.parametrize("backend", ["sqlite"], indirect=True)
-async def test_wait_stops_the_robot_within_a_few_steps_and_critical_resumes(db: Database) -> None:
+async def test_wait_before_the_pick_up_frees_the_robot_for_other_work(db: Database) -> None:
+    live, task, stop = await start_worker(db)
+    try:
+        deadline = live.clock.now() + timedelta(minutes=30)
+        view = await live.queue.submit(
+            live.actor, from_room="room2", to_room="room1", deadline=deadline
+        )
+        other = await live.queue.submit(
+            live.actor, from_room="room3", to_room="room4", deadline=deadline
+        )
+        live.worker.wake.set()
+        await wait_for(lambda: live.worker.sim is not None and live.worker.sim.step_count >= 150)
+        assert live.worker.assignment is not None
+        assert live.worker.assignment.delivery_id == view.id
+        assert not live.worker.assignment.carrying
+        await live.queue.feedback(live.actor, view.id, FeedbackKind.WAIT)
+        live.worker.wake.set()
+        asked_at = live.worker.sim.step_count if live.worker.sim else 0
+        await wait_for(
+            lambda: (
+                live.worker.assignment is not None
+                and live.worker.assignment.delivery_id == other.id
+            )
+        )
+        assert live.worker.sim is not None
+        assert live.worker.sim.step_count - asked_at <= 20
+        held = await live.queue.get(live.actor, view.id)
+        assert held.status is DeliveryStatus.WAITING and held.robot_id is None
+    finally:
+        stop.set()
+        await asyncio.wait_for(task, timeout=30)
+
+
+async def test_wait_with_the_parcel_aboard_stops_the_robot_and_critical_resumes(
+    db: Database,
+) -> None:
     live, task, stop = await start_worker(db)
     try:
         view = await live.queue.submit(
@@ -138,7 +179,9 @@ async def test_wait_stops_the_robot_within_a_few_steps_and_critical_resumes(db: 
             deadline=live.clock.now() + timedelta(minutes=30),
         )
         live.worker.wake.set()
-        await wait_for(lambda: live.worker.sim is not None and live.worker.sim.step_count >= 150)
+        await wait_for(
+            lambda: live.worker.assignment is not None and live.worker.assignment.carrying
+        )
         await live.queue.feedback(live.actor, view.id, FeedbackKind.WAIT)
         live.worker.wake.set()
         asked_at = live.worker.sim.step_count if live.worker.sim else 0
@@ -224,7 +267,9 @@ async def test_the_api_gets_a_turn_every_few_steps_while_the_robot_runs_at_speed
             deadline=live.clock.now() + timedelta(minutes=30),
         )
         live.worker.wake.set()
-        for _ in range(100_000):  # bounded: the delivery takes a few hundred steps
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + 300.0  # bounded: the delivery takes a few hundred steps
+        while loop.time() < deadline:
             sim = live.worker.sim
             turns.append(sim.step_count if sim is not None else 0)
             if live.worker.stats.finished == [view.id]:

@@ -1,11 +1,20 @@
 // "My deliveries": the signed-in user's own deliveries, with feedback and cancel.
 
+import { latenessBadge } from "./history.js";
 import { statusBadges } from "./queue.js";
 import { fmtDue, fmtTime, h, KeyedList, route } from "./util.js";
 
+const FINISHED_SHOWN = 5;
 const OPEN = new Set(["queued", "waiting", "needs_input", "active"]);
 const FEEDBACK = [
-  ["wait", "Wait", "Hold it: not dispatched until you send Critical or Minor"],
+  [
+    "wait",
+    "Wait",
+    "Hold it until you send Critical or Minor. Not picked up yet: back on the queue as waiting, " +
+      "and the robot is free for other work at once (the hold ends after 10 min). Its parcel " +
+      "aboard: the robot waits at most 60 s, then goes on with it. Wait again never holds it " +
+      "past 15 min after the first Wait.",
+  ],
   ["critical", "Critical", "Raise it above all normal work"],
   ["minor", "Minor", "Lower it below normal work"],
 ];
@@ -20,7 +29,7 @@ export class MineView {
     this.items = new Map();
     this.rows = new KeyedList(list, {
       key: (d) => String(d.id),
-      signature: (d) => JSON.stringify([d.status, d.position, d.feedback, d.late, d.deadline, d.dispatch, d.note, d.busy]),
+      signature: (d) => JSON.stringify([d.status, d.position, d.feedback, d.late, d.deadline, d.dispatch, d.note, d.busy, d.delivered_at, d.eta]),
       render: (d, el) => this.#render(d, el),
     });
   }
@@ -67,7 +76,8 @@ export class MineView {
     const closed = [...this.items.values()].filter((d) => !OPEN.has(d.status));
     open.sort((a, b) => (a.position ?? 1e9) - (b.position ?? 1e9) || a.id - b.id);
     closed.sort((a, b) => String(b.finished_at ?? b.updated_at).localeCompare(String(a.finished_at ?? a.updated_at)));
-    this.rows.update([...open, ...closed.slice(0, 20)]);
+    // every open one, then the latest few finished (the history view has the rest)
+    this.rows.update([...open, ...closed.slice(0, FINISHED_SHOWN)]);
     document.getElementById("mine-count").textContent = `${open.length} open`;
   }
 
@@ -88,7 +98,14 @@ export class MineView {
       { class: "mine-meta small" },
       open && d.position ? h("strong", { class: "mine-pos" }, `position ${d.position}`) : null,
       open && d.position ? " · " : "",
-      `due ${fmtTime(d.deadline)} (${fmtDue(d.deadline)})`,
+      d.delivered_at
+        ? [`delivered ${fmtTime(d.delivered_at)} · `, latenessBadge(d)]
+        : open
+          ? `due ${fmtTime(d.deadline)} (${fmtDue(d.deadline)})`
+          : `${d.status} ${fmtTime(d.finished_at ?? d.updated_at)} · was due ${fmtTime(d.deadline)}`,
+      open && d.eta?.delivered_at
+        ? h("span", { class: "mine-eta", title: "when the planner expects it delivered, by its own estimates" }, ` · expected ${fmtTime(d.eta.delivered_at)}`)
+        : null,
       d.failure_reason ? ` · ${d.failure_reason}` : "",
     );
     const note = d.note ? h("p", { class: "mine-note small" }, h("span", { class: "sr-only" }, "Note: "), d.note) : null;

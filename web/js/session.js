@@ -85,6 +85,7 @@ export function setupSession(page) {
     page.map.setWorld(world);
     page.setRooms(rooms.data);
     page.fillRoomSelects(rooms.data);
+    page.fillHistoryRooms(rooms.data);
     page.fillCommands();
     for (const r of robots.data) page.onRobot({ ...r, robot_id: r.id });
 
@@ -92,13 +93,14 @@ export function setupSession(page) {
     $("ops").hidden = !operator;
     page.map.setDoorsClickable(operator);
     $("map-hint").textContent = operator
-      ? "Click a door to open or close it. Black means closed."
-      : "Doors show their room's colour; black means closed.";
+      ? "Click a door to open or close it (black: closed), a room to pick it for a delivery."
+      : "Doors show their room's colour (black: closed). Click a room to pick it.";
     if (operator) {
       page.showSpeed(state.speed);
       page.fillLibraryEditor();
+      page.refreshUsers();
     }
-    await Promise.all([page.refreshQueue.now(), page.refreshMine.now()]);
+    await Promise.all([page.refreshQueue.now(), page.refreshMine.now(), page.refreshHistory()]);
     page.feed.start();
   }
 

@@ -10,10 +10,12 @@ from __future__ import annotations
 
 import asyncio
 from collections.abc import Callable
+from datetime import UTC, datetime, timedelta
 
 import pytest
 
 from app.core.clock import ManualClock
+from app.core.config import PlannerMode
 from app.scheduler.adjustment import SwitchReason
 from app.scheduler.errors import (
     InvalidTransition,
@@ -23,10 +25,17 @@ from app.scheduler.errors import (
     ReportMismatch,
     ValidationFailed,
 )
+from app.scheduler.history import HistoryFilter
 from app.scheduler.model import DeliveryStatus, FeedbackKind
 from app.scheduler.ports import QueueStore
 from app.scheduler.service import QueueService
-from app.scheduler.views import Assignment, ModuleStuck, RoomRecognised, SubmitRequest
+from app.scheduler.views import (
+    Assignment,
+    DeliveryView,
+    ModuleStuck,
+    RoomRecognised,
+    SubmitRequest,
+)
 from tests.unit.scheduler.support import (
     MEMBER_A,
     MEMBER_B,
@@ -227,6 +236,116 @@ class QueueContract:
             before = page[0].id
         assert [e.id for page in reversed(pages) for e in page] == [e.id for e in everything]
 
+    # ---------------------------------------------------------------- history
+
+    async def test_history_filters_combine_and_page_by_cursor_newest_first(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        start = clock.now()
+        ids = []
+        for i, (origin, target, who, note) in enumerate(
+            [
+                ("room1", "room2", MEMBER_A, "Keys for Ana"),
+                ("room2", "room3", MEMBER_A, "100% cotton"),
+                ("room1", "room3", MEMBER_B, "keys, spare"),
+                ("room1", "room2", MEMBER_A, None),
+                ("room4", "room2", MEMBER_A, "parcel"),
+            ]
+        ):
+            view = await service.submit(
+                who, from_room=origin, to_room=target, deadline=in_(clock, 3600), note=note
+            )
+            ids.append(view.id)
+            clock.advance(60 if i < 4 else 0)
+
+        def listed(views: list[DeliveryView]) -> list[int]:
+            return [v.id for v in views]
+
+        a1, a2, b3, a4, a5 = ids
+        assert listed(await service.list_deliveries(MEMBER_A)) == [a5, a4, a2, a1]
+        by_room = HistoryFilter(from_room="room1", to_room="room2")
+        assert listed(await service.list_deliveries(MEMBER_A, filters=by_room)) == [a4, a1]
+        assert listed(await service.list_deliveries(OPERATOR, filters=by_room)) == [a4, a1]
+        to3 = HistoryFilter(to_room="room3")
+        assert listed(await service.list_deliveries(OPERATOR, filters=to3)) == [b3, a2]
+        # since ≤ created_at < until: the 2nd and 3rd submissions, one minute apart
+        window = HistoryFilter(
+            since=start + timedelta(seconds=60), until=start + timedelta(seconds=180)
+        )
+        assert listed(await service.list_deliveries(OPERATOR, filters=window)) == [b3, a2]
+        # text in one's own notes, any case; % is a plain character
+        keys = HistoryFilter(q="KEYS")
+        assert listed(await service.list_deliveries(MEMBER_A, filters=keys)) == [a1]
+        assert listed(await service.list_deliveries(MEMBER_B, filters=keys)) == [b3]
+        assert listed(await service.list_deliveries(OPERATOR, filters=keys)) == []
+        percent = HistoryFilter(q="0%")
+        assert listed(await service.list_deliveries(MEMBER_A, filters=percent)) == [a2]
+        assert listed(await service.list_deliveries(MEMBER_A, filters=HistoryFilter(q="%"))) == [a2]
+        # the cursor: pages of two, below the last id seen, until none is left
+        pages, cursor = [], None
+        while True:
+            page = await service.list_deliveries(
+                OPERATOR, limit=2, filters=HistoryFilter(before=cursor)
+            )
+            if not page:
+                break
+            pages.append(listed(page))
+            cursor = page[-1].id
+        assert pages == [[a5, a4], [b3, a2], [a1]]
+
+    @pytest.mark.parametrize(
+        ("filters", "field"),
+        [
+            (HistoryFilter(from_room="narnia"), "from_room"),
+            (HistoryFilter(to_room="attic"), "to_room"),
+            (HistoryFilter(q=""), "q"),
+            (HistoryFilter(since=datetime(2026, 1, 1)), "since"),
+            (
+                HistoryFilter(
+                    since=datetime(2026, 1, 2, tzinfo=UTC), until=datetime(2026, 1, 1, tzinfo=UTC)
+                ),
+                "until",
+            ),
+        ],
+    )
+    async def test_bad_history_filter_names_its_field(
+        self, service: QueueService, filters: HistoryFilter, field: str
+    ) -> None:
+        with pytest.raises(ValidationFailed) as refused:
+            await service.list_deliveries(MEMBER_A, filters=filters)
+        assert refused.value.field == field
+
+    async def test_delivered_history_has_pickup_and_delivery_times_and_lateness(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        submitted = clock.now()
+        view = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 100)
+        )
+        assert view.picked_up_at is None and view.delivered_at is None
+        assert view.lateness_s is None
+        a = await service.claim("r1", "corridor")
+        room: str | None = "corridor"
+        while a is not None:
+            clock.advance(10)  # six modules, 10 s each: picked up at 30 s, delivered at 60 s
+            a, room = await run_module(service, a, room, steps=100)
+        (listed,) = await service.list_deliveries(MEMBER_A)
+        detail = await service.get(MEMBER_A, view.id)
+        for done in (listed, detail):
+            assert done.picked_up_at == submitted + timedelta(seconds=30)
+            assert done.delivered_at == submitted + timedelta(seconds=60)
+            assert done.lateness_s == -40.0  # 40 s early
+        late = await service.submit(
+            MEMBER_A, command="go", from_room=None, to_room="room3", deadline=in_(clock, 5)
+        )
+        a = await service.claim("r1", "room1")
+        while a is not None:
+            clock.advance(5)
+            a, room = await run_module(service, a, room, steps=50)
+        gone = await service.get(MEMBER_A, late.id)
+        assert gone.picked_up_at is None  # nothing is carried on a go
+        assert gone.lateness_s is not None and gone.lateness_s > 0
+
     # ---------------------------------------------------------------- feedback and cancel
 
     async def test_cancel_twice_and_feedback_after_cancel_are_conflicts(
@@ -417,21 +536,179 @@ class QueueContract:
         assert failed.failure_reason == "stuck in navigate 3 times: no progress"
         assert [e.kind for e in failed.events].count("retry") == 2
 
-    async def test_wait_pauses_the_active_task_and_critical_resumes_it(
+    async def test_wait_before_the_pick_up_frees_the_robot_at_once(
         self, service: QueueService, clock: ManualClock
     ) -> None:
         view = await service.submit(
             MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 600)
         )
+        other = await service.submit(
+            MEMBER_B, from_room="room3", to_room="room4", deadline=in_(clock, 900)
+        )
         a = await service.claim("r1", "corridor")
-        assert a is not None
-        await service.feedback(MEMBER_A, view.id, FeedbackKind.WAIT)
-        status = await service.heartbeat("r1", a.delivery_id, a.lease_token)
-        assert status.paused and status.status is DeliveryStatus.WAITING
+        assert a is not None and a.delivery_id == view.id
+        a, room = await run_module(service, a, "corridor")  # navigate: nothing picked up yet
+        assert a is not None and not a.carrying
+        held = await service.feedback(MEMBER_A, view.id, FeedbackKind.WAIT)
+        # back on the queue as waiting, no robot: the robot's claim is gone at once
+        assert held.status is DeliveryStatus.WAITING and held.robot_id is None
+        assert held.hold_until == clock.now() + timedelta(seconds=600)
+        with pytest.raises(LeaseLost):
+            await service.heartbeat("r1", a.delivery_id, a.lease_token)
+        b = await service.claim("r1", room)
+        assert b is not None and b.delivery_id == other.id
+        history = await kinds(service, view.id)
+        assert history[-3:] == ["held", "released", "priority_changed"]
         await service.feedback(MEMBER_A, view.id, FeedbackKind.CRITICAL)
+        assert (await service.get(OPERATOR, view.id)).status is DeliveryStatus.QUEUED
+
+    async def _carrying(
+        self, service: QueueService, clock: ManualClock
+    ) -> tuple[int, Assignment, str | None]:
+        """r1 has picked up room2→room1's parcel (its second subtask is next)."""
+        view = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 3600)
+        )
+        a = await service.claim("r1", "corridor")
+        room: str | None = "corridor"
+        assert a is not None
+        while a is not None and not a.carrying:
+            a, room = await run_module(service, a, room)
+        assert a is not None and a.delivery_id == view.id
+        return view.id, a, room
+
+    async def test_wait_with_the_parcel_aboard_holds_the_robot_at_most_a_minute(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        delivery_id, a, _ = await self._carrying(service, clock)
+        held = await service.feedback(MEMBER_A, delivery_id, FeedbackKind.WAIT)
+        assert held.status is DeliveryStatus.WAITING and held.robot_id == "r1"
+        assert held.hold_until == clock.now() + timedelta(seconds=60)
+        status = await service.heartbeat("r1", a.delivery_id, a.lease_token)
+        assert status.paused
+        for _ in range(3):  # 59 s pass; heartbeats keep the lease
+            clock.advance(59 / 3)
+            assert (await service.heartbeat("r1", a.delivery_id, a.lease_token)).paused
+        clock.advance(2)
         status = await service.heartbeat("r1", a.delivery_id, a.lease_token)
         assert not status.paused and status.status is DeliveryStatus.ACTIVE
-        assert "paused" in await kinds(service, view.id)
+        assert "paused" in await kinds(service, delivery_id)
+
+    async def test_repeated_wait_never_holds_past_the_cap_after_the_first(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        delivery_id, a, _ = await self._carrying(service, clock)
+        first = clock.now()
+        ends = []
+        for _ in range(20):  # a Wait every 50 s, for 1,000 s
+            view = await service.feedback(MEMBER_A, delivery_id, FeedbackKind.WAIT)
+            assert view.hold_until is not None
+            ends.append(view.hold_until)
+            for _ in range(2):
+                clock.advance(25)
+                status = await service.heartbeat("r1", a.delivery_id, a.lease_token)
+            if not status.paused:
+                break
+        assert max(ends) == first + timedelta(seconds=900)
+        assert clock.now() - first <= timedelta(seconds=950)
+        status = await service.heartbeat("r1", a.delivery_id, a.lease_token)
+        assert not status.paused
+
+    async def test_repeated_wait_on_a_queued_task_is_capped_too(
+        self, service: QueueService, clock: ManualClock
+    ) -> None:
+        view = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 7200)
+        )
+        first = clock.now()
+        await service.feedback(MEMBER_A, view.id, FeedbackKind.WAIT)
+        clock.advance(500)
+        again = await service.feedback(MEMBER_A, view.id, FeedbackKind.WAIT)
+        assert again.hold_until == first + timedelta(seconds=900)
+        clock.advance(401)
+        claimed = await service.claim("r1", "corridor")
+        assert claimed is not None and claimed.delivery_id == view.id
+
+    # ---------------------------------------------------------------- optimise mode
+
+    async def test_optimise_chains_work_and_stores_when_each_delivery_is_expected(
+        self, store_factory: StoreFactory, clock: ManualClock
+    ) -> None:
+        service = make_service(store_factory(), clock, mode=PlannerMode.OPTIMISE)
+        first = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 600)
+        )
+        # Eq (3)-(4) would take far (due sooner) after first; chained starts where first
+        # ends and ends where far starts: 690 estimated steps against 1,170.
+        far = await service.submit(
+            MEMBER_B, from_room="room3", to_room="room4", deadline=in_(clock, 3600)
+        )
+        chained = await service.submit(
+            MEMBER_B, from_room="room1", to_room="room3", deadline=in_(clock, 7200)
+        )
+        a = await service.claim("r1", "corridor")
+        assert a is not None and a.delivery_id == first.id
+        views = {v.id: v for v in await service.list_deliveries(OPERATOR)}
+        etas = [views[i].eta_delivered_at for i in (first.id, chained.id, far.id)]
+        assert all(e is not None for e in etas)
+        assert etas == sorted(etas)  # type: ignore[type-var]
+        pickup = views[far.id].eta_pickup_at
+        assert pickup is not None and clock.now() < pickup < views[far.id].eta_delivered_at  # type: ignore[operator]
+        room: str | None = "corridor"
+        while a is not None and a.delivery_id == first.id:
+            a, room = await run_module(service, a, room)
+        assert room == "room1"
+        assert a is not None and a.delivery_id == chained.id and a.module == "find_object"
+        done = await service.get(OPERATOR, first.id)
+        assert done.eta_delivered_at is None and done.eta_pickup_at is None
+
+    async def _optimise_passing_room3(
+        self, store_factory: StoreFactory, clock: ManualClock, margin: float
+    ) -> tuple[QueueService, int, int, Assignment]:
+        """r1 goes room2→room1 for A; B (room3→room4) arrives; r1 recognises room3."""
+        service = make_service(
+            store_factory(), clock, mode=PlannerMode.OPTIMISE, switch_margin_steps=margin
+        )
+        a_view = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 3600)
+        )
+        a = await service.claim("r1", "corridor")
+        assert a is not None
+        a, _ = await run_module(service, a, "corridor")  # navigate
+        assert a is not None and a.module == "go_to_room"
+        b_view = await service.submit(
+            MEMBER_B, from_room="room3", to_room="room4", deadline=in_(clock, 3600)
+        )
+        return service, a_view.id, b_view.id, a
+
+    async def test_optimise_switches_when_the_gain_exceeds_the_margin(
+        self, store_factory: StoreFactory, clock: ManualClock
+    ) -> None:
+        # B from room3 and then A from room4: 930 estimated steps; going on: 1,110.
+        service, first, second, a = await self._optimise_passing_room3(store_factory, clock, 60)
+        directive = await service.report(
+            "r1", a.delivery_id, a.lease_token, RoomRecognised("room3")
+        )
+        b = directive.assignment
+        assert b is not None and b.delivery_id == second and b.reason == "planned"
+        assert directive.decision is not None and directive.decision.reason is SwitchReason.PLANNED
+        assert b.module == "find_object"  # the moves into room3 are skipped
+        left = await service.get(OPERATOR, first)
+        assert left.status is DeliveryStatus.ACTIVE and left.checkpoint == -1
+        history = await kinds(service, first)
+        assert "switched_out" in history
+
+    async def test_optimise_goes_on_when_the_gain_is_within_the_margin(
+        self, store_factory: StoreFactory, clock: ManualClock
+    ) -> None:
+        service, first, _, a = await self._optimise_passing_room3(store_factory, clock, 200)
+        directive = await service.report(
+            "r1", a.delivery_id, a.lease_token, RoomRecognised("room3")
+        )
+        b = directive.assignment
+        assert b is not None and b.delivery_id == first and b.reason == "continued"
+        assert directive.decision is not None and not directive.decision.switch
+        assert directive.decision.reason is SwitchReason.GOING_ON
 
     async def test_overdue_delivery_is_flagged_late_and_still_delivered(
         self, service: QueueService, clock: ManualClock
@@ -569,7 +846,7 @@ class QueueContract:
     async def test_adjustment_off_never_switches(
         self, store_factory: StoreFactory, clock: ManualClock
     ) -> None:
-        service = make_service(store_factory(), clock, adjustment=False)
+        service = make_service(store_factory(), clock, mode=PlannerMode.OFF)
         _, _, a = await self._passing_room3(service, clock, deadline_s=3600)
         directive = await service.report(
             "r1", a.delivery_id, a.lease_token, RoomRecognised("room3")
@@ -661,7 +938,7 @@ class QueueContract:
     async def test_without_adjustment_the_next_task_is_the_top_of_the_queue(
         self, store_factory: StoreFactory, clock: ManualClock
     ) -> None:
-        service = make_service(store_factory(), clock, adjustment=False)
+        service = make_service(store_factory(), clock, mode=PlannerMode.OFF)
         _, a = await self._deliver_into_room1(service, clock)
         urgent = await service.submit(
             MEMBER_A, from_room="room2", to_room="room3", deadline=in_(clock, 1800)

@@ -1,0 +1,208 @@
+"""Everyday use in a real browser: the history, notices, accounts, rooms and statistics."""
+
+from __future__ import annotations
+
+import csv
+import re
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+from playwright.sync_api import expect
+
+from tests.browser.conftest import ADMIN, PHONE, Api, Pages, screenshot
+from tests.browser.test_dashboard import empty_queue
+
+pytestmark = pytest.mark.browser
+__all__ = ["empty_queue"]  # the autouse fixture: each test leaves an empty queue
+
+DONE_TIMEOUT_S = 40.0
+
+
+def wait_finished(api: Api, user: tuple[str, str], delivery_id: int) -> str:
+    """The delivery's final status, polled within a bounded time."""
+    deadline = time.monotonic() + DONE_TIMEOUT_S
+    while time.monotonic() < deadline:
+        status = str(api.call("GET", f"/api/deliveries/{delivery_id}", user).json()["status"])
+        if status in ("done", "failed", "cancelled"):
+            return status
+        time.sleep(0.2)
+    pytest.fail(f"delivery {delivery_id} did not finish in {DONE_TIMEOUT_S} s")
+
+
+def test_history_filters_show_arrival_and_download_as_csv(
+    pages: Pages, make_user: Callable[..., tuple[str, str]], api: Api, tmp_path: Path
+) -> None:
+    member = make_user()
+    other = make_user()
+
+    def post(user: tuple[str, str], **body: object) -> int:
+        answer = api.call("POST", "/api/deliveries", user, json={"due_in_s": 1800, **body})
+        return int(answer.json()["id"])
+
+    api.call("PUT", "/api/world/speed", ADMIN, json={"speed": 0})
+    done_id = 0
+    for attempt in range(2):  # the mapless robot may fail one; see test_a_delivery_reaches_done
+        done_id = post(member, command="go", to_room="room3", note=f"errand {attempt}")
+        if wait_finished(api, member, done_id) == "done":
+            break
+    else:
+        pytest.fail("the robot finished no go to room3")
+    api.call("PUT", "/api/world/speed", ADMIN, json={"speed": 1})
+    folder = post(member, from_room="room2", to_room="room1", note="the blue folder")
+    pen = post(member, from_room="room4", to_room="room1", note="red pen")
+    api.call("POST", f"/api/deliveries/{pen}/cancel", member)
+    post(other, from_room="room2", to_room="room1", note="the blue folder too")
+
+    page = pages.signed_in(member)
+    history = page.locator("#history-rows")
+    expect(history.locator(f"tr[data-id='{done_id}']")).to_contain_text(re.compile("on time by"))
+    expect(history.locator(f"tr[data-id='{done_id}'] .h-delivered")).not_to_have_text("—")
+
+    form = page.locator("#history-form")
+    form.get_by_label("To", exact=True).select_option("room1")
+    form.get_by_role("button", name="Show").click()
+    expect(history.locator("tr")).to_have_count(2)  # never the other member's
+    form.get_by_label("Text in my notes").fill("FOLDER")
+    form.get_by_role("button", name="Show").click()
+    expect(history.locator("tr")).to_have_count(1)
+    expect(history.locator("tr").first).to_have_attribute("data-id", str(folder))
+    form.get_by_label("Text in my notes").fill("")
+    form.get_by_label("Status").select_option("cancelled")
+    form.get_by_role("button", name="Show").click()
+    expect(history.locator("tr")).to_have_count(1)
+    expect(history.locator("tr").first).to_have_attribute("data-id", str(pen))
+
+    form.get_by_label("Status").select_option("")
+    form.get_by_role("button", name="Show").click()
+    expect(history.locator("tr")).to_have_count(2)
+    with page.expect_download() as download:
+        form.get_by_role("button", name="Download CSV").click()
+    saved = tmp_path / "history.csv"
+    download.value.save_as(saved)
+    rows = list(csv.DictReader(saved.read_text(encoding="utf-8").splitlines()))
+    assert sorted(int(r["id"]) for r in rows) == sorted([folder, pen])
+    assert {r["to_room"] for r in rows} == {"room1"}
+    screenshot(page, "history-view")
+
+
+def test_a_member_changes_their_password(
+    pages: Pages, make_user: Callable[..., tuple[str, str]], api: Api
+) -> None:
+    name, password = make_user()
+    page = pages.signed_in((name, password))
+    page.get_by_role("button", name="Password").click()
+    dialog = page.locator("#password-dialog")
+    pages.allow("422")  # the refused first try, on purpose
+    dialog.get_by_label("Current password").fill("not my password")
+    dialog.get_by_label("New password").fill("amber-window-river-7")
+    dialog.get_by_role("button", name="Change password").click()
+    expect(dialog.locator("[data-error-for=current]")).to_contain_text("not your current")
+    dialog.get_by_label("Current password").fill(password)
+    dialog.get_by_role("button", name="Change password").click()
+    expect(dialog).to_be_hidden()
+    expect(page.locator("#log")).to_contain_text("password changed")
+    old = api.client.post("/api/auth/token", data={"username": name, "password": password})
+    assert old.status_code == 401
+    new = {"username": name, "password": "amber-window-river-7"}
+    assert api.client.post("/api/auth/token", data=new).status_code == 200
+    expect(page.locator("#whoami-name")).to_have_text(name)  # this page stays signed in
+
+
+def test_an_operator_disables_a_user_whose_open_page_signs_out(
+    pages: Pages, make_user: Callable[..., tuple[str, str]]
+) -> None:
+    member = make_user()
+    member_page = pages.signed_in(member)
+    operator = pages.signed_in(make_user("operator"))
+    row = operator.locator(f"#users-rows tr[data-user='{member[0]}']")
+    expect(row).to_have_attribute("data-active", "true")
+    pages.allow("401")  # the member page's refused requests once it is disabled
+    row.get_by_role("button", name="Disable").click()
+    expect(row).to_have_attribute("data-active", "false")
+    expect(member_page.locator("#signin-view")).to_be_visible(timeout=10_000)
+    screenshot(operator, "operator-users")
+    row.get_by_role("button", name="Enable").click()
+    expect(row).to_have_attribute("data-active", "true")
+
+
+def test_rooms_have_names_and_a_click_on_the_map_picks_from_and_to(
+    pages: Pages, make_user: Callable[..., tuple[str, str]]
+) -> None:
+    page = pages.signed_in(make_user())
+    form = page.locator("#submit-form")
+    expect(form.get_by_label("From", exact=True).locator("option[value=room1]")).to_have_text(
+        "room1 (Mail room), red door"
+    )
+
+    def click_room(x_mm: float, y_mm: float) -> None:
+        x, y = page.evaluate(f"() => window.errand.map.toCanvas({x_mm}, {y_mm})")
+        page.locator("#map").click(position={"x": x, "y": y})
+
+    click_room(1050, 250)  # inside room4
+    expect(form.get_by_label("From", exact=True)).to_have_value("room4")
+    expect(page.locator("#submit-pick")).to_contain_text("room4 (Print room)")
+    click_room(450, 1050)  # inside room1
+    expect(form.get_by_label("To", exact=True)).to_have_value("room1")
+    with page.expect_response(lambda r: r.url.endswith("/api/deliveries")) as answer:
+        form.get_by_role("button", name="Submit delivery").click()
+    assert answer.value.status == 201
+    row = page.locator(f"#queue-list li[data-id='{answer.value.json()['id']}']")
+    expect(row).to_contain_text("room4 (Print room) → room1 (Mail room)")
+    # the log shows one kind when asked
+    page.get_by_label("show").select_option("queue")
+    expect(page.locator("#log li.log-queue").first).to_be_visible()
+    assert page.locator("#log li:visible:not(.log-queue)").count() == 0
+
+
+def test_small_fixes_form_errors_go_and_phone_rows_show_the_destination(
+    pages: Pages, make_user: Callable[..., tuple[str, str]]
+) -> None:
+    page = pages.signed_in(make_user(), viewport=PHONE)
+    form = page.locator("#submit-form")
+    form.get_by_label("minutes from now").fill("0")
+    form.get_by_role("button", name="Submit delivery").click()
+    error = form.locator("[data-error-for=due_in_s]")
+    expect(error).to_contain_text("minutes above 0")
+    page.locator("#history-form").get_by_role("button", name="Show").click()  # a later action
+    expect(error).to_have_text("")
+    form.get_by_label("minutes from now").fill("20")
+    with page.expect_response(lambda r: r.url.endswith("/api/deliveries")) as answer:
+        form.get_by_role("button", name="Submit delivery").click()
+    delivery_id = answer.value.json()["id"]
+    what = page.locator(f"#queue-list li[data-id='{delivery_id}'] .q-what")
+    expect(what).to_contain_text("→ room1 (Mail room)")
+    cut = what.evaluate("el => el.scrollWidth > el.clientWidth + 1")
+    assert not cut, "the queue row cuts off its destination on a phone"
+    # my deliveries has no scroll box of its own that could hide an open delivery
+    overflow = page.locator("#mine-list").evaluate("el => getComputedStyle(el).overflowY")
+    assert overflow == "visible"
+    screenshot(page, "phone-view")
+
+
+def test_toasts_tell_of_a_door_that_holds_the_robot_up_and_of_the_delivery(
+    pages: Pages, make_user: Callable[..., tuple[str, str]], api: Api
+) -> None:
+    member = make_user()
+    page = pages.signed_in(member)
+    operator = pages.signed_in(make_user("operator"))
+    api.call("POST", "/api/world/doors/room3", ADMIN, json={"open": False})
+    api.call("PUT", "/api/world/speed", ADMIN, json={"speed": 0})
+    answer = api.call(
+        "POST",
+        "/api/deliveries",
+        member,
+        json={"command": "go", "to_room": "room3", "due_in_s": 1800},
+    )
+    delivery_id = answer.json()["id"]
+    stalled = page.locator(f".toast[data-type=stalled][data-id='{delivery_id}']")
+    expect(stalled).to_contain_text("room3's closed door", timeout=30_000)
+    # the operators hear of it too
+    expect(operator.locator(f".toast[data-type=stalled][data-id='{delivery_id}']")).to_be_visible()
+    screenshot(page, "notice-toast", full_page=False)
+    api.call("POST", "/api/world/doors/room3", ADMIN, json={"open": True})
+    if wait_finished(api, member, delivery_id) != "done":
+        pytest.skip("the mapless robot failed this go; the notice part is shown above")
+    delivered = page.locator(f".toast[data-type=delivered][data-id='{delivery_id}']")
+    expect(delivered).to_contain_text("delivered to room3")
