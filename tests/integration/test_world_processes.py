@@ -27,10 +27,10 @@ from app.db.tables import DeliveryEventRow
 from app.robot.khepera import KHEPERA_II
 from app.world.remote import WorldObserver
 from tests.integration.test_scale_out import (
+    ADMIN,
     PAIRS,
     Processes,
     active_on,
-    add_members,
     free_port,
     healthy,
     terminal_events,
@@ -260,6 +260,27 @@ async def test_one_world_two_workers_two_apis_thirty_deliveries_through_kills_an
 
 async def _is_active(db: Database, robot: str) -> bool:
     return await active_on(db, robot) is not None
+
+
+async def add_members(base: str, names: list[str]) -> dict[str, dict[str, str]]:
+    """Members signed in (generous timeouts: password hashing is slow on a busy machine)."""
+    async with httpx.AsyncClient(base_url=base, timeout=60) as client:
+
+        async def token(name: str, password: str) -> dict[str, str]:
+            r = await client.post("/api/auth/token", data={"username": name, "password": password})
+            r.raise_for_status()
+            return {"Authorization": f"Bearer {r.json()['access_token']}"}
+
+        admin = await token("admin", ADMIN)
+        out = {}
+        for name in names:
+            password = f"{name}-world-test-pass"
+            r = await client.post(
+                "/api/users", json={"username": name, "password": password}, headers=admin
+            )
+            r.raise_for_status()
+            out[name] = await token(name, password)
+        return out
 
 
 def api(procs: Processes, name: str, env: dict[str, str]) -> str:
