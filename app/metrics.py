@@ -89,7 +89,9 @@ class Metrics:
         now = time.monotonic()
         last = self._last_step.get(t.robot_id)
         self._last_step[t.robot_id] = (t.step, now)
-        if last is not None and now > last[1] and t.step >= last[0]:
+        # Only while the simulator advances: an idle robot's steps stand still, and its
+        # factor stays what it was when it last ran rather than dropping to 0.
+        if last is not None and now > last[1] and t.step > last[0]:
             self.real_time_factor.labels(t.robot_id).set(
                 (t.step - last[0]) * step_s / (now - last[1])
             )

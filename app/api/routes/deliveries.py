@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from datetime import datetime, timedelta
+from datetime import timedelta
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, Path, Query, Response, status
@@ -21,6 +21,7 @@ from app.api.schemas import (
     FeedbackCreate,
     ModulePublic,
     PriorityPublic,
+    Rfc3339,
     SequenceSupply,
     SubtaskPublic,
 )
@@ -176,8 +177,8 @@ def history_query(
     status_: Annotated[DeliveryStatus | None, Query(alias="status")] = None,
     from_room: Annotated[str | None, Query(max_length=64)] = None,
     to_room: Annotated[str | None, Query(max_length=64)] = None,
-    since: Annotated[datetime | None, Query(description="created at or after (RFC 3339)")] = None,
-    until: Annotated[datetime | None, Query(description="created before (RFC 3339)")] = None,
+    since: Annotated[Rfc3339 | None, Query(description="created at or after (RFC 3339)")] = None,
+    until: Annotated[Rfc3339 | None, Query(description="created before (RFC 3339)")] = None,
     q: Annotated[
         str | None,
         Query(max_length=MAX_NOTE_LENGTH, description="text in the notes of my own deliveries"),

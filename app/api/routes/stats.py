@@ -10,6 +10,7 @@ from pydantic import BaseModel, Field
 
 from app.api.deps import ContainerDep, CurrentUser
 from app.api.errors import responses
+from app.api.schemas import Rfc3339
 from app.db.figures import window_records
 from app.scheduler.stats import check_window, compute
 
@@ -52,8 +53,8 @@ class StatsPublic(BaseModel):
 async def stats(
     user: CurrentUser,
     container: ContainerDep,
-    since: Annotated[datetime | None, Query(description="RFC 3339; default: until − 24 h")] = None,
-    until: Annotated[datetime | None, Query(description="RFC 3339; default: now")] = None,
+    since: Annotated[Rfc3339 | None, Query(description="RFC 3339; default: until − 24 h")] = None,
+    until: Annotated[Rfc3339 | None, Query(description="RFC 3339; default: now")] = None,
 ) -> StatsPublic:
     """Statistics of the deliveries submitted in the window (everyone's: no notes, no names)."""
     end = until or container.clock.now()
