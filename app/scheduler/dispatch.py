@@ -34,6 +34,7 @@ from app.scheduler.adjustment import (
     pick_resume,
     robot_load,
 )
+from app.scheduler.at_risk import needs_history, risk_events, was_at_risk
 from app.scheduler.estimates import MapPrior, TravelCosts
 from app.scheduler.model import (
     Delivery,
@@ -544,7 +545,7 @@ class Dispatch:
             to_task=first.id,
         )
         why = {**decision.to_json(), "plan": plan.to_json(), "going_on": going_on.to_json()}
-        await self._record_etas(chosen)
+        await self._record_etas(chosen, known)
         if not switch:
             assert current is not None
             assignment = self.enter(current, continue_reason)
@@ -592,8 +593,9 @@ class Dispatch:
             return decision, claimed
         return None, claimed
 
-    async def _record_etas(self, plan: SequencePlan) -> None:
-        """Store when the plan expects each task picked up and delivered."""
+    async def _record_etas(self, plan: SequencePlan, known: dict[int, Delivery]) -> None:
+        """Store when the plan expects each task picked up and delivered (and tell of a
+        delivery it puts past its deadline: :mod:`app.scheduler.at_risk`)."""
         step = timedelta(seconds=self.settings.step_s)
         etas = {
             t.id: (
@@ -602,6 +604,12 @@ class Dispatch:
             )
             for t in plan.tasks
         }
+        arrivals = {i: delivered for i, (_pickup, delivered) in etas.items()}
+        history = {
+            i: was_at_risk(await self.unit.events_for(i, limit=200))
+            for i in needs_history(known, arrivals, self.now)
+        }
+        self.events.extend(risk_events(known, arrivals, self.now, self.robot_id, history))
         await self.unit.record_etas(etas)
 
 

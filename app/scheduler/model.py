@@ -112,6 +112,14 @@ class EventKind(StrEnum):
     STALLED = "stalled"
     """The robot has waited at a closed door longer than ``ERRAND_STALL_NOTICE_S`` (room,
     since, waited_s); once per wait."""
+    AT_RISK = "at_risk"
+    """The optimiser's plan puts the delivery past its deadline (eta, deadline, late_by_s);
+    once until it is back on time."""
+    BACK_ON_TIME = "back_on_time"
+    """The plan, after an ``at_risk``, delivers it by its deadline again (eta, deadline)."""
+    SET_ASIDE = "set_aside"
+    """An empty-handed robot waited ``ERRAND_DOOR_WAIT_S`` at a closed door and gave the
+    delivery back to the queue until that door opens (room, since, waited_s)."""
 
 
 # ---------------------------------------------------------------------------------------

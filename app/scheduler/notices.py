@@ -2,9 +2,9 @@
 
 Pure: :func:`notice_for` turns a stored delivery event into a :class:`Notice` (or
 nothing).  The live feed sends each one to the owner and the operators; the webhook
-outbox sends it on.  A new kind is one member of :class:`NoticeKind` and one emit
-(``Notice(NoticeKind.AT_RISK, …)`` where the planner finds a planned arrival past the
-deadline).
+outbox sends it on.  A new kind is one member of :class:`NoticeKind`, one event kind
+in :data:`NOTICE_EVENTS` and one branch of :func:`notice_for` (``at_risk`` events come
+from :mod:`app.scheduler.at_risk`).
 """
 
 from __future__ import annotations
@@ -71,7 +71,7 @@ class Notice:
 
 
 NOTICE_EVENTS = frozenset(
-    {EventKind.CHECKPOINT, EventKind.DONE, EventKind.FAILED, EventKind.STALLED}
+    {EventKind.CHECKPOINT, EventKind.DONE, EventKind.FAILED, EventKind.STALLED, EventKind.AT_RISK}
 )
 """The event kinds that may give a notice (the feed looks their deliveries up)."""
 
@@ -119,6 +119,14 @@ def notice_for(record: EventRecord, d: DeliveryBrief) -> Notice | None:
             room=room,
             since=record.data.get("since"),
             waited_s=waited,
+        )
+    if kind == EventKind.AT_RISK:
+        late_by = float(record.data.get("late_by_s") or 0.0)
+        return notice(
+            NoticeKind.AT_RISK,
+            f"is at risk: the plan delivers it to {d.to_room} {span(late_by)} after its deadline",
+            eta=record.data.get("eta"),
+            late_by_s=late_by,
         )
     return None
 

@@ -11,9 +11,11 @@ import pytest
 
 from app.accounts.service import AccountService
 from app.core.clock import ManualClock
+from app.core.config import PlannerMode, PlannerSettings
 from app.core.roles import Role
 from app.db import feed as feed_reads
 from app.db.engine import Database
+from app.db.outbox import SqlWebhookOutbox
 from app.db.queue_repository import SqlQueueStore
 from app.db.robot_repository import SqlRobotStore
 from app.events import NOTICE, EventHub, LiveEvent, QueueFeed
@@ -23,6 +25,7 @@ from app.scheduler.model import Actor, DeliveryStatus, EventRecord
 from app.scheduler.notices import DeliveryBrief, Notice, NoticeKind, notice_for
 from app.scheduler.service import QueueService
 from app.scheduler.stalls import record_stall
+from app.webhooks import WebhookSender
 
 WORLD = load_world()
 T0 = datetime(2026, 1, 1, 9, 0, tzinfo=UTC)
@@ -111,6 +114,47 @@ async def test_a_closed_door_gives_one_stall_notice_and_the_owner_hears_each_ste
     assert not any(e.for_user(999, False) for e in published)  # another member: never
     assert "room1's closed door" in told[1].message and "waited 30 s" in told[1].message
     assert "on time by" in told[2].message
+
+
+@pytest.mark.parametrize("backend", ["sqlite"], indirect=True)
+async def test_a_plan_past_the_deadline_tells_the_owner_the_operators_and_the_webhook_once(
+    db: Database,
+) -> None:
+    clock = ManualClock(T0)
+    store = SqlQueueStore(db)
+    queue = QueueService(
+        store, clock, PlannerSettings(mode=PlannerMode.OPTIMISE), rooms=WORLD.rooms
+    )
+    owner = await AccountService(db, clock).create_user("omar", "omar-pass-phrase-7", Role.MEMBER)
+    actor = Actor(owner.id, owner.role)
+    view = await queue.submit(
+        actor, from_room="room3", to_room="room4", deadline=clock.now() + timedelta(seconds=20)
+    )
+    for _ in range(2):  # two decisions over the same plan: one notice
+        a = await queue.claim("r1", "corridor")
+        assert a is not None and a.delivery_id == view.id
+        await queue.release("r1", a.delivery_id, a.lease_token)
+    hub = EventHub()
+    outbox = SqlWebhookOutbox(db)
+    sender = WebhookSender(outbox, "http://127.0.0.1:9/hook", "whsec_" + "QUJD" * 8, clock)
+    queue_feed = QueueFeed(
+        hub,
+        lambda after: queue.events_since(after, limit=1000),
+        partial(feed_reads.briefs, db),
+        on_notice=sender.enqueue,
+    )
+    async with hub.subscribe(lambda e: e.kind == NOTICE) as subscription:
+        await queue_feed.read_once()
+        published: list[LiveEvent] = []
+        while not subscription.queue.empty():
+            published.append(subscription.queue.get_nowait())
+    assert [e.data["type"] for e in published] == ["at_risk"]
+    (told,) = published
+    assert told.for_user(owner.id, False) and told.for_user(999, True)
+    assert not told.for_user(999, False)
+    assert told.data["message"].startswith(f"#{view.id} is at risk: the plan delivers it to room4")
+    assert told.data["data"]["late_by_s"] > 0
+    assert [item.kind for item, *_ in await outbox.items()] == ["at_risk"]
 
 
 def test_notice_rules() -> None:

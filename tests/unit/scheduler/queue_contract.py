@@ -662,6 +662,28 @@ class QueueContract:
         done = await service.get(OPERATOR, first.id)
         assert done.eta_delivered_at is None and done.eta_pickup_at is None
 
+    async def test_optimise_tells_once_when_the_plan_passes_a_deadline(
+        self, store_factory: StoreFactory, clock: ManualClock
+    ) -> None:
+        service = make_service(store_factory(), clock, mode=PlannerMode.OPTIMISE)
+        ample = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 7200)
+        )
+        tight = await service.submit(
+            MEMBER_B, from_room="room3", to_room="room4", deadline=in_(clock, 20)
+        )
+        a = await service.claim("r1", "corridor")
+        room: str | None = "corridor"
+        for _ in range(3):  # three more decisions: still at risk, not told again
+            assert a is not None
+            a, room = await run_module(service, a, room, steps=1)
+        risky = (await service.get(OPERATOR, tight.id, events_limit=1000)).events
+        at_risk = [e for e in risky if e.kind == "at_risk"]
+        assert len(at_risk) == 1, [e.kind for e in risky]
+        assert at_risk[0].data["late_by_s"] > 0
+        assert datetime.fromisoformat(at_risk[0].data["eta"]) > tight.deadline
+        assert "at_risk" not in await kinds(service, ample.id)
+
     async def _optimise_passing_room3(
         self, store_factory: StoreFactory, clock: ManualClock, margin: float
     ) -> tuple[QueueService, int, int, Assignment]:
