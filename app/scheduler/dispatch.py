@@ -603,7 +603,9 @@ class Dispatch:
             if assignment is None:  # skipping finished it (the robot already was there)
                 return await self.next_work([d for d in held if d is not current], None)
             return decision, assignment
-        if first.suspended:
+        # Resume only what this robot holds; a suspended delivery another robot left behind
+        # (its lease ran out) is claimed like any other, so the claim is stored.
+        if first.suspended and any(d is first for d in held):
             if current is not None:
                 current.suspend(self.now)
                 self.events.append(
