@@ -22,7 +22,18 @@ from app.api.errors import allow_table, install_error_handlers
 from app.api.headers import SecurityHeaders, mount_docs
 from app.api.limits import BodySizeLimit
 from app.api.queue_cache import QueueCache
-from app.api.routes import auth, deliveries, events, health, metrics, queue, robots, users, world
+from app.api.routes import (
+    auth,
+    deliveries,
+    events,
+    health,
+    metrics,
+    queue,
+    robots,
+    stats,
+    users,
+    world,
+)
 from app.api.routes.web import mount_dashboard
 from app.container import Container
 from app.core.clock import Clock
@@ -53,6 +64,8 @@ def create_app(settings: Settings | None = None, clock: Clock | None = None) -> 
                 name="change-listener",
             )
         )
+        if container.webhooks is not None:
+            tasks.append(asyncio.create_task(container.webhooks.run(stop), name="webhooks"))
         observer = bootstrap.build_observer(container)
         if observer is not None:  # the robots live in a world process: show its robots
             tasks.append(asyncio.create_task(observer.run(stop), name="world-observer"))
@@ -95,6 +108,7 @@ def create_app(settings: Settings | None = None, clock: Clock | None = None) -> 
         world.router,
         events.router,
         metrics.router,
+        stats.router,
     )
     for router in routers:
         app.include_router(router)

@@ -32,11 +32,13 @@ QUICK: dict[str, list[str]] = {
     "driving": ["--random", "5"],
     "fleet": ["--random", "4"],
     "fleet_sim": ["--steps", "300", "--rounds", "2"],
+    "optimise_sets": ["--sets", "1", "--modes", "off,optimise"],
     "planner": ["--repeat", "5"],
     "run_setup": ["--rounds", "3"],
     "sign_in_flood": ["--rounds", "1"],
     "simulator": ["--steps", "500", "--rounds", "2"],
     "worker": ["--rounds", "1"],
+    "world": ["--ticks", "300", "--rounds", "1"],
 }
 """Arguments that keep each bench to well under a minute on an idle 2-core machine."""
 

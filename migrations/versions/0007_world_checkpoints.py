@@ -1,7 +1,7 @@
 """world checkpoints: the office of an `errand world` process, to resume after a restart
 
 Revision ID: 0007
-Revises: 0004
+Revises: 0003
 Create Date: 2026-12-15 04:00:00
 """
 

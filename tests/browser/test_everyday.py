@@ -206,3 +206,71 @@ def test_toasts_tell_of_a_door_that_holds_the_robot_up_and_of_the_delivery(
         pytest.skip("the mapless robot failed this go; the notice part is shown above")
     delivered = page.locator(f".toast[data-type=delivered][data-id='{delivery_id}']")
     expect(delivered).to_contain_text("delivered to room3")
+
+
+def test_the_statistics_view_draws_its_charts_from_the_data(
+    pages: Pages, make_user: Callable[..., tuple[str, str]], api: Api
+) -> None:
+    member = make_user()
+    for to_room in ("room3", "room3", "room4"):
+        api.call(
+            "POST",
+            "/api/deliveries",
+            member,
+            json={"command": "go", "to_room": to_room, "due_in_s": 900},
+        )
+    page = pages.signed_in(member)
+    page.locator("#stats-form").get_by_role("button", name="Refresh").click()
+    stats = api.call("GET", "/api/stats", member).json()
+    expect(page.locator("#stat-counts")).to_have_text(
+        f"{stats['submitted']} / {stats['delivered']} / {stats['failed']}"
+    )
+    bars = page.locator("#stats-pairs svg rect.chart-bar")
+    expect(bars).to_have_count(min(8, len(stats["room_pairs"])))
+    # the longest bar is the most frequent pair, and the bars are drawn to scale
+    widths = [float(bars.nth(i).get_attribute("width") or 0) for i in range(bars.count())]
+    counts = [p["count"] for p in stats["room_pairs"][: len(widths)]]
+    assert widths == sorted(widths, reverse=True) and widths[0] > 0
+    assert abs(widths[-1] / widths[0] - counts[-1] / counts[0]) < 0.02
+    expect(page.locator("#stats-robots svg rect").first).to_be_visible()
+    page.locator("#stats-title").scroll_into_view_if_needed()
+    screenshot(page, "statistics-view", full_page=False)
+
+
+def test_plain_language_status_and_why_with_the_formulas_behind_details(
+    pages: Pages, make_user: Callable[..., tuple[str, str]], api: Api
+) -> None:
+    member = make_user()
+    page = pages.signed_in(member)
+    first = api.call(
+        "POST",
+        "/api/deliveries",
+        member,
+        json={"from_room": "room2", "to_room": "room1", "due_in_s": 3000},
+    ).json()["id"]
+    second = api.call(
+        "POST",
+        "/api/deliveries",
+        member,
+        json={"from_room": "room4", "to_room": "room3", "due_in_s": 300},
+    ).json()["id"]
+    mine = page.locator(f"#mine-list li[data-id='{first}'] .mine-status")
+    expect(mine).to_have_text(
+        re.compile(
+            r"next for the robot|in the queue, \d+\w\w in line|on its way to room2 to pick up"
+        )
+    )
+    row = page.locator(f"#queue-list li[data-id='{second}']")
+    row.get_by_role("button").first.click()
+    sentence = row.locator(".why-sentence")
+    expect(sentence).to_have_text(re.compile(r"^\d+(st|nd|rd|th): "))
+    details = row.locator("details.why-details")
+    expect(details.locator("table.terms")).to_be_hidden()  # the formulas wait behind "details"
+    details.locator("summary").click()
+    expect(details.locator("table.terms")).to_be_visible()
+    expect(details).to_contain_text("Deadline")
+    # the sentence is the server's, word for word
+    queue = api.call("GET", "/api/queue", member).json()["data"]
+    expected = next(q["position_reason"] for q in queue if q["id"] == second)
+    expect(sentence).to_have_text(expected)
+    screenshot(page, "plain-language", full_page=False)

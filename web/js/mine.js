@@ -29,7 +29,7 @@ export class MineView {
     this.items = new Map();
     this.rows = new KeyedList(list, {
       key: (d) => String(d.id),
-      signature: (d) => JSON.stringify([d.status, d.position, d.feedback, d.late, d.deadline, d.dispatch, d.note, d.busy, d.delivered_at, d.eta]),
+      signature: (d) => JSON.stringify([d.status, d.position, d.feedback, d.late, d.deadline, d.dispatch, d.note, d.busy, d.delivered_at, d.eta, d.status_text]),
       render: (d, el) => this.#render(d, el),
     });
   }
@@ -108,6 +108,7 @@ export class MineView {
         : null,
       d.failure_reason ? ` · ${d.failure_reason}` : "",
     );
+    const now = d.status_text && open ? h("p", { class: "mine-status small" }, d.status_text) : null;
     const note = d.note ? h("p", { class: "mine-note small" }, h("span", { class: "sr-only" }, "Note: "), d.note) : null;
     const buttons = open
       ? h(
@@ -138,7 +139,7 @@ export class MineView {
           ),
         )
       : null;
-    li.replaceChildren(head, meta, note ?? "", buttons ?? "");
+    li.replaceChildren(head, now ?? "", meta, note ?? "", buttons ?? "");
     return li;
   }
 }
