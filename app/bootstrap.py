@@ -234,7 +234,9 @@ def build_worker(
     body = sim
 
     worker_config = config or WorkerConfig(
-        robot_id=robot_id, stall_notice_s=settings.stall_notice_s
+        robot_id=robot_id,
+        stall_notice_s=settings.stall_notice_s,
+        door_wait_s=settings.door_wait_s,
     )
 
     def publish(telemetry: RobotTelemetry) -> None:

@@ -178,6 +178,12 @@ class Settings(BaseSettings):
     stall_notice_s: float = Field(
         30.0, gt=0, description="seconds a robot waits at a closed door before its users are told"
     )
+    door_wait_s: float = Field(
+        120.0,
+        gt=0,
+        description="seconds a robot carrying nothing waits at a closed door before it sets "
+        "the delivery aside until the door opens",
+    )
     webhook_url: str | None = Field(
         None, description="where notices are POSTed, signed as Standard Webhooks describe"
     )

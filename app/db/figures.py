@@ -3,11 +3,13 @@ and the statistics of a time window."""
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from datetime import datetime
 
 from sqlalchemy import func, select
 
 from app.db.engine import Database
+from app.db.queue_repository import set_aside_at_closed_doors
 from app.db.tables import DeliveryRow, RobotStatusRow
 from app.scheduler.stats import DeliveryRecord, StatusChange
 
@@ -88,3 +90,9 @@ async def door_waits(db: Database) -> dict[str, datetime]:
             )
         )
         return {r: at for r, status, at in rows if status == "waiting_at_door"}
+
+
+async def set_aside_rooms(db: Database, ids: Collection[int]) -> dict[int, str]:
+    """Of ``ids``, the deliveries set aside at a door that is still closed, by room."""
+    async with db.read_session() as session:
+        return await set_aside_at_closed_doors(session, ids)

@@ -26,6 +26,7 @@ from app.db.engine import Database
 from app.db.tables import (
     DeliveryEventRow,
     DeliveryRow,
+    DoorStateRow,
     LibraryEntryRow,
     RobotRow,
     TravelCostRow,
@@ -45,6 +46,7 @@ from app.scheduler.model import (
     TravelStat,
 )
 from app.scheduler.ports import QueueStore
+from app.scheduler.stalls import SET_ASIDE_KINDS, set_aside_room
 
 _OPEN = sorted(OPEN_STATUSES)
 _DELIVERIES = cast(Table, DeliveryRow.__table__)
@@ -306,7 +308,13 @@ class SqlQueueUnit:
             lock=True,
             skip=True,
         )
-        return _to_delivery(rows[0]) if rows else None
+        if not rows:
+            return None
+        if rows[0].status == DeliveryStatus.QUEUED and await set_aside_at_closed_doors(
+            self.session, [delivery_id]
+        ):
+            return None  # set aside at a door that is still closed
+        return _to_delivery(rows[0])
 
     async def queued_at(self, room: str) -> list[Delivery]:
         rows = await self._rows(
@@ -490,9 +498,31 @@ class SqlQueueUnit:
         return {robot_id: room for robot_id, room in result}
 
 
+async def set_aside_at_closed_doors(session: AsyncSession, ids: Collection[int]) -> dict[int, str]:
+    """Of ``ids``, the deliveries set aside at a door that is still closed, with its room
+    (:func:`~app.scheduler.stalls.set_aside_room`; no closed door: one small read)."""
+    closed = set(await session.scalars(select(DoorStateRow.room).where(~DoorStateRow.open)))
+    if not closed or not ids:
+        return {}
+    rows = await session.scalars(
+        select(DeliveryEventRow)
+        .where(
+            DeliveryEventRow.delivery_id.in_(list(ids)),
+            DeliveryEventRow.kind.in_([k.value for k in SET_ASIDE_KINDS]),
+        )
+        .order_by(DeliveryEventRow.id)
+    )
+    by_delivery: dict[int, list[EventRecord]] = {}
+    for row in rows:
+        if row.delivery_id is not None:
+            by_delivery.setdefault(row.delivery_id, []).append(_to_event(row))
+    found = {i: set_aside_room(events, closed) for i, events in by_delivery.items()}
+    return {i: room for i, room in found.items() if room is not None}
+
+
 def _conforms(store: SqlQueueStore) -> QueueStore:
     # Lets mypy prove the repository implements the port.
     return store
 
 
-__all__ = ["SqlQueueStore", "SqlQueueUnit"]
+__all__ = ["SqlQueueStore", "SqlQueueUnit", "set_aside_at_closed_doors"]

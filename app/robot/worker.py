@@ -62,6 +62,7 @@ from app.scheduler.views import (
     Assignment,
     CheckEvent,
     Directive,
+    DoorBlocked,
     DoorChanged,
     ModuleStuck,
     ModuleSucceeded,
@@ -120,6 +121,10 @@ class WorkerConfig:
     """At speed 0, steps between yields to the event loop (the API's requests run then)."""
     stall_notice_s: float = 30.0
     """Seconds (planner's clock) at a closed door before ``on_stall`` is called, once."""
+    door_wait_s: float | None = 120.0
+    """Seconds (planner's clock) at a closed door before a robot that carries nothing
+    sets the delivery aside (``DoorBlocked``) and works on something else; None: never
+    (carrying, it always waits)."""
 
 
 @dataclass
@@ -370,8 +375,13 @@ class RobotWorker:
             if drive.status is ModuleStatus.BLOCKED
             else RobotStatus.WORKING
         )
-        await self._watch_door_wait(drive.status is ModuleStatus.BLOCKED)
+        blocked_since = await self._watch_door_wait(drive.status is ModuleStatus.BLOCKED)
         self._telemetry(sim, drive)
+        if blocked_since is not None:
+            room = str(self.assignment.params.get("room") or self.assignment.to_room)
+            self._door_wait_since, self._door_wait_told = None, False
+            await self._report(sim, DoorBlocked(room, blocked_since, self._believed))
+            return
         believed = drive.result.percept.believed_room
         if drive.result.grip and self.assignment is not None:
             held = sim.ground_truth().holding
@@ -425,23 +435,33 @@ class RobotWorker:
         if self._on_step is not None:
             self._on_step(sim, sim.step_count)
 
-    async def _watch_door_wait(self, waiting: bool) -> None:
-        """Time a wait at a closed door; past ``stall_notice_s``, tell ``on_stall`` once."""
+    async def _watch_door_wait(self, waiting: bool) -> datetime | None:
+        """Time a wait at a closed door; past ``stall_notice_s``, tell ``on_stall`` once.
+
+        Past ``door_wait_s`` without a parcel aboard: since when it waited (the caller
+        sets the delivery aside); else None.
+        """
         if not waiting:
             self._door_wait_since, self._door_wait_told = None, False
-            return
+            return None
         now = self.clock.now()
         if self._door_wait_since is None:
             self._door_wait_since = now
-            return
+            return None
+        waited = (now - self._door_wait_since).total_seconds()
+        limit = self.config.door_wait_s
+        a = self.assignment
+        if limit is not None and a is not None and not a.carrying and waited >= limit:
+            return self._door_wait_since
         if self._door_wait_told or self._on_stall is None or self.assignment is None:
-            return
-        if (now - self._door_wait_since).total_seconds() >= self.config.stall_notice_s:
+            return None
+        if waited >= self.config.stall_notice_s:
             self._door_wait_told = True
             a = self.assignment
             await self._on_stall(
                 self.robot_id, a.delivery_id, a.params.get("room"), self._door_wait_since, now
             )
+        return None
 
     # ----------------------------------------------------------------------------------
     # check events

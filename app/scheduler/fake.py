@@ -28,6 +28,7 @@ from app.scheduler.model import (
     TravelStat,
 )
 from app.scheduler.ports import QueueStore
+from app.scheduler.stalls import set_aside_room
 
 
 @dataclass
@@ -37,6 +38,7 @@ class _State:
     library: list[LibraryEntry] = field(default_factory=list)
     travel: dict[tuple[str, str], TravelStat] = field(default_factory=dict)
     robots: dict[str, str | None] = field(default_factory=dict)
+    closed_doors: set[str] = field(default_factory=set)
     next_delivery_id: int = 1
     next_event_id: int = 1
 
@@ -49,6 +51,7 @@ class _State:
             library=list(self.library),
             travel=dict(self.travel),
             robots=dict(self.robots),
+            closed_doors=set(self.closed_doors),
             next_delivery_id=self.next_delivery_id,
             next_event_id=self.next_event_id,
         )
@@ -66,6 +69,13 @@ class InMemoryQueueStore:
             self._state.library.append(
                 LibraryEntry(command, 1, definition, seeded_at, None, "default library")
             )
+
+    def set_door(self, room: str, is_open: bool) -> None:
+        """The office's door state (the SQL store reads ``door_states``)."""
+        if is_open:
+            self._state.closed_doors.discard(room)
+        else:
+            self._state.closed_doors.add(room)
 
     @asynccontextmanager
     async def transaction(self) -> AsyncIterator[InMemoryQueueUnit]:
@@ -208,6 +218,10 @@ class InMemoryQueueUnit:
             and d.lease_expires_at is not None
             and d.lease_expires_at <= now
         )
+        if queued and set_aside_room(
+            (e for e in self._s.events if e.delivery_id == delivery_id), self._s.closed_doors
+        ):
+            return None  # set aside at a door that is still closed
         return replace(d) if queued or expired else None
 
     async def queued_at(self, room: str) -> list[Delivery]:

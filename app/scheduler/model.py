@@ -460,6 +460,18 @@ class Delivery:
             robot_id=robot_id,
         )
 
+    def set_aside(self, now: datetime, robot_id: str, room: str, since: datetime) -> list[NewEvent]:
+        """Back to the queue: the robot, carrying nothing, waited at ``room``'s closed
+        door since ``since`` for the door wait time (``ERRAND_DOOR_WAIT_S``)."""
+        self._unassign(now)
+        data = {
+            "room": room,
+            "since": since.isoformat(),
+            "waited_s": round((now - since).total_seconds(), 3),
+            "checkpoint": self.checkpoint,
+        }
+        return [NewEvent(self.id, EventKind.SET_ASIDE, now, data, robot_id=robot_id)]
+
     def release(self, now: datetime, robot_id: str) -> list[NewEvent]:
         """Give the task back to the queue, before a pick-up the robot would take away."""
         self._unassign(now)

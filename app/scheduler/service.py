@@ -71,6 +71,7 @@ from app.scheduler.views import (
     CheckEvent,
     DeliveryView,
     Directive,
+    DoorBlocked,
     DoorChanged,
     LeaseStatus,
     ModuleState,
@@ -521,6 +522,9 @@ class QueueService:
         * :class:`ModuleStuck` — the module is retried, and after ``max_attempts``
           stuck reports in one subtask the task fails with the reason.
         * :class:`RoomRecognised`, :class:`DoorChanged` — position and world news.
+        * :class:`DoorBlocked` — the robot, carrying nothing, gave up waiting at a closed
+          door: the task goes back to the queue (``set_aside``) and is not claimed
+          while that door stays closed; the robot gets other work.
 
         Then Eq (5) is evaluated (switch to a task found where the robot is), a task
         left earlier is resumed when the current one reaches a checkpoint, or the next
@@ -545,13 +549,19 @@ class QueueService:
                 events.extend(current.module_stuck(now, event.reason, self.settings.max_attempts))
             elif isinstance(event, DoorChanged):
                 events.extend(current.door_changed(event.room, event.open, now))
+            elif isinstance(event, DoorBlocked):
+                events.extend(current.set_aside(now, robot_id, event.room, event.since))
             else:
                 assert isinstance(event, RoomRecognised)
             finished = (current.id,) if current.status.is_terminal else ()
             current.updated_at = now
             await self._save_all(unit, held)
-            still_held = [d for d in held if not d.status.is_terminal]
-            active = None if current.status.is_terminal else current
+            set_aside = current.robot_id is None
+            if set_aside:  # written first: the claims below must not take it again
+                await unit.append_events(events)
+                events.clear()
+            still_held = [d for d in held if not d.status.is_terminal and d.robot_id is not None]
+            active = None if current.status.is_terminal or set_aside else current
             decision, assignment = await dispatch.next_work(
                 still_held,
                 active,

@@ -3,14 +3,41 @@
 The worker measures the wait (on the planner's clock); once it passes the stall notice
 time it calls :func:`record_stall`, once per wait.  The event is what the owner and the
 operators are told about (:mod:`app.scheduler.notices`).
+
+Past the door wait time (``ERRAND_DOOR_WAIT_S``) a robot that carries nothing sets the
+delivery aside (:meth:`~app.scheduler.model.Delivery.set_aside`, a ``set_aside``
+event): it goes back to the queue and is not claimed while that door stays closed
+(:func:`set_aside_room` over its events and the office's door states).
 """
 
 from __future__ import annotations
 
+from collections.abc import Collection, Iterable
 from datetime import datetime
 
-from app.scheduler.model import EventKind, NewEvent
+from app.scheduler.model import EventKind, EventRecord, NewEvent
 from app.scheduler.ports import QueueStore
+
+TAKEN_UP = frozenset(
+    {EventKind.CLAIMED, EventKind.TAKEN_OVER, EventKind.RESUMED, EventKind.SWITCHED_IN}
+)
+"""Event kinds after which a delivery set aside is being worked on again."""
+SET_ASIDE_KINDS = frozenset({EventKind.SET_ASIDE, *TAKEN_UP})
+"""The event kinds :func:`set_aside_room` reads."""
+
+
+def set_aside_room(events: Iterable[EventRecord], closed: Collection[str]) -> str | None:
+    """The closed door's room a delivery waits on: its latest ``set_aside`` event (of
+    ``events``, oldest first), when nothing took it up since and that room's door is
+    among ``closed``; else None (claimable)."""
+    room: str | None = None
+    for record in events:
+        if record.kind == EventKind.SET_ASIDE:
+            found = record.data.get("room")
+            room = found if isinstance(found, str) else None
+        elif record.kind in TAKEN_UP:
+            room = None
+    return room if room is not None and room in closed else None
 
 
 async def record_stall(
@@ -38,4 +65,4 @@ async def record_stall(
     return True
 
 
-__all__ = ["record_stall"]
+__all__ = ["SET_ASIDE_KINDS", "TAKEN_UP", "record_stall", "set_aside_room"]

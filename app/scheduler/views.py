@@ -259,5 +259,15 @@ class DoorChanged:
     robot_room: str | None = field(default=None)
 
 
-CheckEvent = ModuleSucceeded | ModuleStuck | RoomRecognised | DoorChanged
+@dataclass(frozen=True, slots=True)
+class DoorBlocked:
+    """The robot, carrying nothing, has waited at ``room``'s closed door since ``since``
+    for the door wait time: the delivery is set aside until that door opens."""
+
+    room: str
+    since: datetime
+    robot_room: str | None = field(default=None)
+
+
+CheckEvent = ModuleSucceeded | ModuleStuck | RoomRecognised | DoorChanged | DoorBlocked
 """A check event: the moments the planner re-evaluates Eq (5)."""

@@ -31,8 +31,16 @@ def clock(at: datetime) -> str:
     return at.astimezone(UTC).strftime("%H:%M UTC")
 
 
-def status_text(view: DeliveryView, *, door_wait_since: datetime | None = None) -> str:
-    """What the delivery is doing, e.g. "on its way to room2 to pick up"."""
+def status_text(
+    view: DeliveryView,
+    *,
+    door_wait_since: datetime | None = None,
+    set_aside_at: str | None = None,
+) -> str:
+    """What the delivery is doing, e.g. "on its way to room2 to pick up".
+
+    ``set_aside_at``: the room whose closed door the delivery was set aside for (while
+    that door stays closed)."""
     s = view.status
     if s is DeliveryStatus.DONE:
         when = view.delivered_at or view.finished_at
@@ -49,6 +57,8 @@ def status_text(view: DeliveryView, *, door_wait_since: datetime | None = None) 
         until = f" until {clock(view.hold_until)}" if view.hold_until else ""
         return f"held by Wait{until}; Critical or Minor lets it go"
     if s is DeliveryStatus.QUEUED:
+        if set_aside_at is not None:
+            return f"set aside: {set_aside_at}'s door is closed"
         if view.position == 1:
             return "next for the robot"
         return f"in the queue, {ordinal(view.position)} in line" if view.position else "queued"

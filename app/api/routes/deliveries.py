@@ -26,7 +26,7 @@ from app.api.schemas import (
 )
 from app.container import Container
 from app.core.limits import MAX_NOTE_LENGTH
-from app.db.figures import door_waits
+from app.db.figures import door_waits, set_aside_rooms
 from app.scheduler.history import HistoryFilter
 from app.scheduler.model import Actor, DeliveryStatus, EventRecord
 from app.scheduler.priority import PriorityComponents
@@ -128,11 +128,15 @@ async def publish(
             for ahead, item in zip([None, *items], items, strict=False)
         }
     waits = await door_waits(container.db) if any(v.robot_id for v in views) else {}
+    queued = [v.id for v in views if v.status is DeliveryStatus.QUEUED]
+    aside = await set_aside_rooms(container.db, queued) if queued else {}
     return [
         delivery_public(
             v,
             names.get(v.user_id, "?"),
-            status=status_text(v, door_wait_since=waits.get(v.robot_id or "")),
+            status=status_text(
+                v, door_wait_since=waits.get(v.robot_id or ""), set_aside_at=aside.get(v.id)
+            ),
             reason=reasons.get(v.id),
         )
         for v in views
