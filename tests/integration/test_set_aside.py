@@ -25,13 +25,14 @@ from app.scheduler.model import Actor, DeliveryStatus
 from app.scheduler.service import QueueService
 from app.scheduler.stalls import record_stall
 from app.scheduler.wording import status_text
+from tests.conftest import BACKENDS
 
 WORLD = load_world()
 T0 = datetime(2026, 1, 1, 9, 0, tzinfo=UTC)
 CLOSED_FOR = timedelta(minutes=3)
 
 
-@pytest.mark.parametrize("backend", ["sqlite"], indirect=True)
+@pytest.mark.parametrize("backend", BACKENDS, indirect=True)
 async def test_a_door_closed_for_three_minutes_sets_the_delivery_aside_until_it_opens(
     db: Database,
 ) -> None:
