@@ -9,7 +9,9 @@ import pytest
 from sqlalchemy import func, select
 
 from app.db.tables import DeliveryEventRow, DeliveryRow
+from app.scheduler.views import DoorBlocked
 from tests.api.conftest import Api
+from tests.unit.scheduler.support import succeeded
 
 Headers = dict[str, str]
 
@@ -301,3 +303,36 @@ async def test_eta_is_unknown_until_planned_then_rfc3339_in_plan_order(
     listed = await api.client.get("/api/deliveries?mine=true", headers=alice)
     by_id = {d["id"]: d["eta"] for d in listed.json()["data"]}
     assert datetime.fromisoformat(by_id[later["id"]]["delivered_at"]) == etas[later["id"]]
+
+
+async def test_a_delivery_set_aside_at_a_closed_door_says_so_until_the_door_opens(
+    api: Api, alice: Headers, operator: Headers
+) -> None:
+    d = await submit(api, alice, from_room="room1", to_room="room2", due_in_s=600)
+    door = "/api/world/doors/room1"
+    assert (await api.client.post(door, json={"open": False}, headers=operator)).status_code == 200
+    queue = api.container.robot_queue
+    a = await queue.claim("r1", "corridor")
+    assert a is not None and a.delivery_id == d["id"] and a.module == "navigate"
+    directive = await queue.report(
+        "r1", a.delivery_id, a.lease_token, succeeded(a, steps=50, start="corridor", end=None)
+    )
+    a = directive.assignment
+    assert a is not None and a.module == "go_to_room" and a.params["room"] == "room1"
+    since = api.clock.now() - timedelta(seconds=120)
+    directive = await queue.report(
+        "r1", a.delivery_id, a.lease_token, DoorBlocked("room1", since, None)
+    )
+    assert directive.assignment is None  # nothing else to do, and not this one again
+    path = f"/api/deliveries/{d['id']}"
+    body = (await api.client.get(path, headers=alice)).json()
+    assert body["status"] == "queued"
+    assert body["status_text"] == "set aside: room1's door is closed"
+    (aside,) = [e for e in body["events"] if e["kind"] == "set_aside"]
+    assert aside["data"]["room"] == "room1"
+    assert await queue.claim("r2", "corridor") is None
+    assert (await api.client.post(door, json={"open": True}, headers=operator)).status_code == 200
+    body = (await api.client.get(path, headers=alice)).json()
+    assert body["status_text"] != "set aside: room1's door is closed"
+    again = await queue.claim("r2", "corridor")
+    assert again is not None and again.delivery_id == d["id"]
