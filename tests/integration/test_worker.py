@@ -145,11 +145,7 @@ async def test_wait_before_the_pick_up_frees_the_robot_for_other_work(db: Databa
             live.actor, from_room="room3", to_room="room4", deadline=deadline
         )
         live.worker.wake.set()
-        # (more yields allowed: the optimiser's first plan reads the queue a few more times)
-        await wait_for(
-            lambda: live.worker.sim is not None and live.worker.sim.step_count >= 150,
-            steps=200_000,
-        )
+        await wait_for(lambda: live.worker.sim is not None and live.worker.sim.step_count >= 150)
         assert live.worker.assignment is not None
         assert live.worker.assignment.delivery_id == view.id
         assert not live.worker.assignment.carrying
@@ -160,8 +156,7 @@ async def test_wait_before_the_pick_up_frees_the_robot_for_other_work(db: Databa
             lambda: (
                 live.worker.assignment is not None
                 and live.worker.assignment.delivery_id == other.id
-            ),
-            steps=200_000,
+            )
         )
         assert live.worker.sim is not None
         assert live.worker.sim.step_count - asked_at <= 20
