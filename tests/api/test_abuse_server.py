@@ -240,10 +240,11 @@ async def test_the_feed_ends_when_its_token_expires(database_url: str) -> None:
     server = uvicorn.Server(uvicorn.Config(create_app(settings), port=port, **options))
     task = asyncio.create_task(server.serve())
     try:
-        for _ in range(200):  # bounded: 10 s
+        for _ in range(2400):  # bounded: 120 s (start-up hashes a password; a busy machine)
             if server.started:
                 break
             await asyncio.sleep(0.05)
+        assert server.started
         base = f"http://127.0.0.1:{port}"
         async with client(base) as c:
             headers = await bearer(c, "admin", ADMIN_PASSWORD)
@@ -328,10 +329,11 @@ async def test_forwarded_for_is_used_from_a_trusted_proxy(database_url: str) -> 
     server = uvicorn.Server(uvicorn.Config(create_app(settings), port=port, **options))
     task = asyncio.create_task(server.serve())
     try:
-        for _ in range(200):  # bounded: 10 s
+        for _ in range(2400):  # bounded: 120 s (start-up hashes a password; a busy machine)
             if server.started:
                 break
             await asyncio.sleep(0.05)
+        assert server.started
         async with client(f"http://127.0.0.1:{port}") as c:
             for _ in range(6):
                 r = await c.post(

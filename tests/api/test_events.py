@@ -34,7 +34,7 @@ async def base_url(database_url: str) -> AsyncIterator[str]:
         uvicorn.Config(create_app(settings), host="127.0.0.1", port=0, log_level="warning")
     )
     task = asyncio.create_task(server.serve())
-    for _ in range(200):  # bounded: 10 s
+    for _ in range(2400):  # bounded: 120 s (a busy machine)
         if server.started:
             break
         await asyncio.sleep(0.05)

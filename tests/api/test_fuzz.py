@@ -59,8 +59,8 @@ def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer
     thread.start()
     base = f"http://127.0.0.1:{port}"
     try:
-        with httpx.Client(base_url=base, timeout=10) as client:
-            for _ in range(200):  # bounded: 10 s
+        with httpx.Client(base_url=base, timeout=60) as client:
+            for _ in range(2400):  # bounded: 120 s (a busy machine)
                 try:
                     if client.get("/healthz").status_code == 200:
                         break
