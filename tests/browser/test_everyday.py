@@ -151,7 +151,7 @@ def test_rooms_have_names_and_a_click_on_the_map_picks_from_and_to(
     row = page.locator(f"#queue-list li[data-id='{answer.value.json()['id']}']")
     expect(row).to_contain_text("room4 (Print room) → room1 (Mail room)")
     # the log shows one kind when asked
-    page.get_by_label("show").select_option("queue")
+    page.locator("#log-filter").select_option("queue")
     expect(page.locator("#log li.log-queue").first).to_be_visible()
     assert page.locator("#log li:visible:not(.log-queue)").count() == 0
 
