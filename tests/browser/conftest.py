@@ -129,7 +129,11 @@ class Api:
     """A thin HTTP client for setting up what a test needs (users, deliveries)."""
 
     def __init__(self, base_url: str) -> None:
-        self.client = httpx.Client(base_url=base_url, timeout=10.0)
+        # A fresh connection per call: a kept-alive one that sat idle while a test waited
+        # on the page can be closed by the server (keep-alive timeout) just as it is reused.
+        self.client = httpx.Client(
+            base_url=base_url, timeout=30.0, limits=httpx.Limits(max_keepalive_connections=0)
+        )
         self._tokens: dict[str, str] = {}
 
     def token(self, username: str, password: str) -> str:

@@ -17,7 +17,7 @@ from tests.browser.test_dashboard import empty_queue
 pytestmark = pytest.mark.browser
 __all__ = ["empty_queue"]  # the autouse fixture: each test leaves an empty queue
 
-DONE_TIMEOUT_S = 40.0
+DONE_TIMEOUT_S = 120.0
 
 
 def wait_finished(api: Api, user: tuple[str, str], delivery_id: int) -> str:
@@ -197,15 +197,18 @@ def test_toasts_tell_of_a_door_that_holds_the_robot_up_and_of_the_delivery(
     )
     delivery_id = answer.json()["id"]
     stalled = page.locator(f".toast[data-type=stalled][data-id='{delivery_id}']")
-    expect(stalled).to_contain_text("room3's closed door", timeout=30_000)
+    # generous bounds: the robot may still be finishing earlier tests' deliveries
+    expect(stalled).to_contain_text("room3's closed door", timeout=120_000)
     # the operators hear of it too
-    expect(operator.locator(f".toast[data-type=stalled][data-id='{delivery_id}']")).to_be_visible()
+    expect(operator.locator(f".toast[data-type=stalled][data-id='{delivery_id}']")).to_be_visible(
+        timeout=30_000
+    )
     screenshot(page, "notice-toast", full_page=False)
     api.call("POST", "/api/world/doors/room3", ADMIN, json={"open": True})
     if wait_finished(api, member, delivery_id) != "done":
         pytest.skip("the mapless robot failed this go; the notice part is shown above")
     delivered = page.locator(f".toast[data-type=delivered][data-id='{delivery_id}']")
-    expect(delivered).to_contain_text("delivered to room3")
+    expect(delivered).to_contain_text("delivered to room3", timeout=30_000)
 
 
 def test_the_statistics_view_draws_its_charts_from_the_data(

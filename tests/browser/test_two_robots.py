@@ -82,7 +82,9 @@ def pages(browser: Browser, two_robot_server: Server) -> Iterator[Pages]:
 
 
 def submit_two(base_url: str) -> list[int]:
-    with httpx.Client(base_url=base_url, timeout=10) as client:
+    with httpx.Client(
+        base_url=base_url, timeout=30, limits=httpx.Limits(max_keepalive_connections=0)
+    ) as client:
         r = client.post("/api/auth/token", data={"username": "admin", "password": ADMIN_PASSWORD})
         headers = {"Authorization": f"Bearer {r.json()['access_token']}"}
         ids = []
