@@ -205,8 +205,7 @@ def test_toasts_tell_of_a_door_that_holds_the_robot_up_and_of_the_delivery(
     )
     screenshot(page, "notice-toast", full_page=False)
     api.call("POST", "/api/world/doors/room3", ADMIN, json={"open": True})
-    if wait_finished(api, member, delivery_id) != "done":
-        pytest.skip("the mapless robot failed this go; the notice part is shown above")
+    assert wait_finished(api, member, delivery_id) == "done"
     delivered = page.locator(f".toast[data-type=delivered][data-id='{delivery_id}']")
     expect(delivered).to_contain_text("delivered to room3", timeout=30_000)
 
