@@ -19,6 +19,7 @@ from pydantic import (
 )
 
 from app.core.limits import MAX_NOTE_LENGTH
+from app.core.modules import ModuleName
 from app.core.robot_state import RobotStatus
 from app.core.roles import Role
 from app.scheduler.model import DeliveryStatus, FeedbackKind
@@ -297,7 +298,10 @@ class ModuleCallIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     module: StrictStr = Field(
-        min_length=1, max_length=32, pattern=r"^[a-z][a-z0-9_]*$", examples=["go_to_room"]
+        min_length=1,
+        max_length=32,
+        pattern=r"^[a-z][a-z0-9_]*$",
+        examples=[ModuleName.GO_TO_ROOM.value],
     )
     params: dict[
         Annotated[StrictStr, Field(max_length=32)], Annotated[Name, Field(max_length=32)]
@@ -451,6 +455,24 @@ class QueueItemPublic(BaseModel):
 
 class QueuePublic(BaseModel):
     data: list[QueueItemPublic]
+    count: int
+
+
+class CatalogueModulePublic(BaseModel):
+    """One behaviour-network module of the catalogue (``app.core.modules``)."""
+
+    name: str
+    params: list[str] = Field(description="the parameters it requires (and accepts)")
+    grip_delta: int = Field(description="+1 grips an object, -1 lets one go, 0 neither")
+    ends: str = Field(description="where it leaves the robot: room_param, corridor, same_place")
+    plannable: bool = Field(description="a library definition may use it")
+    reflex: bool = Field(description="takes the wheels for a few steps whatever the work")
+
+
+class CataloguePublic(BaseModel):
+    """``GET /api/modules``: every module the robots run, in catalogue order."""
+
+    data: list[CatalogueModulePublic]
     count: int
 
 

@@ -54,7 +54,9 @@ class ModuleSpec:
     ``params`` are the parameters it requires (and the only ones it accepts);
     ``grip_delta`` is how it changes the number of objects the robot holds (+1 grips,
     −1 lets go); ``needs_free_hand`` is True when it can only start with room in the
-    gripper; ``plannable`` is False for modules that only ever run as part of others.
+    gripper; ``plannable`` is False for modules that only ever run as part of others;
+    ``reflex`` is True for the one that takes the wheels for a few steps at a time
+    whatever the work (keeping clear of obstacles), which is not a change of work.
     """
 
     name: ModuleName
@@ -62,6 +64,7 @@ class ModuleSpec:
     grip_delta: int
     ends: Ends
     plannable: bool = True
+    reflex: bool = False
 
     @property
     def needs_free_hand(self) -> bool:
@@ -79,7 +82,7 @@ CATALOGUE: Mapping[ModuleName, ModuleSpec] = MappingProxyType(
         ModuleName.FIND_OBJECT: ModuleSpec(ModuleName.FIND_OBJECT, (), 1, Ends.SAME_PLACE),
         ModuleName.RELEASE_OBJECT: ModuleSpec(ModuleName.RELEASE_OBJECT, (), -1, Ends.SAME_PLACE),
         ModuleName.AVOID_OBSTACLES: ModuleSpec(
-            ModuleName.AVOID_OBSTACLES, (), 0, Ends.SAME_PLACE, plannable=False
+            ModuleName.AVOID_OBSTACLES, (), 0, Ends.SAME_PLACE, plannable=False, reflex=True
         ),
         ModuleName.PARK: ModuleSpec(ModuleName.PARK, (), 0, Ends.SAME_PLACE, plannable=False),
         ModuleName.RECOVER: ModuleSpec(ModuleName.RECOVER, (), 0, Ends.SAME_PLACE, plannable=False),

@@ -35,22 +35,22 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from app.core.modules import CORRIDOR, ModuleName
 from app.experiments.runner import TaskSpec
 from app.robot.driver import SequenceItem, go_calls, run_sequence
 from app.robot.sim import Simulator
 from app.robot.world import World
 
-CORRIDOR = "corridor"
 BUDGET = 1500
 """Steps allowed per measured leg (the delivery budget of docs/BEHAVIOUR.md)."""
 
 
 def _carry_calls(to_room: str) -> list[SequenceItem]:
     return [
-        ("find_object", {}),
-        ("navigate", {}),
-        ("go_to_room", {"room": to_room}),
-        ("release_object", {}),
+        (ModuleName.FIND_OBJECT, {}),
+        (ModuleName.NAVIGATE, {}),
+        (ModuleName.GO_TO_ROOM, {"room": to_room}),
+        (ModuleName.RELEASE_OBJECT, {}),
     ]
 
 

@@ -24,6 +24,7 @@ from datetime import datetime, timedelta
 from typing import Any
 
 from app.core.config import PlannerMode, PlannerSettings
+from app.core.modules import ModuleName
 from app.scheduler import library as lib
 from app.scheduler.adjustment import (
     Candidate,
@@ -539,11 +540,15 @@ class Dispatch:
         modules = current.sequence.subtasks[current.checkpoint + 1].modules
         i = current.module_index
         running = (
-            modules[i].module == "navigate"
+            modules[i].module == ModuleName.NAVIGATE
             and i + 1 < len(modules)
-            and modules[i + 1].module == "go_to_room"
+            and modules[i + 1].module == ModuleName.GO_TO_ROOM
         )
-        done = i >= 1 and modules[i].module == "go_to_room" and modules[i - 1].module == "navigate"
+        done = (
+            i >= 1
+            and modules[i].module == ModuleName.GO_TO_ROOM
+            and modules[i - 1].module == ModuleName.NAVIGATE
+        )
         if not (running or done):
             return None
         stored = await self.unit.events_for(current.id, limit=8)
@@ -552,7 +557,10 @@ class Dispatch:
         for kind, data in reversed(history):
             if kind == EventKind.MODULE_DONE.value:
                 if done:
-                    ok = data.get("module") == "navigate" and data.get("module_index") == i - 1
+                    ok = (
+                        data.get("module") == ModuleName.NAVIGATE
+                        and data.get("module_index") == i - 1
+                    )
                     room = data.get("started_in") if ok else None
                 else:
                     room = data.get("robot_room")

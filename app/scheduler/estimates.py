@@ -16,14 +16,16 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import StrEnum
 
+from app.core.modules import CORRIDOR as CORRIDOR
+from app.core.modules import ModuleName
 from app.scheduler.library import skip_count
 from app.scheduler.model import ModuleCall, Plan, TravelStat
 
 PRIOR_STEPS: Mapping[str, float] = {
-    "navigate": 60.0,
-    "go_to_room": 180.0,
-    "find_object": 90.0,
-    "release_object": 15.0,
+    ModuleName.NAVIGATE: 60.0,
+    ModuleName.GO_TO_ROOM: 180.0,
+    ModuleName.FIND_OBJECT: 90.0,
+    ModuleName.RELEASE_OBJECT: 15.0,
 }
 """Priors in steps, sized so one delivery is ~600 steps (the paper: 3956 for seven)."""
 
@@ -33,10 +35,9 @@ DEFAULT_PRIOR_STEPS = 100.0
 PRIOR_WEIGHT = 1.0
 """How many observations the prior counts as."""
 
-CORRIDOR = "corridor"
 UNKNOWN_PLACE = "unknown"
 
-LEG_PRIOR_STEPS = PRIOR_STEPS["navigate"] + PRIOR_STEPS["go_to_room"]
+LEG_PRIOR_STEPS = PRIOR_STEPS[ModuleName.NAVIGATE] + PRIOR_STEPS[ModuleName.GO_TO_ROOM]
 """A leg (leave a room, go to another) when the map says nothing about it."""
 
 
@@ -61,7 +62,7 @@ def leg_key(kind: LegKind, came_from: str, room: str) -> tuple[str, str]:
 def find_key(room: str, *, chained: bool) -> tuple[str, str]:
     """The learned-cost key of finding a parcel in ``room`` (chained or after a leg)."""
     kind = LegKind.CHAINED if chained else LegKind.FOUND
-    return (f"{kind.value}:{room}", "find_object")
+    return (f"{kind.value}:{room}", ModuleName.FIND_OBJECT.value)
 
 
 @dataclass(frozen=True, slots=True)
@@ -92,9 +93,9 @@ def cost_key(call: ModuleCall, origin: str | None) -> tuple[str, str]:
 
 def place_after(call: ModuleCall, origin: str | None) -> str | None:
     """Where the robot is after a module succeeds (for estimating what follows)."""
-    if call.module == "go_to_room":
+    if call.module == ModuleName.GO_TO_ROOM:
         return call.params["room"]
-    if call.module == "navigate":
+    if call.module == ModuleName.NAVIGATE:
         return CORRIDOR
     return origin
 
@@ -132,14 +133,16 @@ class TravelCosts:
         """
         prior = self.prior.legs.get((came_from, room))
         if prior is None:
-            prior = PRIOR_STEPS["go_to_room"] if came_from == CORRIDOR else LEG_PRIOR_STEPS
+            prior = PRIOR_STEPS[ModuleName.GO_TO_ROOM] if came_from == CORRIDOR else LEG_PRIOR_STEPS
         other = LegKind.LOADED if kind is LegKind.EMPTY else LegKind.EMPTY
         return self._blend(prior, leg_key(kind, came_from, room), leg_key(other, came_from, room))
 
     def find(self, room: str, *, chained: bool) -> float:
         """Expected steps of finding a parcel in ``room`` (chained: already inside)."""
-        prior = PRIOR_STEPS["find_object"]
-        return self._blend(prior, find_key(room, chained=chained), (room, "find_object"))
+        prior = PRIOR_STEPS[ModuleName.FIND_OBJECT]
+        return self._blend(
+            prior, find_key(room, chained=chained), (room, ModuleName.FIND_OBJECT.value)
+        )
 
     def estimate(self, call: ModuleCall, origin: str | None) -> float:
         """Expected steps of ``call`` started at ``origin`` (prior blended with the mean)."""

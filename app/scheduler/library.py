@@ -10,6 +10,9 @@ A definition is JSON (stored per version in ``library_entries``)::
 
 Parameters starting with ``$`` are filled from the task: ``$from`` (departure room) and
 ``$to`` (destination).  Expanding a definition for a task gives its :class:`Plan`.
+The module names and their parameters are those of the catalogue
+(:data:`app.core.modules.CATALOGUE`); the default entries are in
+:mod:`app.core.default_library`.
 
 Pure: no I/O; invalid input raises :class:`ValidationFailed` naming the field.
 """
@@ -20,6 +23,7 @@ import re
 from collections.abc import Collection, Mapping, Sequence
 from typing import Any
 
+from app.core.modules import CATALOGUE, PLANNABLE
 from app.scheduler.errors import ValidationFailed
 from app.scheduler.model import (
     GRIP_DELTA,
@@ -38,12 +42,10 @@ from app.scheduler.model import (
 )
 
 MODULE_PARAMS: Mapping[str, tuple[str, ...]] = {
-    "navigate": (),
-    "go_to_room": ("room",),
-    "find_object": (),
-    "release_object": (),
+    name.value: CATALOGUE[name].params for name in PLANNABLE
 }
-"""The modules a robot can run, with the parameters each requires (and accepts)."""
+"""The modules a definition may use, with the parameters each requires (and accepts),
+from the catalogue (:data:`app.core.modules.CATALOGUE`)."""
 
 PLACEHOLDERS: Mapping[str, str] = {"$from": "from_room", "$to": "to_room"}
 """Placeholder → the task field it is filled from."""

@@ -12,6 +12,7 @@ from datetime import datetime, timedelta
 from enum import StrEnum
 from typing import Any
 
+from app.core.modules import CATALOGUE, ModuleName
 from app.core.roles import Role
 
 
@@ -208,8 +209,10 @@ class Plan:
         )
 
 
-GRIP_DELTA: Mapping[str, int] = {"find_object": 1, "release_object": -1}
-"""How a module changes the number of objects the robot holds."""
+GRIP_DELTA: Mapping[str, int] = {
+    name.value: entry.grip_delta for name, entry in CATALOGUE.items() if entry.grip_delta
+}
+"""How a module changes the number of objects the robot holds (from the catalogue)."""
 
 # ---------------------------------------------------------------------------------------
 # Reading a plan at a checkpoint
@@ -291,9 +294,9 @@ def skip_count(subtask: Subtask, robot_room: str | None) -> int:
     if robot_room is None:
         return 0
     for index, call in enumerate(subtask.modules):
-        if call.module == "go_to_room":
+        if call.module == ModuleName.GO_TO_ROOM:
             return index + 1 if call.params.get("room") == robot_room else 0
-        if call.module != "navigate":
+        if call.module != ModuleName.NAVIGATE:
             return 0
     return 0
 

@@ -39,8 +39,15 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from app.core.modules import ModuleName
 from app.scheduler.estimates import CORRIDOR, LegKind, TravelCosts, place_after
 from app.scheduler.model import GRIP_DELTA, ModuleCall, Plan, load_after, skip_count
+
+# Plain strings for the hot loops (an enum member's attribute look-up costs more than the
+# comparison it feeds).
+_NAVIGATE = ModuleName.NAVIGATE.value
+_GO_TO_ROOM = ModuleName.GO_TO_ROOM.value
+_FIND_OBJECT = ModuleName.FIND_OBJECT.value
 
 EXACT_LIMIT = 10
 """Up to this many tasks the order is exact."""
@@ -209,9 +216,9 @@ def estimate_task(
             in_progress = keep_progress and first and i == task.module_index and i > 0
             follows = modules[i + 1] if i + 1 < len(modules) else None
             if (
-                call.module == "navigate"
+                call.module == _NAVIGATE
                 and follows is not None
-                and follows.module == "go_to_room"
+                and follows.module == _GO_TO_ROOM
                 and place is not None
                 and place != CORRIDOR  # where in the corridor is not known
                 and not in_progress
@@ -225,13 +232,13 @@ def estimate_task(
                 continue
             if in_progress and _arrived(call, place):
                 pass  # the robot is already where this module leads
-            elif call.module == "find_object" and place is not None:
+            elif call.module == _FIND_OBJECT and place is not None:
                 total += costs.find(place, chained=skipped or not (ran_leg or i > 0))
             else:
                 total += costs.estimate(call, place)
             place = place_after(call, place)
             load += GRIP_DELTA.get(call.module, 0)
-            if pickup is None and call.module == "find_object":
+            if pickup is None and call.module == _FIND_OBJECT:
                 pickup = total
             i += 1
     return Leg(total, pickup, place)
@@ -241,9 +248,9 @@ def _arrived(call: ModuleCall, place: str | None) -> bool:
     """True when the robot already is where the module it is running leads (it has
     recognised the room a ``go_to_room`` goes to, or left the room it ``navigate``s out
     of): what is left of that module costs next to nothing."""
-    if call.module == "go_to_room":
+    if call.module == _GO_TO_ROOM:
         return call.params.get("room") == place
-    return call.module == "navigate" and place == CORRIDOR
+    return call.module == _NAVIGATE and place == CORRIDOR
 
 
 class _Table:

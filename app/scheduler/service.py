@@ -31,6 +31,7 @@ from typing import Any
 from app.core.clock import Clock
 from app.core.config import PlannerSettings
 from app.core.limits import MAX_NOTE_LENGTH
+from app.core.modules import ModuleName
 from app.scheduler import library as lib
 from app.scheduler.dispatch import Dispatch
 from app.scheduler.errors import (
@@ -673,7 +674,7 @@ class QueueService:
         from the room that ``navigate`` left (empty or loaded); a ``find_object`` is
         chained when no module of its subtask ran before it.
         """
-        if call.module not in ("go_to_room", "find_object") or d.sequence is None:
+        if call.module not in (ModuleName.GO_TO_ROOM, ModuleName.FIND_OBJECT) or d.sequence is None:
             return []
         subtask = d.checkpoint + 1
         before = None
@@ -686,12 +687,12 @@ class QueueService:
             and before.get("subtask") == subtask
             and before.get("module_index") == d.module_index - 1
         )
-        if call.module == "find_object":
+        if call.module == ModuleName.FIND_OBJECT:
             room = event.started_in
             assert room is not None
             return [(find_key(room, chained=not ran_before), float(event.steps))]
         came_from = None if before is None else before.get("started_in")
-        if not ran_before or before is None or before.get("module") != "navigate":
+        if not ran_before or before is None or before.get("module") != ModuleName.NAVIGATE:
             return []
         if not isinstance(came_from, str):
             return []

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from datetime import UTC, datetime
 
+from app.core.modules import ModuleName
 from app.scheduler.model import DeliveryStatus, FeedbackKind
 from app.scheduler.notices import span
 from app.scheduler.priority import DispatchClass
@@ -73,9 +74,9 @@ def status_text(
         return f"waiting for {room}'s door since {clock(door_wait_since)}"
     if current is None:
         return "the robot is about to start on it"
-    if current.module == "find_object":
+    if current.module == ModuleName.FIND_OBJECT:
         return f"looking for the object in {view.from_room or room}"
-    if current.module == "release_object":
+    if current.module == ModuleName.RELEASE_OBJECT:
         return f"putting the object down in {view.to_room}"
     if carrying:
         return f"on its way to {view.to_room} with the object"

@@ -86,3 +86,31 @@ async def test_bad_questions_get_a_4xx_naming_the_field(api: Api, alice: Headers
         assert answer.status_code == status, (command, query, answer.text)
         assert answer.json()["detail"][0]["loc"] == loc, answer.text
     assert (await api.client.get("/api/library/deliver/sequence?to_room=room1")).status_code == 401
+
+
+async def test_the_module_catalogue_is_served(api: Api, alice: Headers) -> None:
+    # the dashboard draws routes from it instead of a copy of the module names
+    answer = await api.client.get("/api/modules", headers=alice)
+    assert answer.status_code == 200, answer.text
+    body = answer.json()
+    by_name = {m["name"]: m for m in body["data"]}
+    assert body["count"] == 7 == len(by_name)
+    assert by_name["go_to_room"] == {
+        "name": "go_to_room",
+        "params": ["room"],
+        "grip_delta": 0,
+        "ends": "room_param",
+        "plannable": True,
+        "reflex": False,
+    }
+    assert (by_name["find_object"]["grip_delta"], by_name["release_object"]["grip_delta"]) == (
+        1,
+        -1,
+    )
+    assert [n for n, m in by_name.items() if m["reflex"]] == ["avoid_obstacles"]
+    assert [n for n, m in by_name.items() if not m["plannable"]] == [
+        "avoid_obstacles",
+        "park",
+        "recover",
+    ]
+    assert (await api.client.get("/api/modules")).status_code == 401

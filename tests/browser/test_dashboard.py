@@ -280,6 +280,14 @@ def test_another_members_page_shows_the_robots_route_with_the_rooms_filled_in(
         "go to room room2",
         "release object",
     ]
+    # the map's route places the modules by the server's catalogue (GET /api/modules):
+    # the two doors, the parcel, the drop-off; leaving a room has no place of its own
+    labels = """() => {
+        const route = [...window.errand.map.routes.values()][0] ?? [];
+        return route.filter((p) => p.label).map((p) => p.label).join(" ");
+    }"""
+    bob.wait_for_function(f"({labels})().length > 0", timeout=ROBOT_TIMEOUT_MS)
+    assert bob.evaluate(labels) == "go_to_room find_object go_to_room release_object"
 
 
 def test_a_command_without_a_library_entry_asks_its_owner_for_a_sequence(

@@ -66,6 +66,7 @@ export const api = {
   queue: () => request("GET", "/api/queue"),
   robots: () => request("GET", "/api/robots"),
   library: () => request("GET", "/api/library"),
+  modules: () => request("GET", "/api/modules"),
   /** The modules a `command` task from `fromRoom` to `toRoom` runs, rooms filled in by the server. */
   librarySequence: (command, fromRoom, toRoom) => {
     const rooms = new URLSearchParams({ to_room: toRoom });

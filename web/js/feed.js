@@ -6,7 +6,6 @@ import { LiveFeed } from "./live.js";
 import { eventSummary } from "./queue.js";
 
 const HISTORY_MAX = 40; // events kept per delivery for the "why" panels
-const REFLEX = "avoid_obstacles"; // the common module that only keeps the robot clear
 const loggedModule = new Map(); // robot id -> the module its last log line named
 const STATUS_TEXT = { connecting: "connecting…", live: "live", reconnecting: "reconnecting…", offline: "offline" };
 
@@ -41,7 +40,7 @@ export function setupFeed(page) {
     page.robotPanel.update(t);
     // One line when the module at work changes; the obstacle reflex, which takes the
     // wheels for a few steps at a time, is not a change of work.
-    if (t.module && t.module !== REFLEX && t.module !== loggedModule.get(id)) {
+    if (t.module && !state.modules.get(t.module)?.reflex && t.module !== loggedModule.get(id)) {
       if (loggedModule.has(id)) page.log("robot", `${id}: ${t.module.replaceAll("_", " ")}`, t.delivery_id ? `for #${t.delivery_id}` : "", t.at);
       loggedModule.set(id, t.module);
     } else if (!t.module && t.status === "parked") {

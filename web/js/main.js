@@ -29,6 +29,7 @@ const state = {
   rooms: [],
   queue: [],
   library: [],
+  modules: new Map(), // module name -> its catalogue entry (GET /api/modules)
   robots: new Map(), // id -> latest telemetry
   history: new Map(), // delivery id -> [{kind, at, data}]
   activeDelivery: null, // the delivery the robot is working on

@@ -437,9 +437,11 @@ function distanceToSegment([px, py], [ax, ay], [bx, by]) {
 
 /**
  * Waypoints of a module sequence on the map: where each module takes the robot.
- * `sequence` is [{modules: [{module, params, state}]}] with rooms already resolved.
+ * `sequence` is [{modules: [{module, params, state}]}] with rooms already resolved;
+ * `modules` maps a module's name to its catalogue entry (GET /api/modules): where it
+ * leaves the robot (`ends`) and what it does to the gripper (`grip_delta`).
  */
-export function routeOf(sequence, world, fromRoom) {
+export function routeOf(sequence, world, fromRoom, modules) {
   const regions = new Map(world.regions.map((r) => [r.name, r]));
   const doors = new Map(world.doors.map((d) => [d.room, d]));
   const centre = (room) => {
@@ -453,20 +455,21 @@ export function routeOf(sequence, world, fromRoom) {
     for (const m of subtask.modules) {
       n += 1;
       let at = null;
-      if (m.module === "go_to_room" && m.params?.room) {
+      const spec = modules.get(m.module);
+      if (spec?.ends === "room_param" && m.params?.room) {
         // Leave the current room through its own door: the route follows the walls.
         const exit = room !== m.params.room && doors.get(room);
         if (exit) points.push({ x: (exit.a[0] + exit.b[0]) / 2, y: (exit.a[1] + exit.b[1]) / 2, via: true, state: m.state ?? "pending" });
         room = m.params.room;
         const door = doors.get(room);
         at = door ? [(door.a[0] + door.b[0]) / 2, (door.a[1] + door.b[1]) / 2] : centre(room);
-      } else if (m.module === "find_object") {
+      } else if (spec?.grip_delta > 0) {
         const spot = world.objects.find((o) => o.room === room);
         at = spot ? spot.at : centre(room);
-      } else if (m.module === "release_object") {
+      } else if (spec?.grip_delta < 0) {
         at = centre(room);
       }
-      // navigate and avoid_obstacles have no place of their own.
+      // The others (leaving a room for the corridor, the reflexes) have no place of their own.
       if (at) points.push({ x: at[0], y: at[1], n, label: m.module, state: m.state ?? "pending" });
     }
   }

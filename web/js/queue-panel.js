@@ -72,7 +72,7 @@ export function setupQueuePanel(page) {
         state.queue.find((q) => q.dispatch === "in_progress" && (robots.length <= 1 || q.robot_id === id)) ||
         null;
       const sequence = active ? await sequenceOf(active) : null;
-      page.map.setRoute(sequence ? routeOf(sequence, state.world, robot?.true_room) : [], id);
+      page.map.setRoute(sequence ? routeOf(sequence, state.world, robot?.true_room, state.modules) : [], id);
       if (id !== (selected ?? "")) continue;
       shown = true;
       state.activeDelivery = active?.id ?? null;

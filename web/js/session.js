@@ -63,17 +63,19 @@ export function setupSession(page) {
   }
 
   async function start() {
-    const [me, world, rooms, library, robots, speed] = await Promise.all([
+    const [me, world, rooms, library, modules, robots, speed] = await Promise.all([
       api.me(),
       api.world(),
       api.rooms(),
       api.library(),
+      api.modules(),
       api.robots(),
       api.speed(),
     ]);
     state.me = me;
     state.world = world;
     state.library = library.data;
+    state.modules = new Map(modules.data.map((m) => [m.name, m]));
     state.speed = speed.speed;
     $("signin-view").hidden = true;
     $("main").hidden = false;

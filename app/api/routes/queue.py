@@ -11,6 +11,8 @@ from app.api.errors import problem, responses
 from app.api.queue_cache import QueueAnswers
 from app.api.routes.deliveries import actor_of, priority_public
 from app.api.schemas import (
+    CatalogueModulePublic,
+    CataloguePublic,
     LibraryEntryPublic,
     LibraryPublic,
     LibrarySequencePublic,
@@ -22,6 +24,7 @@ from app.api.schemas import (
     SubtaskPublic,
 )
 from app.container import Container
+from app.core.modules import CATALOGUE
 from app.db.feed import latest_event_id
 from app.scheduler import library as lib
 from app.scheduler.errors import ValidationFailed
@@ -116,6 +119,24 @@ async def get_library(user: CurrentUser, container: ContainerDep) -> LibraryPubl
     """The newest version of every command's module sequence."""
     entries = await container.queue.library()
     return LibraryPublic(data=[library_public(e) for e in entries], count=len(entries))
+
+
+@router.get("/modules", response_model=CataloguePublic, responses=responses(401))
+async def get_modules(user: CurrentUser) -> CataloguePublic:
+    """The module catalogue: every module's name, parameters, what it does to the gripper
+    and where it leaves the robot (the dashboard draws routes from it)."""
+    data = [
+        CatalogueModulePublic(
+            name=s.name.value,
+            params=list(s.params),
+            grip_delta=s.grip_delta,
+            ends=s.ends.value,
+            plannable=s.plannable,
+            reflex=s.reflex,
+        )
+        for s in CATALOGUE.values()
+    ]
+    return CataloguePublic(data=data, count=len(data))
 
 
 @router.get(
