@@ -22,6 +22,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from enum import StrEnum
+from typing import Generic, Protocol, TypeVar
 
 from app.behaviour.config import EngineConfig
 from app.behaviour.definition import Behaviour, BehaviourRole, NetworkDefinition
@@ -186,3 +187,34 @@ class BehaviourModule(ABC):
     @abstractmethod
     def _forget(self) -> None:
         """Clear the module's memory (called by :meth:`reset`)."""
+
+
+class _HasStuckAfter(Protocol):
+    @property
+    def stuck_after(self) -> int: ...
+
+
+ConfigT = TypeVar("ConfigT", bound=_HasStuckAfter)
+
+
+class ConfiguredModule(BehaviourModule, Generic[ConfigT]):
+    """A module whose parameters are one config dataclass (``config_type()`` when none is
+    given): it clears its memory, builds its network from the config with
+    :meth:`_definition` and reports STUCK after ``config.stuck_after`` steps without
+    progress."""
+
+    config_type: type[ConfigT]
+    """The config dataclass (its defaults are the module's tuned values)."""
+
+    def __init__(
+        self, *, config: ConfigT | None = None, engine_config: EngineConfig | None = None
+    ) -> None:
+        self.config: ConfigT = config if config is not None else self.config_type()
+        self._forget()
+        super().__init__(
+            self._definition(), engine_config=engine_config, stuck_after=self.config.stuck_after
+        )
+
+    @abstractmethod
+    def _definition(self) -> NetworkDefinition:
+        """The module's network, from :attr:`config`."""

@@ -32,9 +32,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from app.behaviour.config import EngineConfig
 from app.behaviour.definition import Behaviour, BehaviourRole, NetworkDefinition
-from app.behaviour.module import BehaviourModule
+from app.behaviour.module import ConfiguredModule
 from app.behaviour.sensing import (
     clip_unit,
     ir_centring_turn,
@@ -108,22 +107,11 @@ def _drive_at(door: DoorSighting, config: NavigateConfig) -> MotorCommand:
     return wheels(speed, turn)
 
 
-class NavigateModule(BehaviourModule):
+class NavigateModule(ConfiguredModule[NavigateConfig]):
     """*Navigate*: leave the room, move along the corridor, scan for doors."""
 
     name = ModuleName.NAVIGATE
-
-    def __init__(
-        self,
-        *,
-        config: NavigateConfig | None = None,
-        engine_config: EngineConfig | None = None,
-    ) -> None:
-        self.config = config if config is not None else NavigateConfig()
-        self._forget()
-        super().__init__(
-            self._definition(), engine_config=engine_config, stuck_after=self.config.stuck_after
-        )
+    config_type = NavigateConfig
 
     def _definition(self) -> NetworkDefinition:
         c = self.config

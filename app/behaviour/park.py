@@ -24,10 +24,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from app.behaviour.config import EngineConfig
 from app.behaviour.definition import Behaviour, NetworkDefinition
 from app.behaviour.find_object import light_sides
-from app.behaviour.module import BehaviourModule
+from app.behaviour.module import ConfiguredModule
 from app.behaviour.sensing import clip_unit, wheels
 from app.core.modules import ModuleName
 from app.core.percept import MotorCommand, Percept
@@ -59,19 +58,11 @@ class ParkConfig:
     """Steps without progress before the module reports STUCK."""
 
 
-class ParkModule(BehaviourModule):
+class ParkModule(ConfiguredModule[ParkConfig]):
     """*Park*: out of the lamp's light and the doorways, by a wall."""
 
     name = ModuleName.PARK
-
-    def __init__(
-        self, *, config: ParkConfig | None = None, engine_config: EngineConfig | None = None
-    ) -> None:
-        self.config = config if config is not None else ParkConfig()
-        self._forget()
-        super().__init__(
-            self._definition(), engine_config=engine_config, stuck_after=self.config.stuck_after
-        )
+    config_type = ParkConfig
 
     def _definition(self) -> NetworkDefinition:
         c = self.config
