@@ -39,6 +39,7 @@ from app.behaviour.sensing import (
     ir_centring_turn,
     largest_door,
     largest_open_door,
+    steady,
     wheels,
 )
 from app.core.modules import CORRIDOR, ModuleName
@@ -132,11 +133,8 @@ class NavigateModule(ConfiguredModule[NavigateConfig]):
         def wait(_: Percept) -> MotorCommand:
             return MotorCommand.stop()
 
-        def turn(_: Percept) -> MotorCommand:
-            return wheels(0.0, c.scan_turn)
-
-        def drive(_: Percept) -> MotorCommand:
-            return wheels(c.cruise_speed, 0.0)
+        turn = steady(0.0, c.scan_turn)
+        drive = steady(c.cruise_speed, 0.0)
 
         return NetworkDefinition(
             name=ModuleName.NAVIGATE,

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from app.behaviour.definition import Behaviour, NetworkDefinition
 from app.behaviour.find_object import light_sides
 from app.behaviour.module import ConfiguredModule
-from app.behaviour.sensing import clip_unit, wheels
+from app.behaviour.sensing import clip_unit, steady, wheels
 from app.core.modules import ModuleName
 from app.core.percept import MotorCommand, Percept
 
@@ -73,11 +73,8 @@ class ParkModule(ConfiguredModule[ParkConfig]):
             # Brighter on the left: turn right (negative), and the other way round.
             return wheels(c.speed, clip_unit(-c.lamp_turn * (left - right) / total - 0.2))
 
-        def turn_from_doorway(_: Percept) -> MotorCommand:
-            return wheels(0.0, c.spin)
-
-        def drive_to_wall(_: Percept) -> MotorCommand:
-            return wheels(c.speed, 0.0)
+        turn_from_doorway = steady(0.0, c.spin)
+        drive_to_wall = steady(c.speed, 0.0)
 
         return NetworkDefinition(
             name=ModuleName.PARK,

@@ -7,6 +7,8 @@ front-left 45°, 2 front-left, 3 front-right, 4 front-right 45°, 5 right, 6 bac
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from app.core.percept import BLACK, IR_SENSOR_COUNT, DoorSighting, MotorCommand, Percept
 
 LEFT_SIDE = (0, 1, 2)
@@ -61,6 +63,17 @@ def wheels(forward: float, turn: float) -> MotorCommand:
     faster and the robot turns counter-clockwise, matching the sign of a door bearing.
     """
     return MotorCommand(clip_unit(forward - turn), clip_unit(forward + turn))
+
+
+def steady(forward: float, turn: float) -> Callable[[Percept], MotorCommand]:
+    """An action that sets the same :func:`wheels` whatever the percept (a scan turn, a
+    straight drive)."""
+    command = wheels(forward, turn)
+
+    def act(_: Percept) -> MotorCommand:
+        return command
+
+    return act
 
 
 def ir_centring_turn(percept: Percept, gain: float) -> float:
