@@ -37,6 +37,7 @@ from app.scheduler.adjustment import (
     robot_load,
 )
 from app.scheduler.at_risk import needs_history, risk_events, was_at_risk
+from app.scheduler.errors import BrokenInvariant
 from app.scheduler.estimates import CORRIDOR, MapPrior, TravelCosts
 from app.scheduler.model import (
     Delivery,
@@ -46,6 +47,7 @@ from app.scheduler.model import (
     NewEvent,
     QueueEntry,
     decision_event,
+    unplanned,
 )
 from app.scheduler.ports import QueueUnit
 from app.scheduler.priority import DispatchClass, PriorityComponents, PriorityWeights
@@ -68,7 +70,8 @@ one more than the exact limit, so a longer queue is planned with the horizon."""
 
 def held_task(d: Delivery, *, current: bool) -> HeldTask:
     """The adjustment's view of a task the robot holds (or considers)."""
-    assert d.sequence is not None
+    if d.sequence is None:
+        raise unplanned(d)
     return HeldTask(
         id=d.id,
         deadline=d.deadline,
@@ -97,8 +100,10 @@ def candidates(found: Sequence[Delivery], priorities: Mapping[int, float]) -> li
 
 def assignment_of(d: Delivery, reason: str) -> Assignment:
     """The assignment for the module ``d`` is at (it must be held by a robot)."""
-    assert d.sequence is not None and d.robot_id is not None
-    assert d.lease_expires_at is not None
+    if d.sequence is None:
+        raise unplanned(d)
+    if d.robot_id is None or d.lease_expires_at is None:
+        raise BrokenInvariant(f"delivery {d.id} is assigned without a robot's lease")
     subtask_index = d.checkpoint + 1
     subtask = d.sequence.subtasks[subtask_index]
     call = subtask.modules[d.module_index]
@@ -463,7 +468,8 @@ class Dispatch:
         *,
         current: bool,
     ) -> OpenTask:
-        assert d.sequence is not None
+        if d.sequence is None:
+            raise unplanned(d)
         return OpenTask(
             id=d.id,
             plan=d.sequence,
@@ -605,7 +611,8 @@ class Dispatch:
         why = {**decision.to_json(), "plan": plan.to_json(), "going_on": going_on.to_json()}
         await self._record_etas(chosen, known)
         if not switch:
-            assert current is not None
+            if current is None:
+                raise BrokenInvariant(f"robot {self.robot_id}: kept a task it does not hold")
             assignment = self.enter(current, continue_reason)
             await self.save([current])
             if assignment is None:  # skipping finished it (the robot already was there)

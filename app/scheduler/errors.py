@@ -7,6 +7,7 @@ words a user can act on.  The API maps them to HTTP statuses: :class:`NotFound` 
 → 409, :class:`PermissionDenied` → 403, :class:`QueueFull` → 503,
 :class:`QuotaExceeded` → 429, and
 :class:`LeaseLost` is for robot workers (stop the module, call ``claim`` again).
+:class:`BrokenInvariant` is not one of them: it is a bug, not a request to refuse.
 
 A service method that raises has written nothing: each call is one transaction.
 """
@@ -76,6 +77,16 @@ class LeaseLost(DomainError):
     def __init__(self, message: str, *, reason: str) -> None:
         super().__init__(message)
         self.reason = reason
+
+
+class BrokenInvariant(Exception):
+    """A state the queue's rules exclude was reached (a task at a module without a plan,
+    a held task without its robot): a bug, never the caller's input.
+
+    Not a :class:`DomainError`: nothing the caller can correct.  The API answers 500 and
+    logs it; the robot worker stops on it rather than wait it out as a database outage.
+    Raised where ``assert`` would be, so that ``python -O`` keeps the check.
+    """
 
 
 class ReportMismatch(DomainError):

@@ -14,6 +14,7 @@ from typing import Any
 
 from app.core.modules import CATALOGUE, ModuleName
 from app.core.roles import Role
+from app.scheduler.errors import BrokenInvariant
 
 
 class DeliveryStatus(StrEnum):
@@ -305,6 +306,11 @@ def skip_count(subtask: Subtask, robot_room: str | None) -> int:
 # The queue item and what is stored next to it
 
 
+def unplanned(d: Delivery) -> BrokenInvariant:
+    """The error for a task used as planned that has no plan."""
+    return BrokenInvariant(f"delivery {d.id} ({d.status}) has no plan")
+
+
 @dataclass(frozen=True, slots=True)
 class HoldLimits:
     """How long Wait holds a task (``ERRAND_PLANNER_…``; see docs/PLANNER.md).
@@ -372,7 +378,8 @@ class Delivery:
 
     def current_call(self) -> ModuleCall:
         """The module the task is at (it must be planned and not finished)."""
-        assert self.sequence is not None
+        if self.sequence is None:
+            raise unplanned(self)
         return self.sequence.subtasks[self.checkpoint + 1].modules[self.module_index]
 
     def mark_late(self, now: datetime) -> list[NewEvent]:
@@ -665,7 +672,8 @@ class Delivery:
 
     def take_over(self, robot_id: str, now: datetime) -> NewEvent:
         """Another robot's lease expired: go back to before its pick-up (not in our gripper)."""
-        assert self.sequence is not None
+        if self.sequence is None:
+            raise unplanned(self)
         previous = self.robot_id
         was = self.checkpoint
         self.checkpoint = safe_checkpoint(self.sequence, was)
@@ -725,7 +733,8 @@ class Delivery:
 
         When that finishes the whole task it is done (its status says so).
         """
-        assert self.sequence is not None
+        if self.sequence is None:
+            raise unplanned(self)
         events: list[NewEvent] = []
         while self.module_index == 0:
             subtask = next_subtask(self.sequence, self.checkpoint)
@@ -757,7 +766,8 @@ class Delivery:
 
     def finish_subtask(self, now: datetime) -> list[NewEvent]:
         """Move the checkpoint past the current subtask; after the last one, done."""
-        assert self.sequence is not None
+        if self.sequence is None:
+            raise unplanned(self)
         self.checkpoint += 1
         self.module_index = 0
         self.attempts = 0
@@ -786,7 +796,8 @@ class Delivery:
         started_in: str | None = None,
     ) -> list[NewEvent]:
         """The current module reached its goal in ``steps``; a finished subtask checkpoints."""
-        assert self.sequence is not None
+        if self.sequence is None:
+            raise unplanned(self)
         subtask = self.sequence.subtasks[self.checkpoint + 1]
         call = subtask.modules[self.module_index]
         events = [

@@ -35,6 +35,7 @@ from app.core.modules import ModuleName
 from app.scheduler import library as lib
 from app.scheduler.dispatch import Dispatch
 from app.scheduler.errors import (
+    BrokenInvariant,
     DomainError,
     InvalidTransition,
     LeaseLost,
@@ -405,7 +406,8 @@ class QueueService:
             await unit.append_events(events)
             ranking = await self._ranking(unit, now)
             refreshed = await unit.get_delivery(delivery_id)
-        assert refreshed is not None
+        if refreshed is None:
+            raise BrokenInvariant(f"delivery {delivery_id} vanished in its own transaction")
         return self._view(refreshed, ranking.positions(), now)
 
     async def library(self) -> list[LibraryEntry]:
@@ -552,8 +554,8 @@ class QueueService:
                 events.extend(current.door_changed(event.room, event.open, now))
             elif isinstance(event, DoorBlocked):
                 events.extend(current.set_aside(now, robot_id, event.room, event.since))
-            else:
-                assert isinstance(event, RoomRecognised)
+            elif not isinstance(event, RoomRecognised):
+                raise BrokenInvariant(f"no rule for the check event {event!r}")
             finished = (current.id,) if current.status.is_terminal else ()
             current.updated_at = now
             await self._save_all(unit, held)
@@ -689,7 +691,8 @@ class QueueService:
         )
         if call.module == ModuleName.FIND_OBJECT:
             room = event.started_in
-            assert room is not None
+            if room is None:
+                raise BrokenInvariant(f"delivery {d.id}: find_object done in no known room")
             return [(find_key(room, chained=not ran_before), float(event.steps))]
         came_from = None if before is None else before.get("started_in")
         if not ran_before or before is None or before.get("module") != ModuleName.NAVIGATE:
