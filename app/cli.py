@@ -360,15 +360,26 @@ def cmd_experiment(args: argparse.Namespace) -> None:
     import time
     from pathlib import Path
 
+    from app.experiments.pool import default_workers
     from app.experiments.runner import TaskFileError
     from app.experiments.suite import run_experiment
 
+    try:
+        workers = args.workers or default_workers()
+    except ValueError as exc:
+        raise CliError(f"errand: {exc}", EXIT_USAGE) from None
     out = Path(args.out or f"var/experiments/{args.name}")
     tasks = Path(args.tasks) if args.tasks else None
     started = time.perf_counter()
     try:
         run_experiment(
-            args.name, out, seed=args.seed, tasks=tasks, estimates=args.estimates, sets=args.sets
+            args.name,
+            out,
+            seed=args.seed,
+            tasks=tasks,
+            estimates=args.estimates,
+            sets=args.sets,
+            workers=workers,
         )
     except TaskFileError as exc:
         raise CliError(f"errand: {exc}", EXIT_USAGE) from None
@@ -453,6 +464,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     experiment.add_argument(
         "--sets", type=_positive, default=20, help="generalise: how many task sets (default 20)"
+    )
+    experiment.add_argument(
+        "--workers",
+        type=_positive,
+        default=None,
+        help="processes the independent runs share (default ERRAND_EXPERIMENT_WORKERS, "
+        "else the CPU count; 1 runs them one after another; the results are the same)",
     )
     experiment.set_defaults(func=cmd_experiment)
 

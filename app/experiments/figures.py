@@ -1,14 +1,18 @@
 """Figures of a run: trajectory (OpenCV map), module/behaviour timeline, location over time.
 
 Charts use matplotlib's Agg backend (no display); maps come from the simulator's
-OpenCV renderer.  Every function writes a PNG and returns its path.
+OpenCV renderer.  Every function writes a PNG and returns its path; they may be called
+from several threads (pyplot's state is not shared between two at once).
 """
 
 from __future__ import annotations
 
+import functools
 import json
-from collections.abc import Sequence
+import threading
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import ParamSpec, TypeVar
 
 import matplotlib
 
@@ -18,8 +22,24 @@ import matplotlib.pyplot as plt
 
 from app.experiments.runner import RunResult
 from app.robot.render import render_png
+from app.robot.sim import Simulator
 
 PLACES = ("room1", "room2", "room3", "room4", "corridor")
+
+P = ParamSpec("P")
+R = TypeVar("R")
+_DRAWING = threading.RLock()
+
+
+def _one_at_a_time(fn: Callable[P, R]) -> Callable[P, R]:
+    """Run ``fn`` holding the figures' lock (pyplot keeps global state)."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: P.args, **kwargs: P.kwargs) -> R:
+        with _DRAWING:
+            return fn(*args, **kwargs)
+
+    return wrapper
 
 
 def _segments(
@@ -34,6 +54,7 @@ def _segments(
     return runs
 
 
+@_one_at_a_time
 def timeline_png(result: RunResult, path: Path, *, title: str = "") -> Path:
     """Fig. 10: the chosen module (top) and behaviour (bottom) over steps."""
     end = result.total_steps
@@ -60,6 +81,7 @@ def timeline_png(result: RunResult, path: Path, *, title: str = "") -> Path:
     return path
 
 
+@_one_at_a_time
 def locations_png(
     runs: Sequence[tuple[str, RunResult]], path: Path, *, title: str = "robot's location"
 ) -> Path:
@@ -85,6 +107,7 @@ def locations_png(
     return path
 
 
+@_one_at_a_time
 def task_steps_png(without: RunResult, with_: RunResult, path: Path) -> Path:
     """Steps each task was worked on, without and with sequence adjustment (Fig. 11a)."""
     orders = [t.order for t in without.tasks]
@@ -108,6 +131,7 @@ def task_steps_png(without: RunResult, with_: RunResult, path: Path) -> Path:
     return path
 
 
+@_one_at_a_time
 def speed_png(
     runs: Sequence[tuple[str, Sequence[float]]], opens_at: int, path: Path, *, title: str = ""
 ) -> Path:
@@ -131,6 +155,7 @@ def speed_png(
     return path
 
 
+@_one_at_a_time
 def over_limit_png(ours: Sequence[float], paper: Sequence[float], path: Path) -> Path:
     """Generalisation: ours/limit per task set, optimise and paper mode (1 = the limit)."""
     xs = range(1, len(ours) + 1)
@@ -154,8 +179,13 @@ def over_limit_png(ours: Sequence[float], paper: Sequence[float], path: Path) ->
 
 
 def trajectory_png(result: RunResult, path: Path) -> Path:
-    """Fig. 9: the office with the robot's whole trail."""
+    """Fig. 9: the office with the robot's whole trail (OpenCV: no lock needed)."""
     return render_png(result.sim, path, trail=result.trail)
+
+
+def map_png(sim: Simulator, path: Path) -> Path:
+    """The office as ``sim`` left it, with the trail it keeps."""
+    return render_png(sim, path)
 
 
 def write_run(result: RunResult, out: Path, *, title: str = "") -> list[Path]:

@@ -8,12 +8,13 @@ mode (the default), through the real planner, queue, worker and simulator, all o
 simulator seed S and starting from the same database (warm or cold estimates).  Its
 limit is the exhaustive-order search over legs measured once for the seed
 (:func:`app.experiments.limit.cached_travel`).  :func:`summarise` reduces the sets to
-the figures the issue asks for.
+the figures the issue asks for.  The runs go to a :class:`~app.experiments.pool.Runs`
+(one after another, or in a pool of processes with the same results); a progress line
+per set is printed when its three runs are done, in the sets' order.
 """
 
 from __future__ import annotations
 
-import asyncio
 import json
 import random
 import statistics
@@ -24,15 +25,9 @@ from typing import Any, TextIO
 
 from app.core.config import PlannerMode
 from app.experiments import figures
-from app.experiments.limit import TravelTable, best_order, cached_travel, limit_beaten
-from app.experiments.runner import (
-    Estimates,
-    RunResult,
-    Scenario,
-    TaskSpec,
-    run_scenario,
-    warm_database,
-)
+from app.experiments.limit import TravelTable, best_order, limit_beaten
+from app.experiments.pool import Runs
+from app.experiments.runner import Estimates, RunResult, Scenario, TaskSpec
 from app.robot.world import World, load_world
 
 SET_SIZE = 7
@@ -133,6 +128,7 @@ def generalise(
     estimates: Estimates | str = Estimates.WARM,
     world: World | None = None,
     progress: TextIO | None = None,
+    runs: Runs | None = None,
 ) -> dict[str, Any]:
     """Run the experiment (module docstring) into ``out``; a line per set on ``progress``."""
     if sets < 1:
@@ -140,18 +136,18 @@ def generalise(
     world = world or load_world()
     stream = progress if progress is not None else sys.stderr
     scenarios = generate_sets(seed, sets, list(world.rooms))
-    warm = Estimates(estimates) is Estimates.WARM
-    begin = asyncio.run(warm_database(world, seed)) if warm else None
-    table = cached_travel(world, seed)
+    pool = runs or Runs(1)
+    travel = pool.travel(world, seed)
+    begin = pool.start_database(world, seed, estimates)
+    pending = [
+        {mode: pool.scenario(scenario, seed, mode, world=world, start_from=begin) for mode in MODES}
+        for scenario in scenarios
+    ]
+    table = travel.result()
     entries = []
-    for k, scenario in enumerate(scenarios):
-        runs = {
-            mode: asyncio.run(
-                run_scenario(scenario, seed=seed, mode=mode, world=world, start_from=begin)
-            )
-            for mode in MODES
-        }
-        entry = set_result(scenario, runs, table)
+    for k, (scenario, futures) in enumerate(zip(scenarios, pending, strict=True)):
+        done = {mode: future.result()[0] for mode, future in futures.items()}
+        entry = set_result(scenario, done, table)
         entries.append(entry)
         print(
             f"set {k + 1}/{sets}: without {entry['without_steps']}, paper {entry['paper_steps']}, "

@@ -245,16 +245,32 @@ WARM_UP_TASK_SEED = 100_000
 TERMINAL = frozenset({"done", "failed", "cancelled"})
 
 _files: tempfile.TemporaryDirectory[str] | None = None
+_folder: Path | None = None
 _template: Path | None = None
 _warm: dict[tuple[int, int, int], tuple[World, Path]] = {}
 
 
-def _scratch() -> Path:
+def scratch_folder() -> Path:
     """A folder for this process's template and warm databases (removed at exit)."""
-    global _files
-    if _files is None:
+    global _files, _folder
+    if _folder is None:
         _files = tempfile.TemporaryDirectory(prefix="errand-runs-")
-    return Path(_files.name)
+        _folder = Path(_files.name)
+    return _folder
+
+
+def use_scratch_folder(parent: Path, template: Path | None = None) -> Path:
+    """Keep this process's template and warm databases in a new folder inside ``parent``.
+
+    For a pool process, which ends without running exit hooks: the process that
+    started it removes ``parent``.  ``template``: another process's
+    :func:`template_database`, to copy instead of making one.
+    """
+    global _folder, _template
+    _folder = Path(tempfile.mkdtemp(prefix="run-", dir=parent))
+    _template = template
+    _warm.clear()
+    return _folder
 
 
 def copy_database(source: Path, target: Path) -> None:
@@ -274,7 +290,7 @@ async def template_database() -> Path:
     """A database migrated to head with the run's operator, made once per process."""
     global _template
     if _template is None:
-        path = _scratch() / "template.db"
+        path = scratch_folder() / "template.db"
         url = _sqlite_url(path)
         await asyncio.to_thread(migrate.upgrade, url)
         office = _office(url, load_world(), 1, PlannerMode.OFF, None)
@@ -299,7 +315,7 @@ async def warm_database(world: World, seed: int, deliveries: int = WARM_UP_DELIV
     hit = _warm.get(key)
     if hit is not None and hit[0] is world:
         return hit[1]
-    path = _scratch() / f"warm-{seed}-{deliveries}-{len(_warm)}.db"
+    path = scratch_folder() / f"warm-{seed}-{deliveries}-{len(_warm)}.db"
     copy_database(await template_database(), path)
     pairs = [random_task(world, WARM_UP_TASK_SEED + 30 * seed + i)[1:] for i in range(deliveries)]
     scenario = Scenario(

@@ -5,14 +5,19 @@ Each experiment runs the real planner, queue, worker and simulator at speed 0
 *changing*, which by definition has no planner (:mod:`app.experiments.reactive`).  Each
 writes ``results.json``, ``report.md`` and PNG figures into its folder and returns the
 results.
+
+The runs of an experiment are independent of each other and go to a
+:class:`~app.experiments.pool.Runs` (in this process, or a pool of processes with the
+same results); ``all`` runs its four experiments side by side when there is a pool.
 """
 
 from __future__ import annotations
 
-import asyncio
 import json
 import math
+import sys
 from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,8 +25,8 @@ from typing import Any
 from app.core.config import PlannerMode
 from app.experiments import figures
 from app.experiments.generalise import generalise
-from app.experiments.limit import best_order, cached_travel, limit_beaten
-from app.experiments.reactive import run_reactive
+from app.experiments.limit import best_order, limit_beaten
+from app.experiments.pool import Runs
 from app.experiments.runner import (
     DoorEvent,
     Estimates,
@@ -29,11 +34,8 @@ from app.experiments.runner import (
     Scenario,
     TaskSpec,
     load_scenario,
-    run_scenario,
-    warm_database,
 )
 from app.robot.driver import random_task
-from app.robot.render import render_png
 from app.robot.sim import Simulator
 from app.robot.world import World, load_world
 
@@ -56,10 +58,8 @@ def _write(out: Path, results: dict[str, Any], report: str) -> dict[str, Any]:
     return results
 
 
-def _run(
-    scenario: Scenario, seed: int, mode: PlannerMode = PlannerMode.OPTIMISE, **kw: Any
-) -> RunResult:
-    return asyncio.run(run_scenario(scenario, seed=seed, mode=mode, **kw))
+def _result(future: Future[tuple[RunResult, Any]]) -> RunResult:
+    return future.result()[0]
 
 
 def _acting_modules(result: RunResult) -> list[str]:
@@ -74,25 +74,32 @@ def _acting_modules(result: RunResult) -> list[str]:
 # ------------------------------------------------------------------------------ single
 
 
-def single(out: Path, *, seed: int = 1, world: World | None = None) -> dict[str, Any]:
+def single(
+    out: Path, *, seed: int = 1, world: World | None = None, runs: Runs | None = None
+) -> dict[str, Any]:
     """Figs 9–10: room2→room1 and room4→room3 from the corridor."""
     world = world or load_world()
-    runs: list[dict[str, Any]] = []
+    runs = runs or Runs(1)
+    pairs = (("room2", "room1"), ("room4", "room3"))
+    futures = [
+        runs.scenario(Scenario("corridor", (TaskSpec(1, src, dst, 5000),)), seed, world=world)
+        for src, dst in pairs
+    ]
+    entries: list[dict[str, Any]] = []
     lines = [
         "# Single deliveries (Figs 9–10)\n",
         "| from | to | steps | delivered | module changes |",
         "|---|---|---|---|---|",
     ]
-    for src, dst in (("room2", "room1"), ("room4", "room3")):
-        scenario = Scenario("corridor", (TaskSpec(1, src, dst, 5000),))
-        result = _run(scenario, seed, world=world)
+    for (src, dst), future in zip(pairs, futures, strict=True):
+        result = _result(future)
         name = f"{src}_{dst}"
         figures.trajectory_png(result, out / f"trajectory_{name}.png")
         figures.timeline_png(
             result, out / f"timeline_{name}.png", title=f"{src} → {dst}: modules and behaviours"
         )
         modules = _acting_modules(result)
-        runs.append(
+        entries.append(
             {
                 "from": src,
                 "to": dst,
@@ -107,9 +114,9 @@ def single(out: Path, *, seed: int = 1, world: World | None = None) -> dict[str,
             f"| {src} | {dst} | {result.total_steps} | {result.delivered == 1} | {len(modules)} |"
         )
     lines.append("")
-    for r in runs:
+    for r in entries:
         lines.append(f"- {r['from']}→{r['to']}: {' → '.join(r['modules'])}")
-    return _write(out, {"seed": seed, "runs": runs}, "\n".join(lines) + "\n")
+    return _write(out, {"seed": seed, "runs": entries}, "\n".join(lines) + "\n")
 
 
 # ------------------------------------------------------------------------------ seven
@@ -132,11 +139,11 @@ def _reduction(without: int, with_: int) -> float:
     return round(100.0 * (without - with_) / without, 2)
 
 
-def start_database(world: World, seed: int, estimates: Estimates | str) -> Path | None:
+def start_database(
+    world: World, seed: int, estimates: Estimates | str, runs: Runs | None = None
+) -> Path | None:
     """The database measured runs start on: warm's copy source, or None (a fresh one)."""
-    if Estimates(estimates) is Estimates.WARM:
-        return asyncio.run(warm_database(world, seed))
-    return None
+    return (runs or Runs(1)).start_database(world, seed, estimates)
 
 
 def compare(
@@ -145,9 +152,11 @@ def compare(
     world: World,
     start_from: Path | None = None,
     modes: Sequence[PlannerMode] = (PlannerMode.OFF, PlannerMode.OPTIMISE),
-) -> list[RunResult]:
+    runs: Runs | None = None,
+) -> list[Future[tuple[RunResult, Any]]]:
     """The same scenario in each of ``modes`` (default: without and with adjustment)."""
-    return [_run(scenario, seed, mode=m, world=world, start_from=start_from) for m in modes]
+    runs = runs or Runs(1)
+    return [runs.scenario(scenario, seed, m, world=world, start_from=start_from) for m in modes]
 
 
 def seven(
@@ -158,16 +167,21 @@ def seven(
     world: World | None = None,
     others: Sequence[str] = OTHER_SETS,
     estimates: Estimates | str = Estimates.WARM,
+    runs: Runs | None = None,
 ) -> dict[str, Any]:
     """Fig 11: the seven tasks without adjustment, with it (the default mode, optimise)
     and in paper mode (Eq 5), the limit, and other task sets."""
     world = world or load_world()
+    runs = runs or Runs(1)
     path = tasks or SEVEN_FILE
     scenario = load_scenario(path, world)
-    begin = start_database(world, seed, estimates)
-    without, with_, paper = compare(
-        scenario, seed, world, begin, (PlannerMode.OFF, PlannerMode.OPTIMISE, PlannerMode.PAPER)
-    )
+    travel = runs.travel(world, seed)
+    begin = runs.start_database(world, seed, estimates)
+    modes = (PlannerMode.OFF, PlannerMode.OPTIMISE, PlannerMode.PAPER)
+    mains = compare(scenario, seed, world, begin, modes, runs)
+    scenarios = [load_scenario(TASKS_DIR / f"{name}.json", world) for name in others]
+    pending = [compare(other, seed, world, begin, runs=runs) for other in scenarios]
+    without, with_, paper = (_result(f) for f in mains)
     figures.locations_png(
         [("without adjustment", without), ("with adjustment", with_)],
         out / "locations.png",
@@ -177,7 +191,7 @@ def seven(
     figures.trajectory_png(with_, out / "trajectory_with.png")
     figures.task_steps_png(without, with_, out / "task_steps.png")
     start = scenario.start if isinstance(scenario.start, str) else "corridor"
-    table = cached_travel(world, seed)
+    table = travel.result()
     best, best_on_time, tried = best_order(scenario.tasks, table, start)
     limit = best_on_time or best
     real = [
@@ -205,9 +219,8 @@ def seven(
         "published": PAPER["seven"],
         "other_sets": [],
     }
-    for name in others:
-        other = load_scenario(TASKS_DIR / f"{name}.json", world)
-        a, b = compare(other, seed, world, begin)
+    for name, other, pair in zip(others, scenarios, pending, strict=True):
+        a, b = (_result(f) for f in pair)
         results["other_sets"].append(
             {
                 "name": name,
@@ -346,10 +359,16 @@ CHANGING = {
 
 
 def changing(
-    out: Path, *, seed: int = 1, world: World | None = None, opens_at: int | None = None
+    out: Path,
+    *,
+    seed: int = 1,
+    world: World | None = None,
+    opens_at: int | None = None,
+    runs: Runs | None = None,
 ) -> dict[str, Any]:
     """Fig 12: reactive baseline against the hybrid system with a closed door."""
     world = world or load_world()
+    runs = runs or Runs(1)
     results: dict[str, Any] = {"seed": seed}
     lines = [
         "# Changing environment (Fig. 12)\n",
@@ -357,26 +376,34 @@ def changing(
         "mean speed while closed | still steps while closed | distance to door when still |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    for name, spec in CHANGING.items():
+    pending = []
+    for spec in CHANGING.values():
         opens = opens_at or int(spec["opens_at"])  # type: ignore[call-overload]
         room = str(spec["room"])
         doors = (DoorEvent(0, room, False), DoorEvent(opens, room, True))
-        watch_r = DoorWatch(world, room)
-        reactive = run_reactive(
+        scenario = Scenario(
+            str(spec["start"]), (TaskSpec(1, str(spec["from"]), str(spec["to"]), 6000),), doors
+        )
+        reactive_run = runs.reactive(
             world,
             seed=seed,
             start=str(spec["start"]),
             from_room=str(spec["from"]),
             to_room=str(spec["to"]),
             doors=doors,
-            observe=watch_r,
+            observe=DoorWatch(world, room),
         )
+        hybrid_run = runs.scenario(
+            scenario, seed, world=world, observe=DoorWatch(world, room), step_limit=6000
+        )
+        pending.append((opens, reactive_run, hybrid_run))
+    for (name, spec), (opens, reactive_run, hybrid_run) in zip(
+        CHANGING.items(), pending, strict=True
+    ):
+        reactive, watch_r = reactive_run.result()
+        hybrid, watch_h = hybrid_run.result()
+        assert isinstance(watch_r, DoorWatch) and isinstance(watch_h, DoorWatch)
         truth = reactive.sim.ground_truth()
-        watch_h = DoorWatch(world, room)
-        scenario = Scenario(
-            str(spec["start"]), (TaskSpec(1, str(spec["from"]), str(spec["to"]), 6000),), doors
-        )
-        hybrid = _run(scenario, seed, world=world, observe=watch_h, step_limit=6000)
         entry: dict[str, Any] = {
             "description": spec["description"],
             "door_opens_at": opens,
@@ -400,7 +427,7 @@ def changing(
             },
         }
         results[name] = entry
-        render_png(reactive.sim, out / f"trajectory_{name}_reactive.png")
+        figures.map_png(reactive.sim, out / f"trajectory_{name}_reactive.png")
         figures.trajectory_png(hybrid, out / f"trajectory_{name}_hybrid.png")
         figures.speed_png(
             [("reactive", watch_r.speeds), ("hybrid", watch_h.speeds)],
@@ -422,17 +449,28 @@ def changing(
 
 
 def random_starts(
-    out: Path, *, seed: int = 1, count: int = 30, world: World | None = None
+    out: Path,
+    *,
+    seed: int = 1,
+    count: int = 30,
+    world: World | None = None,
+    runs: Runs | None = None,
 ) -> dict[str, Any]:
     """Table 3: ``count`` random deliveries from random start poses (seeded)."""
     world = world or load_world()
+    pool = runs or Runs(1)
     base = (seed - 1) * count
-    runs: list[tuple[dict[str, Any], RunResult]] = []
-    for i in range(count):
-        pose, src, dst = random_task(world, base + i)
-        scenario = Scenario(pose, (TaskSpec(1, src, dst, 8000),))
-        result = _run(scenario, seed, world=world, step_limit=8000)
-        runs.append(
+    tasks = [random_task(world, base + i) for i in range(count)]
+    futures = [
+        pool.scenario(
+            Scenario(pose, (TaskSpec(1, src, dst, 8000),)), seed, world=world, step_limit=8000
+        )
+        for pose, src, dst in tasks
+    ]
+    done: list[tuple[dict[str, Any], RunResult]] = []
+    for i, ((pose, src, dst), future) in enumerate(zip(tasks, futures, strict=True)):
+        result = _result(future)
+        done.append(
             (
                 {
                     "task_seed": base + i,
@@ -450,7 +488,7 @@ def random_starts(
                 result,
             )
         )
-    ok = [(r, res) for r, res in runs if r["delivered"]]
+    ok = [(r, res) for r, res in done if r["delivered"]]
     steps = [r["steps"] for r, _ in ok]
     results: dict[str, Any] = {
         "seed": seed,
@@ -459,7 +497,7 @@ def random_starts(
         "min_steps": min(steps) if steps else None,
         "mean_steps": round(sum(steps) / len(steps), 1) if steps else None,
         "max_steps": max(steps) if steps else None,
-        "runs": [r for r, _ in runs],
+        "runs": [r for r, _ in done],
         "paper": PAPER["random"],
     }
     if ok:
@@ -481,7 +519,7 @@ def random_starts(
     ]
     lines += [
         f"| {r['task_seed']} | {r['from']} | {r['to']} | {r['steps']} | {r['delivered']} |"
-        for r, _ in runs
+        for r, _ in done
     ]
     return _write(out, results, "\n".join(lines) + "\n")
 
@@ -504,20 +542,51 @@ def run_experiment(
     tasks: Path | None = None,
     estimates: Estimates | str = Estimates.WARM,
     sets: int = 20,
+    workers: int | None = None,
 ) -> dict[str, Any]:
     """Run experiment ``name`` (or ``all``: the paper's four, one sub-folder each) into ``out``.
 
     ``generalise`` (``sets`` generated task sets, :mod:`app.experiments.generalise`) is
-    not part of ``all``.
+    not part of ``all``.  ``workers``: processes for the runs (:mod:`app.experiments.pool`;
+    1 runs them one after another in this process; the results are the same).
     """
+    with Runs(workers) as runs:
+        return _experiment(name, out, runs, seed=seed, tasks=tasks, estimates=estimates, sets=sets)
+
+
+ALL_FIRST = ("seven", "random", "changing", "single")
+"""The order ``all`` starts its experiments in side by side: the longest first."""
+
+
+def _experiment(
+    name: str,
+    out: Path,
+    runs: Runs,
+    *,
+    seed: int,
+    tasks: Path | None,
+    estimates: Estimates | str,
+    sets: int,
+) -> dict[str, Any]:
     world = load_world()
     if name == "all":
-        return {
-            n: run_experiment(n, out / n, seed=seed, tasks=tasks, estimates=estimates)
-            for n in EXPERIMENTS
-        }
+
+        def one(n: str) -> dict[str, Any]:
+            result = _experiment(
+                n, out / n, runs, seed=seed, tasks=tasks, estimates=estimates, sets=sets
+            )
+            print(f"experiment {n}: done", file=sys.stderr, flush=True)
+            return result
+
+        if not runs.parallel:
+            return {n: one(n) for n in EXPERIMENTS}
+        # Each experiment waits on its runs in a thread of this process, so that the
+        # pool always has the runs of all four to work on.
+        with ThreadPoolExecutor(len(ALL_FIRST), thread_name_prefix="experiment") as threads:
+            started = {n: threads.submit(one, n) for n in ALL_FIRST}
+            return {n: started[n].result() for n in EXPERIMENTS}
     if name == "seven":
-        return seven(out, seed=seed, tasks=tasks, world=world, estimates=estimates)
+        return seven(out, seed=seed, tasks=tasks, world=world, estimates=estimates, runs=runs)
     if name == "generalise":
-        return generalise(out, sets=sets, seed=seed, estimates=estimates, world=world)
-    return EXPERIMENTS[name](out, seed=seed, world=world)
+        return generalise(out, sets=sets, seed=seed, estimates=estimates, world=world, runs=runs)
+    return EXPERIMENTS[name](out, seed=seed, world=world, runs=runs)

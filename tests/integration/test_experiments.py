@@ -199,6 +199,7 @@ async def test_a_warm_database_has_learned_travel_costs_and_nothing_open(tmp_pat
         ["experiment", "generalise", "--sets", "0"],
         ["experiment", "generalise", "--sets", "many"],
         ["experiment", "seven", "--estimates", "hot"],
+        ["experiment", "single", "--workers", "0"],
     ],
 )
 def test_bad_experiment_arguments_are_usage_errors_that_name_the_option(
