@@ -15,7 +15,8 @@ import shutil
 import socket
 import subprocess
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -63,14 +64,17 @@ class Server:
         return "\n".join(text.splitlines()[-lines:])
 
 
-@pytest.fixture(scope="session")
-def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
-    """``errand serve`` on a free port with its robot worker; always stopped afterwards.
+@contextmanager
+def running_server(
+    folder: Path, settings: Mapping[str, str], *, unset: tuple[str, ...] = ()
+) -> Iterator[Server]:
+    """``errand serve`` on a free port with its robot worker, on a fresh migrated SQLite
+    file in ``folder``, with ``settings`` (``ERRAND_…``) over the environment and the
+    variables ``unset`` removed from it; always stopped afterwards.
 
     The test binds the listening socket and hands it to the server (``--fd``), so the
     first request simply waits in the socket's backlog until the service is up.
     """
-    folder = tmp_path_factory.mktemp("errand-browser")
     listener = socket.socket()
     listener.bind(("127.0.0.1", 0))
     listener.listen(64)
@@ -80,11 +84,10 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
         "ERRAND_DATABASE_URL": f"sqlite+aiosqlite:///{folder / 'errand.db'}",
         "ERRAND_ADMIN_PASSWORD": ADMIN_PASSWORD,
         "ERRAND_SIM_SPEED": "1",
-        # one member submits hundreds at once here; the open limit is tested elsewhere
-        "ERRAND_MAX_OPEN_PER_USER": "100000",
-        # a robot held up at a closed door is announced after 3 s here (30 s by default)
-        "ERRAND_STALL_NOTICE_S": "3",
+        **settings,
     }
+    for name in unset:
+        env.pop(name, None)
     subprocess.run(
         [*_errand(), "db", "upgrade"], env=env, cwd=ROOT, check=True, capture_output=True
     )
@@ -110,6 +113,19 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
         except subprocess.TimeoutExpired:
             process.kill()
             process.wait(timeout=STOP_TIMEOUT_S)
+
+
+@pytest.fixture(scope="session")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
+    """The default office's server, shared by the session's tests."""
+    settings = {
+        # one member submits hundreds at once here; the open limit is tested elsewhere
+        "ERRAND_MAX_OPEN_PER_USER": "100000",
+        # a robot held up at a closed door is announced after 3 s here (30 s by default)
+        "ERRAND_STALL_NOTICE_S": "3",
+    }
+    with running_server(tmp_path_factory.mktemp("errand-browser"), settings) as running:
+        yield running
 
 
 def _wait_healthy(server: Server) -> None:
@@ -242,14 +258,21 @@ def sign_in(page: Page, username: str, password: str) -> None:
     page.locator("#live-status[data-state=live]").wait_for()
 
 
-@pytest.fixture
-def pages(browser: Browser, server: Server) -> Iterator[Pages]:
-    """Pages for one test; the test fails if any of them logged a console error."""
+@contextmanager
+def open_pages(browser: Browser, server: Server) -> Iterator[Pages]:
+    """Pages on ``server``, closed afterwards; fails if any of them logged a console error."""
     opened = Pages(browser, server.base_url)
     yield opened
     for context in opened.contexts:
         context.close()
     assert opened.errors == [], "\n".join(opened.errors)
+
+
+@pytest.fixture
+def pages(browser: Browser, server: Server) -> Iterator[Pages]:
+    """Pages for one test; the test fails if any of them logged a console error."""
+    with open_pages(browser, server) as opened:
+        yield opened
 
 
 def screenshot(page: Page, name: str, *, full_page: bool = True) -> None:

@@ -6,9 +6,6 @@ at real-time speed so that both robots are seen at work.
 
 from __future__ import annotations
 
-import os
-import socket
-import subprocess
 from collections.abc import Iterator
 
 import httpx
@@ -17,12 +14,10 @@ from playwright.sync_api import Browser, Page, expect
 
 from tests.browser.conftest import (
     ADMIN_PASSWORD,
-    ROOT,
-    STOP_TIMEOUT_S,
     Pages,
     Server,
-    _errand,
-    _wait_healthy,
+    open_pages,
+    running_server,
     screenshot,
 )
 
@@ -33,52 +28,18 @@ WORK_TIMEOUT_MS = 60_000  # both robots claimed a delivery and are driving
 
 @pytest.fixture(scope="module")
 def two_robot_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
-    folder = tmp_path_factory.mktemp("errand-two-robots")
-    listener = socket.socket()
-    listener.bind(("127.0.0.1", 0))
-    listener.listen(64)
-    port = int(listener.getsockname()[1])
-    env = {
-        **os.environ,
-        "ERRAND_DATABASE_URL": f"sqlite+aiosqlite:///{folder / 'errand.db'}",
-        "ERRAND_ADMIN_PASSWORD": ADMIN_PASSWORD,
-        "ERRAND_SIM_SPEED": "1",
-        "ERRAND_WORLD": "office-two-robots",
-    }
-    env.pop("ERRAND_WORLD_URL", None)
-    subprocess.run(
-        [*_errand(), "db", "upgrade"], env=env, cwd=ROOT, check=True, capture_output=True
-    )
-    log = folder / "serve.log"
-    with listener, log.open("wb") as out:
-        process = subprocess.Popen(
-            [*_errand(), "serve", "--fd", str(listener.fileno())],
-            env=env,
-            cwd=ROOT,
-            stdout=out,
-            stderr=subprocess.STDOUT,
-            pass_fds=(listener.fileno(),),
-        )
-    running = Server(f"http://127.0.0.1:{port}", log, process)
-    try:
-        _wait_healthy(running)
+    with running_server(
+        tmp_path_factory.mktemp("errand-two-robots"),
+        {"ERRAND_WORLD": "office-two-robots"},
+        unset=("ERRAND_WORLD_URL",),
+    ) as running:
         yield running
-    finally:
-        process.terminate()
-        try:
-            process.wait(timeout=STOP_TIMEOUT_S)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait(timeout=STOP_TIMEOUT_S)
 
 
 @pytest.fixture
 def pages(browser: Browser, two_robot_server: Server) -> Iterator[Pages]:
-    opened = Pages(browser, two_robot_server.base_url)
-    yield opened
-    for context in opened.contexts:
-        context.close()
-    assert opened.errors == [], "\n".join(opened.errors)
+    with open_pages(browser, two_robot_server) as opened:
+        yield opened
 
 
 def submit_two(base_url: str) -> list[int]:
