@@ -45,7 +45,7 @@ from app.scheduler.model import (
     QueueEntry,
     TravelStat,
 )
-from app.scheduler.ports import QueueStore
+from app.scheduler.ports import DeliveryQuery, QueueStore
 from app.scheduler.stalls import SET_ASIDE_KINDS, set_aside_room
 
 _OPEN = sorted(OPEN_STATUSES)
@@ -219,44 +219,31 @@ class SqlQueueUnit:
             setattr(row, name, value)
         # no flush: the unit of work writes changed rows at the next query or the commit
 
-    async def list_deliveries(
-        self,
-        *,
-        user_id: int | None = None,
-        status: DeliveryStatus | None = None,
-        command: str | None = None,
-        from_room: str | None = None,
-        to_room: str | None = None,
-        since: datetime | None = None,
-        until: datetime | None = None,
-        note_contains: str | None = None,
-        before_id: int | None = None,
-        limit: int = 100,
-        offset: int = 0,
-    ) -> list[Delivery]:
+    async def list_deliveries(self, query: DeliveryQuery) -> list[Delivery]:
+        q = query
         statement = select(DeliveryRow)
-        if user_id is not None:
-            statement = statement.where(DeliveryRow.user_id == user_id)
-        if status is not None:
-            statement = statement.where(DeliveryRow.status == status)
-        if command is not None:
-            statement = statement.where(DeliveryRow.command == command)
-        if from_room is not None:
-            statement = statement.where(DeliveryRow.from_room == from_room)
-        if to_room is not None:
-            statement = statement.where(DeliveryRow.to_room == to_room)
-        if since is not None:
-            statement = statement.where(DeliveryRow.created_at >= since)
-        if until is not None:
-            statement = statement.where(DeliveryRow.created_at < until)
-        if note_contains is not None:
+        if q.user_id is not None:
+            statement = statement.where(DeliveryRow.user_id == q.user_id)
+        if q.status is not None:
+            statement = statement.where(DeliveryRow.status == q.status)
+        if q.command is not None:
+            statement = statement.where(DeliveryRow.command == q.command)
+        if q.from_room is not None:
+            statement = statement.where(DeliveryRow.from_room == q.from_room)
+        if q.to_room is not None:
+            statement = statement.where(DeliveryRow.to_room == q.to_room)
+        if q.since is not None:
+            statement = statement.where(DeliveryRow.created_at >= q.since)
+        if q.until is not None:
+            statement = statement.where(DeliveryRow.created_at < q.until)
+        if q.note_contains is not None:
             # lower() folds ASCII letters on both databases (PostgreSQL also others)
             statement = statement.where(
-                func.lower(DeliveryRow.note).contains(ascii_lower(note_contains), autoescape=True)
+                func.lower(DeliveryRow.note).contains(ascii_lower(q.note_contains), autoescape=True)
             )
-        if before_id is not None:
-            statement = statement.where(DeliveryRow.id < before_id)
-        statement = statement.order_by(DeliveryRow.id.desc()).limit(limit).offset(offset)
+        if q.before_id is not None:
+            statement = statement.where(DeliveryRow.id < q.before_id)
+        statement = statement.order_by(DeliveryRow.id.desc()).limit(q.limit).offset(q.offset)
         return [_to_delivery(r) for r in await self._rows(statement)]
 
     async def pickup_times(self, delivery_ids: Collection[int]) -> dict[int, datetime]:

@@ -27,7 +27,7 @@ from app.scheduler.model import (
     QueueEntry,
     TravelStat,
 )
-from app.scheduler.ports import QueueStore
+from app.scheduler.ports import DeliveryQuery, QueueStore
 from app.scheduler.stalls import set_aside_room
 
 
@@ -140,36 +140,23 @@ class InMemoryQueueUnit:
                     d, eta_pickup_at=pickup, eta_delivered_at=delivered
                 )
 
-    async def list_deliveries(
-        self,
-        *,
-        user_id: int | None = None,
-        status: DeliveryStatus | None = None,
-        command: str | None = None,
-        from_room: str | None = None,
-        to_room: str | None = None,
-        since: datetime | None = None,
-        until: datetime | None = None,
-        note_contains: str | None = None,
-        before_id: int | None = None,
-        limit: int = 100,
-        offset: int = 0,
-    ) -> list[Delivery]:
-        needle = None if note_contains is None else ascii_lower(note_contains)
+    async def list_deliveries(self, query: DeliveryQuery) -> list[Delivery]:
+        q = query
+        needle = None if q.note_contains is None else ascii_lower(q.note_contains)
         found = [
             replace(d)
             for d in sorted(self._s.deliveries.values(), key=lambda d: -d.id)
-            if (user_id is None or d.user_id == user_id)
-            and (status is None or d.status is status)
-            and (command is None or d.command == command)
-            and (from_room is None or d.from_room == from_room)
-            and (to_room is None or d.to_room == to_room)
-            and (since is None or d.created_at >= since)
-            and (until is None or d.created_at < until)
+            if (q.user_id is None or d.user_id == q.user_id)
+            and (q.status is None or d.status is q.status)
+            and (q.command is None or d.command == q.command)
+            and (q.from_room is None or d.from_room == q.from_room)
+            and (q.to_room is None or d.to_room == q.to_room)
+            and (q.since is None or d.created_at >= q.since)
+            and (q.until is None or d.created_at < q.until)
             and (needle is None or (d.note is not None and needle in ascii_lower(d.note)))
-            and (before_id is None or d.id < before_id)
+            and (q.before_id is None or d.id < q.before_id)
         ]
-        return found[offset : offset + limit]
+        return found[q.offset : q.offset + q.limit]
 
     async def pickup_times(self, delivery_ids: Collection[int]) -> dict[int, datetime]:
         wanted = set(delivery_ids)

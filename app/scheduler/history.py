@@ -1,8 +1,8 @@
 """The history of deliveries: the filters a user narrows it by, checked before any query.
 
-Pure: the filter is a value; the service hands its fields to
-``QueueUnit.list_deliveries`` and checks it against the world's rooms first, so a bad
-filter is refused with its field (and reads nothing).
+Pure: the filter is a value; the service hands it to ``QueueUnit.list_deliveries`` as
+a :class:`~app.scheduler.ports.DeliveryQuery` and checks it against the world's rooms
+first, so a bad filter is refused with its field (and reads nothing).
 """
 
 from __future__ import annotations
@@ -10,10 +10,11 @@ from __future__ import annotations
 from collections.abc import Collection
 from dataclasses import dataclass
 from datetime import datetime
-from typing import Any
 
 from app.core.limits import MAX_NOTE_LENGTH
 from app.scheduler.errors import ValidationFailed
+from app.scheduler.model import DeliveryStatus
+from app.scheduler.ports import DeliveryQuery
 
 
 @dataclass(frozen=True, slots=True)
@@ -50,16 +51,27 @@ class HistoryFilter:
         if self.before is not None and self.before < 1:
             raise ValidationFailed("must be a delivery id (1 or more)", field="cursor")
 
-    def store_kwargs(self) -> dict[str, Any]:
-        """The keyword arguments of ``QueueUnit.list_deliveries`` this filter sets."""
-        return {
-            "from_room": self.from_room,
-            "to_room": self.to_room,
-            "since": self.since,
-            "until": self.until,
-            "note_contains": self.q,
-            "before_id": self.before,
-        }
+    def query(
+        self,
+        *,
+        user_id: int | None,
+        status: DeliveryStatus | None,
+        limit: int,
+        offset: int,
+    ) -> DeliveryQuery:
+        """The store's query for this filter (with whose, which status and what page)."""
+        return DeliveryQuery(
+            user_id=user_id,
+            status=status,
+            from_room=self.from_room,
+            to_room=self.to_room,
+            since=self.since,
+            until=self.until,
+            note_contains=self.q,
+            before_id=self.before,
+            limit=limit,
+            offset=offset,
+        )
 
 
 def ascii_lower(text: str) -> str:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Collection, Mapping, Sequence
 from contextlib import AbstractAsyncContextManager
+from dataclasses import dataclass
 from datetime import datetime
 from typing import Any, Protocol
 
@@ -32,6 +33,29 @@ from app.scheduler.model import (
     QueueEntry,
     TravelStat,
 )
+
+
+@dataclass(frozen=True, slots=True)
+class DeliveryQuery:
+    """Which deliveries :meth:`QueueUnit.list_deliveries` returns: those matching every
+    given filter, newest (highest id) first, ``limit`` of them from ``offset`` on.
+
+    ``since`` ≤ ``created_at`` < ``until``; ``note_contains`` is a substring of the
+    note, ASCII letters matched in any case (``%`` and ``_`` are plain characters);
+    ``before_id`` keeps only ids below it (the history's cursor).
+    """
+
+    user_id: int | None = None
+    status: DeliveryStatus | None = None
+    command: str | None = None
+    from_room: str | None = None
+    to_room: str | None = None
+    since: datetime | None = None
+    until: datetime | None = None
+    note_contains: str | None = None
+    before_id: int | None = None
+    limit: int = 100
+    offset: int = 0
 
 
 class QueueUnit(Protocol):
@@ -53,27 +77,8 @@ class QueueUnit(Protocol):
         """Write every management field of an existing delivery."""
         ...
 
-    async def list_deliveries(
-        self,
-        *,
-        user_id: int | None = None,
-        status: DeliveryStatus | None = None,
-        command: str | None = None,
-        from_room: str | None = None,
-        to_room: str | None = None,
-        since: datetime | None = None,
-        until: datetime | None = None,
-        note_contains: str | None = None,
-        before_id: int | None = None,
-        limit: int = 100,
-        offset: int = 0,
-    ) -> list[Delivery]:
-        """Deliveries matching every given filter, newest (highest id) first.
-
-        ``since`` ≤ ``created_at`` < ``until``; ``note_contains`` is a substring of the
-        note, ASCII letters matched in any case (``%`` and ``_`` are plain characters);
-        ``before_id`` keeps only ids below it (the history's cursor).
-        """
+    async def list_deliveries(self, query: DeliveryQuery) -> list[Delivery]:
+        """The deliveries ``query`` selects (see :class:`DeliveryQuery`)."""
         ...
 
     async def pickup_times(self, delivery_ids: Collection[int]) -> dict[int, datetime]:

@@ -61,7 +61,7 @@ from app.scheduler.model import (
     NewEvent,
     QueueEntry,
 )
-from app.scheduler.ports import QueueStore, QueueUnit
+from app.scheduler.ports import DeliveryQuery, QueueStore, QueueUnit
 from app.scheduler.priority import (
     DispatchClass,
     PriorityComponents,
@@ -281,11 +281,12 @@ class QueueService:
         own = mine or not actor.is_operator or filters.q is not None
         async with self.store.snapshot() as unit:
             deliveries = await unit.list_deliveries(
-                user_id=actor.user_id if own else None,
-                status=status,
-                limit=max(1, min(limit, 1000)),
-                offset=max(0, offset),
-                **filters.store_kwargs(),
+                filters.query(
+                    user_id=actor.user_id if own else None,
+                    status=status,
+                    limit=max(1, min(limit, 1000)),
+                    offset=max(0, offset),
+                )
             )
             pickups = await unit.pickup_times([d.id for d in deliveries if d.from_room])
             ranking = await self._ranking(unit, now)
@@ -794,7 +795,7 @@ class QueueService:
     ) -> None:
         """Plan every ``needs_input`` delivery of ``entry.command`` with the new version."""
         waiting = await unit.list_deliveries(
-            status=DeliveryStatus.NEEDS_INPUT, command=entry.command, limit=10_000
+            DeliveryQuery(status=DeliveryStatus.NEEDS_INPUT, command=entry.command, limit=10_000)
         )
         if first is not None and all(d.id != first.id for d in waiting):
             waiting.append(first)

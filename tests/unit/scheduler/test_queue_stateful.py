@@ -22,6 +22,7 @@ from app.core.config import PlannerMode
 from app.scheduler.errors import DomainError, LeaseLost
 from app.scheduler.fake import InMemoryQueueStore
 from app.scheduler.model import DeliveryStatus, FeedbackKind
+from app.scheduler.ports import DeliveryQuery
 from app.scheduler.service import QueueService, Ranking
 from app.scheduler.views import Assignment, RoomRecognised
 from tests.unit.scheduler.support import (
@@ -66,7 +67,7 @@ class QueueMachine(RuleBasedStateMachine):
     def _deliveries(self) -> dict[int, Any]:
         async def load() -> dict[int, Any]:
             async with self.store.snapshot() as unit:
-                return {d.id: d for d in await unit.list_deliveries(limit=10_000)}
+                return {d.id: d for d in await unit.list_deliveries(DeliveryQuery(limit=10_000))}
 
         result: dict[int, Any] = self.run(load())
         return result
