@@ -2,10 +2,12 @@
 
 Each set: seven deliveries between distinct random room pairs (each pair at most once),
 deadlines uniform in 3,000–12,500 steps, the robot starting in the corridor — generated
-from ``--seed``; each set is run at noise seed ``--noise`` with ``off`` (no adjustment,
-the baseline measured in the same run), ``paper`` (Eq 5) and ``optimise``.  ``--shared``
-runs the shared seven tasks instead (``app/experiments/tasks/seven_tasks.json``).
-Prints a table and a progress line per set, then one line of JSON (last stdout line).
+from ``--seed`` by :func:`app.experiments.generalise.generate_sets` (the sets of
+``errand experiment generalise --seed``); each set is run at noise seed ``--noise`` with
+``off`` (no adjustment, the baseline measured in the same run), ``paper`` (Eq 5) and
+``optimise``.  ``--shared`` runs the shared seven tasks instead
+(``app/experiments/tasks/seven_tasks.json``).  Prints a table and a progress line per
+set, then one line of JSON (last stdout line).
 
     .venv/bin/python bench/optimise_sets.py [--sets 6] [--seed 101] [--noise 11]
     .venv/bin/python bench/optimise_sets.py --shared --noise 1
@@ -16,29 +18,18 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
-import random
 import statistics
 import sys
 from typing import Any
 
 from app.core.config import PlannerMode, PlannerSettings
+from app.experiments.generalise import generate_sets
 from app.experiments.limit import best_order, measure_travel
-from app.experiments.runner import Scenario, TaskSpec, load_scenario, run_scenario
+from app.experiments.runner import Scenario, load_scenario, run_scenario
 from app.experiments.suite import SEVEN_FILE
 from app.robot.world import load_world
 
-ROOMS = ("room1", "room2", "room3", "room4")
 MODES = (PlannerMode.OFF, PlannerMode.PAPER, PlannerMode.OPTIMISE)
-
-
-def generated_set(rng: random.Random) -> Scenario:
-    """Seven deliveries: distinct random room pairs, deadlines uniform 3,000–12,500 steps."""
-    pairs = [(a, b) for a in ROOMS for b in ROOMS if a != b]
-    chosen = rng.sample(pairs, 7)
-    tasks = tuple(
-        TaskSpec(i + 1, a, b, int(rng.uniform(3000, 12500))) for i, (a, b) in enumerate(chosen)
-    )
-    return Scenario("corridor", tasks, description="generated")
 
 
 def run(scenario: Scenario, noise: int, mode: PlannerMode, planner: PlannerSettings) -> Any:
@@ -62,11 +53,10 @@ def main() -> None:
     if args.margin is not None:
         planner = planner.model_copy(update={"switch_margin_steps": args.margin})
     modes = [PlannerMode(m) for m in args.modes.split(",")]
-    rng = random.Random(args.seed)
     scenarios = (
         [load_scenario(SEVEN_FILE, world)]
         if args.shared
-        else [generated_set(rng) for _ in range(args.sets)]
+        else generate_sets(args.seed, args.sets, world.rooms)
     )
     table = measure_travel(world, args.noise) if args.limit else None
     rows: list[dict[str, Any]] = []
