@@ -6,7 +6,10 @@ Run: ``.venv/bin/python bench/worker.py [--rounds R]``
 The loop runs a room2→room1 delivery through ``run_scenario`` (temporary SQLite, the
 real QueueService, RobotWorker and behaviour modules, speed 0).  The baseline steps a
 fresh simulator the same number of times with a fixed wheel command (full sensing:
-IR, light, camera, vision, tracker).  The last line of stdout is JSON with the figures.
+IR, light, camera, vision, tracker).  A second baseline replays the loop's own wheel
+commands on a fresh simulator (the same motion, so the same physics and sensing work,
+without modules or database); the target compares against the first.  The last line
+of stdout is JSON with the figures.
 """
 
 from __future__ import annotations
@@ -21,6 +24,15 @@ import time
 from app.core.percept import MotorCommand
 from app.experiments.runner import run_scenario, tasks_from_pairs
 from app.robot import Simulator, load_world
+from app.robot.sim import StepResult
+
+_commands: list[MotorCommand] = []
+_step = Simulator.step
+
+
+def _recording_step(self: Simulator, command: MotorCommand) -> StepResult:
+    _commands.append(command)
+    return _step(self, command)
 
 
 def main() -> None:
@@ -31,11 +43,25 @@ def main() -> None:
     world = load_world()
     loop_rates: list[float] = []
     sim_rates: list[float] = []
+    replay_rates: list[float] = []
     steps = 0
     for _ in range(args.rounds):
-        result = asyncio.run(run_scenario(tasks_from_pairs([("room2", "room1")]), seed=1))
+        _commands.clear()
+        Simulator.step = _recording_step  # type: ignore[method-assign]
+        try:
+            result = asyncio.run(run_scenario(tasks_from_pairs([("room2", "room1")]), seed=1))
+        finally:
+            Simulator.step = _step  # type: ignore[method-assign]
         steps = result.total_steps
         loop_rates.append(steps / result.wall_s)  # the robot loop only, not the set-up
+        commands = list(_commands)
+
+        sim = Simulator(world, seed=1, start="corridor")
+        sim.place_parcel("room2")
+        t0 = time.perf_counter()
+        for command in commands:
+            sim.step(command)
+        replay_rates.append(len(commands) / (time.perf_counter() - t0))
 
         sim = Simulator(world, seed=1, start="corridor")
         command = MotorCommand(0.6, 0.55)
@@ -43,12 +69,13 @@ def main() -> None:
         for _ in range(steps):
             sim.step(command)
         sim_rates.append(steps / (time.perf_counter() - t0))
-    loop, alone = max(loop_rates), max(sim_rates)
+    loop, alone, replay = max(loop_rates), max(sim_rates), max(replay_rates)
     realtime = loop * 0.064
     print(f"delivery room2->room1: {steps} steps, {args.rounds} rounds (best reported)")
     print(f"whole loop      : {loop:8.0f} steps/s  (x{realtime:.0f} real time)")
     print(f"simulator alone : {alone:8.0f} steps/s")
-    print(f"loop / simulator: {loop / alone:.2f}")
+    print(f"simulator replaying the loop's commands: {replay:8.0f} steps/s")
+    print(f"loop / simulator: {loop / alone:.2f}  (loop / replay: {loop / replay:.2f})")
     print(
         json.dumps(
             {
@@ -57,6 +84,8 @@ def main() -> None:
                 "loop_steps_per_s": round(loop, 1),
                 "simulator_steps_per_s": round(alone, 1),
                 "ratio_loop_to_simulator": round(loop / alone, 3),
+                "replay_steps_per_s": round(replay, 1),
+                "ratio_loop_to_replay": round(loop / replay, 3),
                 "loop_real_time_factor": round(realtime, 1),
                 "load_average_1min": round(os.getloadavg()[0], 2),
             }

@@ -111,6 +111,9 @@ class BehaviourNetwork:
         self._prepare_lists()
         self._activation: Vector = np.zeros(len(self._names))
         self._values: list[float] = [0.0] * len(self._names)
+        self._still: int | None = None
+        """The true propositions (bits) of the last step, when that step left every
+        activation exactly as it found it: the same state again gives the same values."""
         self._theta = c.theta
 
     def _prepare_lists(self) -> None:
@@ -148,6 +151,7 @@ class BehaviourNetwork:
         """Forget all activation and restore θ to its configured value."""
         self._activation = np.zeros(len(self._names))
         self._values = [0.0] * len(self._names)
+        self._still = None
         self._theta = self.config.theta
 
     @property
@@ -243,6 +247,10 @@ class BehaviourNetwork:
         if inputs is None:
             inputs = self._remember(self._inputs, holds, self._eq1_inputs(holds))
         executable, inflows = inputs[1], inputs[2]
+        if holds == self._still:
+            # Eq (1)-(2) are a function of the kept activation and the true
+            # propositions; both are those of the last step, which changed nothing.
+            return self._select_lists(self._values, executable, true)
         keep = 1.0 - c.decay
         top = c.activation_max
         # Eq (1) on top of what is kept from the last step.  Clipping is written out as
@@ -261,6 +269,7 @@ class BehaviourNetwork:
                 total = 0.0 if total < 0.0 else total
                 spread.append(top if top < total else total)
             activation = spread
+        self._still = holds if activation == self._values else None
         self._values = activation
         return self._select_lists(activation, executable, true)
 

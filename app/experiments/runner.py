@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
+import gc
 import json
 import shutil
 import tempfile
@@ -450,7 +451,14 @@ async def _run(
     for room, open_ in doors.items():
         sim.set_door(room, open_)
     started = time.perf_counter()
-    stats = await worker.run(stop, until_idle=True)
+    # What exists before the robot moves (modules, world, the process's earlier
+    # results) lives through the run: the collector's full passes skip it.  A full pass
+    # over it took 120 ms of a 600 ms delivery, and more in a process with many results.
+    gc.freeze()
+    try:
+        stats = await worker.run(stop, until_idle=True)
+    finally:
+        gc.unfreeze()
     wall_s = time.perf_counter() - started
 
     results = await _task_results(office.queue, actor, ids, stats.tasks)

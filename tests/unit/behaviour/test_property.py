@@ -98,3 +98,49 @@ def test_small_weighted_networks_take_the_list_path_and_maes_the_vectorised() ->
     assert BehaviourNetwork(definition, EngineConfig.maes()).vectorised
     with pytest.raises(ValueError, match="weighted variant only"):
         BehaviourNetwork(definition, EngineConfig.maes(), vectorised=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(cases(), st.integers(2, 40))
+def test_a_state_held_for_many_steps_gives_the_reference_s_traces(case: Case, repeats: int) -> None:
+    # A held state lets the activation settle; steps that would change nothing are
+    # skipped, and must still give what the reference computes.
+    config = replace(case.config, variant=Variant.WEIGHTED)
+    reference = ReferenceNetwork(case.definition, config)
+    lists = BehaviourNetwork(case.definition, config, vectorised=False)
+    for state in case.states:
+        for _ in range(repeats):
+            assert lists.step(state) == reference.step(state)
+            assert lists.activations == reference.activations
+            assert lists.theta == reference.theta
+
+
+def test_a_settled_network_skips_the_arithmetic_and_decides_the_same() -> None:
+    definition = NetworkDefinition(
+        "chain",
+        ("start", "middle", "goal"),
+        ("goal",),
+        (
+            Behaviour("first", ("start",), ("middle",)),
+            Behaviour("second", ("middle",), ("goal",), ("start",)),
+        ),
+    )
+    # a strong goal drives both activations to the bound, where they stay exactly
+    config = replace(EngineConfig(), w_g=40.0)
+    reference = ReferenceNetwork(definition, config)
+    lists = BehaviourNetwork(definition, config, vectorised=False)
+    state = {"start": True, "middle": False, "goal": False}
+    settled_at = None
+    for step in range(30):
+        assert lists.step(state) == reference.step(state)
+        if settled_at is None and lists._still is not None:
+            settled_at = step
+    assert settled_at is not None and settled_at < 10  # the shortcut was taken
+    assert lists.activations == {"first": 100.0, "second": 100.0}
+    # a new state computes again, from the settled activation
+    moved = {"start": True, "middle": True, "goal": False}
+    assert lists.step(moved) == reference.step(moved)
+    assert lists._still is None or lists.activations == reference.activations
+    lists.reset()
+    reference.reset()
+    assert lists.step(state) == reference.step(state)
