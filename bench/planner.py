@@ -2,10 +2,11 @@
 the sequence optimiser's decision with 7, 10 and 10,000 open tasks.
 
 The vectorised (numpy) path against the plain per-task loop, in the same run, on the
-same queue.  A decision of the optimiser is the Eq (3)-(4) ranking of the whole queue
-plus ``plan_sequence`` over its top tasks (exact up to 10, the horizon beyond), timed
-against the ranking alone in the same run.  Prints tables, then one line of JSON with
-the figures (last stdout line).
+same queue.  A decision of the optimiser is what a robot's decision does
+(``app/scheduler/dispatch.py``): the Eq (3)-(4) ``Ranking`` of the whole queue from its
+entries, its ready tasks best first, and ``plan_sequence`` over the top ones (exact up
+to 10, the horizon beyond); timed against the ranking alone in the same run.
+Prints tables, then one line of JSON with the figures (last stdout line).
 
     .venv/bin/python bench/planner.py [--tasks 10000] [--repeat 30]
 """
@@ -23,6 +24,7 @@ from datetime import UTC, datetime, timedelta
 import numpy as np
 
 from app.scheduler import library as lib
+from app.scheduler.dispatch import LOOKAHEAD
 from app.scheduler.estimates import TravelCosts
 from app.scheduler.model import DeliveryStatus, FeedbackKind, Plan, QueueEntry
 from app.scheduler.priority import (
@@ -33,7 +35,8 @@ from app.scheduler.priority import (
     priority_arrays,
     priority_components,
 )
-from app.scheduler.sequencing import EXACT_LIMIT, HORIZON, OpenTask, plan_sequence
+from app.scheduler.ranking import Ranking
+from app.scheduler.sequencing import OpenTask, plan_sequence
 
 DELIVER = {
     "subtasks": [
@@ -118,27 +121,31 @@ def decision_bench(n: int, now: datetime, repeat: int) -> dict[str, float | int 
             )
     costs = TravelCosts()
 
-    def rank() -> list[int]:
-        a = QueueArrays.from_entries(queue)
-        comps = priority_arrays(a, now, rooms, weights)
-        order = dispatch_order_arrays(a, comps)
-        return [int(i) for i in order[: max(EXACT_LIMIT, HORIZON) + 1]]
+    by_id = {e.id: e for e in queue}
+
+    def rank() -> tuple[Ranking, list[int]]:
+        # What a robot's decision does first (app/scheduler/dispatch.py): rank the whole
+        # queue, read its ready tasks best first, keep the top LOOKAHEAD.
+        ranking = Ranking.compute(queue, now, rooms, weights)
+        return ranking, ranking.ready()[:LOOKAHEAD]
 
     def decide() -> object:
-        top = rank()
-        tasks = [
-            OpenTask(
-                id=queue[i].id,
-                plan=plans[(queue[i].from_room, queue[i].to_room)],
-                checkpoint=-1,
-                deadline_steps=(queue[i].deadline - now).total_seconds() / STEP_S,
-                rank=position,
-                critical=queue[i].feedback is FeedbackKind.CRITICAL,
-                minor=queue[i].feedback is FeedbackKind.MINOR,
-                held=queue[i].feedback is FeedbackKind.WAIT,
+        ranking, top = rank()
+        positions = ranking.positions()
+        tasks = []
+        for delivery_id in top:
+            e = by_id[delivery_id]
+            tasks.append(
+                OpenTask(
+                    id=e.id,
+                    plan=plans[(e.from_room, e.to_room)],
+                    checkpoint=-1,
+                    deadline_steps=(e.deadline - now).total_seconds() / STEP_S,
+                    rank=positions[e.id][0],
+                    critical=e.feedback is FeedbackKind.CRITICAL,
+                    minor=e.feedback is FeedbackKind.MINOR,
+                )
             )
-            for position, i in enumerate(top)
-        ]
         return plan_sequence(tasks, "room2", costs)
 
     ranking = statistics.median(timed(rank, repeat))

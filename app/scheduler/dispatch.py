@@ -47,8 +47,8 @@ from app.scheduler.model import (
     decision_event,
 )
 from app.scheduler.ports import QueueUnit
-from app.scheduler.priority import DispatchClass, PriorityComponents, PriorityWeights
-from app.scheduler.ranking import Ranking, entry_of
+from app.scheduler.priority import PriorityWeights
+from app.scheduler.ranking import Positions, Ranking, entry_of
 from app.scheduler.sequencing import (
     EXACT_LIMIT,
     HORIZON,
@@ -134,7 +134,7 @@ class Dispatch:
     events: list[NewEvent]
     prior: MapPrior = field(default_factory=MapPrior)
     _ranking: Ranking | None = None
-    _positions: dict[int, tuple[int, PriorityComponents, DispatchClass]] | None = None
+    _positions: Positions | None = None
     _ranked: dict[int, QueueEntry] | None = None
 
     # -----------------------------------------------------------------------------------
@@ -151,7 +151,7 @@ class Dispatch:
             self._ranked = {e.id: e for e in self._ranking.entries}
         return self._ranking
 
-    async def positions(self) -> dict[int, tuple[int, PriorityComponents, DispatchClass]]:
+    async def positions(self) -> Positions:
         """Delivery id → (position, components, class) of :meth:`ranking`."""
         ranking = await self.ranking()
         if self._positions is None:
@@ -345,13 +345,15 @@ class Dispatch:
             if d.suspended and d is not current and d.status is DeliveryStatus.ACTIVE
         ]
 
-    async def _priorities(self) -> dict[int, float]:
-        return {i: c.total for i, (_, c, _) in (await self.positions()).items()}
+    async def _priorities(self, found: Sequence[Delivery]) -> dict[int, float]:
+        """P' of the ``found`` tasks that are open (the others count 0)."""
+        positions = await self.positions()
+        return {d.id: positions[d.id][1].total for d in found if d.id in positions}
 
     async def _evaluate_switch(self, held: list[Delivery]) -> SwitchDecision:
         room = self.robot_room
         found = [] if room is None else await self.unit.queued_at(room)
-        priorities = await self._priorities() if found else {}
+        priorities = await self._priorities(found) if found else {}
         costs = TravelCosts(await self.unit.travel_costs()) if found else TravelCosts()
         return decide_switch(
             robot_room=room,
@@ -422,7 +424,7 @@ class Dispatch:
         found = [] if room is None else await self.unit.queued_at(room)
         if not found:
             return None
-        priorities = await self._priorities()
+        priorities = await self._priorities(found)
         next_up = await self._next_up(held)
         decision = decide_next(
             robot_room=room,

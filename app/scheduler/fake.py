@@ -28,6 +28,7 @@ from app.scheduler.model import (
     TravelStat,
 )
 from app.scheduler.ports import QueueStore
+from app.scheduler.ranking import entry_of
 from app.scheduler.stalls import set_aside_room
 
 
@@ -181,22 +182,7 @@ class InMemoryQueueUnit:
 
     async def open_entries(self) -> list[QueueEntry]:
         return [
-            QueueEntry(
-                id=d.id,
-                user_id=d.user_id,
-                command=d.command,
-                from_room=d.from_room,
-                to_room=d.to_room,
-                deadline=d.deadline,
-                status=d.status,
-                feedback=d.feedback,
-                hold_until=d.hold_until,
-                robot_id=d.robot_id,
-                lease_expires_at=d.lease_expires_at,
-                checkpoint=d.checkpoint,
-                late=d.late,
-                eta_delivered_at=d.eta_delivered_at,
-            )
+            entry_of(d)
             for d in sorted(self._s.deliveries.values(), key=lambda d: d.id)
             if d.status in OPEN_STATUSES
         ]

@@ -25,6 +25,7 @@ from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from enum import IntEnum
+from operator import attrgetter
 
 import numpy as np
 import numpy.typing as npt
@@ -196,6 +197,7 @@ _STATUS_CODE = {
     DeliveryStatus.ACTIVE: 3,
 }
 _NEVER = np.inf
+_DEADLINE = attrgetter("deadline")
 
 
 @dataclass(frozen=True, slots=True)
@@ -231,8 +233,12 @@ class QueueArrays:
         )
         return QueueArrays(
             ids=np.fromiter((e.id for e in entries), dtype=np.int64, count=len(entries)),
+            # datetime.timestamp of an aware datetime is seconds() exactly, at a third
+            # of the cost (the deadlines are the one column every task fills).
             deadline_s=np.fromiter(
-                (seconds(e.deadline) for e in entries), dtype=np.float64, count=len(entries)
+                map(datetime.timestamp, map(_DEADLINE, entries)),
+                dtype=np.float64,
+                count=len(entries),
             ),
             from_code=from_code,
             feedback=np.fromiter(

@@ -33,7 +33,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import StrEnum
-from itertools import pairwise
 from typing import Any
 
 import numpy as np
@@ -296,6 +295,16 @@ class _Table:
         self.deadline = [t.deadline_steps for t in self.tasks]
         self.rank = [t.rank for t in self.tasks]
         self.tier = [t.tier for t in self.tasks]
+        self.one_tier = len(set(self.tier)) <= 1
+        # Each task's steps and end place when it comes first (from the robot's room,
+        # with its progress when it is the current task).
+        self.first_steps = [
+            self.steps[j][0] if f is None else f.steps for j, f in enumerate(self.first)
+        ]
+        self.first_end = [
+            self.ends[j][0] if f is None else self.place_index[f.end]
+            for j, f in enumerate(self.first)
+        ]
 
     def leg(self, j: int, place: int, position: int) -> tuple[float, int, Leg]:
         """Steps, end place index and leg of task ``j`` at ``position`` from ``place``."""
@@ -333,15 +342,26 @@ class _Table:
         return (missed, lateness, t), planned
 
     def key(self, order: Sequence[int]) -> tuple[int, float, float]:
-        """The objective key of ``order`` alone (no planned tasks: the hot path)."""
-        t = 0.0
+        """The objective key of ``order`` alone (no planned tasks: the hot path).
+
+        The same sums as :meth:`evaluate`, in the same order, read straight from the
+        tables (the search evaluates thousands of orders).
+        """
+        if not order:
+            return (0, 0.0, 0.0)
+        steps, ends, deadline = self.steps, self.ends, self.deadline
+        j = order[0]
+        t, place = self.first_steps[j], self.first_end[j]
         missed = 0
         lateness = 0.0
-        place = 0
-        for position, j in enumerate(order):
-            steps, place, _ = self.leg(j, place, position)
-            t += steps
-            over = t - self.deadline[j]
+        over = t - deadline[j]
+        if over > 0:
+            missed += 1
+            lateness += over
+        for j in order[1:]:
+            t += steps[j][place]
+            place = ends[j][place]
+            over = t - deadline[j]
             if over > 0:
                 missed += 1
                 lateness += over
@@ -353,8 +373,10 @@ class _Table:
 
     def feasible(self, order: Sequence[int]) -> bool:
         """True when the order keeps the tiers ascending."""
+        if self.one_tier:
+            return True
         tiers = [self.tier[j] for j in order]
-        return all(a <= b for a, b in pairwise(tiers))
+        return tiers == sorted(tiers)
 
 
 def rank_order(tasks: Sequence[OpenTask]) -> list[OpenTask]:

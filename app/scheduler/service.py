@@ -465,8 +465,8 @@ class QueueService:
                     feedback=e.feedback,
                     robot_id=e.robot_id,
                     late=e.late or now > e.deadline,
-                    dispatch=ranking.classes[i],
-                    priority=ranking.components[i],
+                    dispatch=ranking.dispatch_class(i),
+                    priority=ranking.component(i),
                 )
             )
         return items

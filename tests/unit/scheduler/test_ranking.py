@@ -1,4 +1,4 @@
-"""The positions a batch of submissions is answered with equal the full ranking's."""
+"""The ranking against the reference loop; a batch's positions equal the full ranking's."""
 
 from __future__ import annotations
 
@@ -6,8 +6,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from app.scheduler.model import QueueEntry
-from app.scheduler.service import Ranking
+from app.scheduler.model import Delivery, DeliveryStatus, FeedbackKind, QueueEntry
+from app.scheduler.priority import (
+    DispatchClass,
+    dispatch_class,
+    dispatch_order,
+    priority_components,
+)
+from app.scheduler.ranking import Ranking, entry_of
 from tests.unit.scheduler.test_priority import NOW, QUEUE, W, queues, rooms
 
 
@@ -27,3 +33,55 @@ def test_positions_of_equals_the_full_ranking(
     wanted = data.draw(st.sets(st.sampled_from(ids)) if ids else st.just(set[int]()))
     full = Ranking.compute(queue, NOW, robot_rooms, W).positions()
     assert Ranking.positions_of(queue, wanted, NOW, robot_rooms, W) == {i: full[i] for i in wanted}
+
+
+@settings(max_examples=300, deadline=None)
+@given(queues(), st.sets(rooms, max_size=2), st.booleans())
+def test_the_ranking_equals_the_reference_loop(
+    queue: list[QueueEntry], robot_rooms: set[str], shuffled: bool
+) -> None:
+    # The ranking keeps columns and builds values on demand; every answer it gives must be
+    # the plain per-task loop's (priority_components + dispatch_order), in id order or not.
+    if shuffled:
+        queue = list(reversed(queue))
+    ranking = Ranking.compute(queue, NOW, robot_rooms, W)
+    comps = priority_components(queue, NOW, robot_rooms, W)
+    order = dispatch_order(queue, comps, NOW)
+    assert ranking.order == order
+    classes = [dispatch_class(e, NOW) for e in queue]
+    assert ranking.ready() == [queue[i].id for i in order if classes[i] is DispatchClass.READY]
+    positions = ranking.positions()
+    expected = {queue[i].id: (pos, comps[i], classes[i]) for pos, i in enumerate(order, start=1)}
+    assert len(positions) == len(expected)
+    assert dict(positions.items()) == expected
+    assert all(positions.get(i) == expected[i] for i in expected)
+    assert 0 not in positions and positions.get(10_001) is None
+    assert [ranking.component(i) for i in range(len(queue))] == comps
+    assert [ranking.dispatch_class(i) for i in range(len(queue))] == classes
+
+
+def test_entry_of_copies_the_ordering_fields() -> None:
+    d = Delivery(
+        id=7,
+        user_id=3,
+        command="deliver",
+        from_room="room1",
+        to_room="room2",
+        deadline=NOW,
+        note=None,
+        created_at=NOW,
+        status=DeliveryStatus.QUEUED,
+        updated_at=NOW,
+        feedback=FeedbackKind.MINOR,
+        late=True,
+        checkpoint=0,
+    )
+    e = entry_of(d)
+    assert (e.id, e.user_id, e.from_room, e.to_room, e.deadline) == (7, 3, "room1", "room2", NOW)
+    assert (e.status, e.feedback, e.checkpoint, e.late) == (
+        DeliveryStatus.QUEUED,
+        FeedbackKind.MINOR,
+        0,
+        True,
+    )
+    assert (e.robot_id, e.hold_until, e.lease_expires_at, e.eta_delivered_at) == (None,) * 4

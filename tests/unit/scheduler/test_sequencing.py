@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import random
 from dataclasses import replace
-from itertools import permutations
+from itertools import pairwise, permutations
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -235,3 +236,31 @@ def test_progress_never_costs_more_than_starting_the_task_over() -> None:
     switched = evaluate_order([current, other], [2, 1], "corridor", costs)
     plan = plan_sequence([current, other], "corridor", costs)
     assert plan.objective.total_steps <= min(going.total_steps, switched.total_steps)
+
+
+@st.composite
+def float_costs(draw: st.DrawFn) -> TravelCosts:
+    """Learned costs with fractional means (float sums depend on their order)."""
+    stats = {}
+    for origin in (*PLACES, "unknown"):
+        for room in ROOMS:
+            if draw(st.booleans()):
+                stats[(origin, room)] = TravelStat(draw(st.floats(40.0, 600.0)), 3)
+    return TravelCosts(stats)
+
+
+@settings(max_examples=150, deadline=None)
+@given(instances((1, 8)), float_costs(), st.randoms(use_true_random=False))
+def test_the_search_key_equals_the_full_evaluation(
+    instance: tuple[list[OpenTask], str], travel: TravelCosts, rnd: random.Random
+) -> None:
+    # The searches read the key from the tables directly; it must be the planned
+    # tasks' own sums, bit for bit, on any order (feasible or not).
+    tasks, room = instance
+    table = _Table(rank_order(tasks), room, travel)
+    for _ in range(5):
+        order = list(range(len(table.tasks)))
+        rnd.shuffle(order)
+        assert table.key(order) == table.evaluate(order)[0]
+        tiers = [table.tier[j] for j in order]
+        assert table.feasible(order) == all(a <= b for a, b in pairwise(tiers))
