@@ -1,7 +1,7 @@
 """The office's sensing: what each robot's IR, light sensors, camera and vision report.
 
-One :meth:`OfficeSensing.sense` a robot and step: every ray of the step (eight IR
-beams, the lines to each lamp, one camera ray a column) is cast in one compiled pass
+One :meth:`OfficeSensing.sense` a robot and step: every ray of the step (the rays of
+the eight IR beams, the lines to each lamp, one camera ray a column) is cast in one compiled pass
 (:func:`app.robot.raycast.sense_rays`), the noise comes from the robot's own seeded
 generator, the camera frame goes through OpenCV (:class:`app.robot.vision.DoorDetector`)
 and the room tracker turns the sightings into a belief.  The readable numpy models in
@@ -79,6 +79,8 @@ class OfficeSensing:
         self.config = cfg = config
         spec = cfg.robot
         self._sensor_angles = np.asarray(spec.sensor_angles, dtype=np.float64)
+        self._beam_offsets = np.ascontiguousarray(cfg.ir_model.beam_offsets())
+        self._beam_weights = np.ascontiguousarray(cfg.ir_model.beam_weights())
         self._lamps = np.ascontiguousarray(
             np.asarray(
                 [(lt.at[0], lt.at[1], lt.intensity) for lt in world.lights], dtype=np.float64
@@ -176,6 +178,8 @@ class OfficeSensing:
             body_angle(robot.body),
             self._params,
             self._sensor_angles,
+            self._beam_offsets,
+            self._beam_weights,
             self._segments,
             self._colours,
             self._disc_table(physics, others),

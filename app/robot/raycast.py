@@ -6,9 +6,9 @@ the same quantities with the same floating-point operations in the same order, s
 results equal theirs bit for bit (``tests/unit/robot/test_raycast.py`` checks it on
 random scenes):
 
-* the eight IR distances — each sensor's ray against the walls and closed doors
-  (``blocks``), minus the walls' half thickness, and against the discs (objects on
-  the floor, other robots);
+* the eight IR readings — each ray of each sensor's beam against the walls and
+  closed doors (``blocks``), minus the walls' half thickness, and against the discs
+  (objects on the floor, other robots); a sensor reads its strongest weighted ray;
 * the light contributions — for each sensor and lamp, the lamp's reading unless a
   wall or closed door lies on the line between them (the caller adds them up with
   the ambient light, as :meth:`LightModel.ideal` does);
@@ -145,6 +145,8 @@ def sense_rays(
     heading: float,
     params: FloatArray,
     sensor_angles: FloatArray,
+    beam_offsets: FloatArray,
+    beam_weights: FloatArray,
     seg: FloatArray,
     colours: FloatArray,
     discs: FloatArray,
@@ -175,6 +177,8 @@ def sense_rays(
     besides walls (objects on the floor, other robots), ``robots`` ``(R, 3)`` what the
     camera sees besides walls (other robots), ``lamps`` ``(L ≤ MAX_LAMPS, 3)`` the
     lamps' x, y and intensity; ``params`` the models' scalars (``P_*``);
+    ``beam_offsets`` and ``beam_weights`` are each IR ray's angle off its sensor's axis and
+    its weight (:meth:`IrModel.beam_offsets`, :meth:`IrModel.beam_weights`);
     ``background_levels`` ``(H, 3)`` each row's rounded level where no surface is seen.  The noise
     draws come in: ``ir_normal`` and ``light_normal`` (one standard normal a sensor)
     and ``frame_noise`` (the camera's noise frame, used when ``with_frame_noise``).
@@ -187,27 +191,40 @@ def sense_rays(
     top = params[P_READING_MAX]
     n_seg = seg.shape[0]
     n_lamps = lamps.shape[0]
+    reach = params[P_IR_RANGE] + params[P_WALL_RADIUS]
     for i in range(sensor_angles.shape[0]):
         sdir = heading + sensor_angles[i]
         cs = math.cos(sdir)
         sn = math.sin(sdir)
         sx = x + radius * cs
         sy = y + radius * sn
-        # IR: the nearest wall or closed door (to its surface), object or robot.
-        best = math.inf
-        for k in range(n_seg):
-            if seg[k, 5] != 0.0:
-                t = _segment_hit(sx, sy, cs, sn, seg, k, best)
+        # IR: each ray of the beam to the nearest wall or closed door (to its surface),
+        # object or robot; the sensor reads the strongest weighted ray (IrModel.beam_ideal).
+        ideal = -math.inf
+        for j in range(beam_offsets.shape[0]):
+            rdir = sdir + beam_offsets[j]
+            rc = math.cos(rdir)
+            rs = math.sin(rdir)
+            # A surface beyond the sensor's range reads 0 however far it is: the search
+            # starts at the range, so farther segments are not worked out.
+            best = reach
+            for k in range(n_seg):
+                if seg[k, 5] != 0.0:
+                    t = _segment_hit(sx, sy, rc, rs, seg, k, best)
+                    if t < best:
+                        best = t
+            if best >= reach:
+                best = math.inf
+            best = best - params[P_WALL_RADIUS]
+            for k in range(discs.shape[0]):
+                t = _disc_hit(sx, sy, rc, rs, discs, k)
                 if t < best:
                     best = t
-        best = best - params[P_WALL_RADIUS]
-        for k in range(discs.shape[0]):
-            t = _disc_hit(sx, sy, cs, sn, discs, k)
-            if t < best:
-                best = t
+            frac = min(max(1.0 - max(best, 0.0) / params[P_IR_RANGE], 0.0), 1.0)
+            ray_ideal = params[P_IR_PEAK] * frac * frac * beam_weights[j]
+            if ray_ideal > ideal:
+                ideal = ray_ideal
         # IrModel.with_noise
-        frac = min(max(1.0 - max(best, 0.0) / params[P_IR_RANGE], 0.0), 1.0)
-        ideal = params[P_IR_PEAK] * frac * frac
         sigma = (params[P_IR_NOISE_FLOOR] + params[P_IR_NOISE_REL] * ideal) * noise
         ir_out[i] = min(max(ideal + ir_normal[i] * sigma, 0.0), top)
         if not with_light:

@@ -122,19 +122,82 @@ def blocked(
     return result
 
 
+def ir_beam_distances(
+    x: float,
+    y: float,
+    heading: float,
+    sensor_angles: FloatArray,
+    radius: float,
+    wall_radius: float,
+    offsets: FloatArray,
+    blockers: Segments,
+    discs: FloatArray,
+) -> FloatArray:
+    """Distance (mm) along every ray of every IR beam to what it meets, ``(sensors, rays)``.
+
+    Each sensor sits on the rim at its angle and casts one ray per entry of ``offsets``
+    (angles off its axis) against ``blockers`` (walls and closed doors, measured to their
+    surface: ``wall_radius`` less) and ``discs`` ``(D, 3)`` (objects on the floor, other
+    robots).  Negative distances (the sensor pressed into a surface) read as 0.
+    """
+    sdir = heading + sensor_angles
+    sx = x + radius * np.cos(sdir)
+    sy = y + radius * np.sin(sdir)
+    rays = (sdir[:, None] + offsets[None, :]).ravel()
+    ox = np.repeat(sx, offsets.shape[0])
+    oy = np.repeat(sy, offsets.shape[0])
+    dx, dy = np.cos(rays), np.sin(rays)
+    dist, _ = cast_segments(ox, oy, dx, dy, blockers)
+    dist = dist - wall_radius
+    if discs.shape[0]:
+        dist = np.minimum(dist, cast_discs(ox, oy, dx, dy, discs[:, 0], discs[:, 1], discs[:, 2]))
+    result: FloatArray = np.maximum(dist, 0.0).reshape(sensor_angles.shape[0], offsets.shape[0])
+    return result
+
+
 @dataclass(frozen=True, slots=True)
 class IrModel:
     """Khepera II-like IR response.
 
     A reading is ``1000·(1 − d/range)²`` for an obstacle ``d`` mm from the sensor
     (about 1000 at contact, 0 at ``range`` and beyond), plus Gaussian noise with
-    standard deviation ``noise_floor + noise_rel·reading``, clipped to 0..1023.
+    standard deviation ``noise_floor + noise_rel·reading``, clipped to 0..1023.  A
+    sensor's beam has a width: it casts ``beam_rays`` rays spread over
+    ``±beam_half_width`` and reads the strongest weighted ray, so an obstacle's edge
+    off the axis (a door post's end met end-on) is sensed, not only what lies on it.
     """
 
     range: float = 60.0
     peak: float = 1000.0
     noise_floor: float = 4.0
     noise_rel: float = 0.02
+    beam_rays: int = 1
+    """Rays a sensor casts, spread evenly over its beam (1: a single ray along its axis).
+    One ray measured best with the modules' present IR thresholds (docs/PERFORMANCE.md,
+    "IR beam width"): wider beams made four robots deliver fewer random pairs."""
+    beam_half_width: float = 0.0
+    """Half the beam's opening angle (radians): the outer rays' angle off the axis."""
+    beam_edge_weight: float = 1.0
+    """The outermost rays' share of a reading (1: the nearest obstacle in the beam counts
+    whole; in between, a ray at angle φ off the axis weighs ``1 − (1 − w)·(φ/half)²``)."""
+
+    def beam_offsets(self) -> FloatArray:
+        """Each ray's angle (radians) off its sensor's axis."""
+        if self.beam_rays <= 1:
+            return np.zeros(1, dtype=np.float64)
+        result: FloatArray = np.linspace(
+            -self.beam_half_width, self.beam_half_width, self.beam_rays
+        )
+        return result
+
+    def beam_weights(self) -> FloatArray:
+        """Each ray's weight (1 on the axis, ``beam_edge_weight`` at the beam's edge)."""
+        offsets = self.beam_offsets()
+        if self.beam_rays <= 1 or self.beam_half_width <= 0.0:
+            return np.ones(offsets.shape[0], dtype=np.float64)
+        rel = offsets / self.beam_half_width
+        result: FloatArray = 1.0 - (1.0 - self.beam_edge_weight) * (rel * rel)
+        return result
 
     def ideal(self, distance: FloatArray) -> FloatArray:
         """Noise-free readings for obstacle distances (mm); ``inf`` means nothing in range."""
@@ -142,13 +205,26 @@ class IrModel:
         result: FloatArray = self.peak * frac * frac
         return result
 
+    def beam_ideal(self, distance: FloatArray) -> FloatArray:
+        """Noise-free readings of sensors from their rays' distances ``(sensors, rays)``.
+
+        Each ray's reading times its weight; the sensor reads the largest (with equal
+        weights: the nearest obstacle anywhere in its beam).
+        """
+        weighted = self.ideal(distance) * self.beam_weights()[None, :]
+        result: FloatArray = weighted.max(axis=1)
+        return result
+
     def read(self, distance: FloatArray, rng: np.random.Generator, noise: float) -> FloatArray:
         """Readings 0..1023 with noise scaled by ``noise`` (0 = exact)."""
         return self.with_noise(distance, rng.standard_normal((distance.shape[0],)), noise)
 
     def with_noise(self, distance: FloatArray, normal: FloatArray, noise: float) -> FloatArray:
-        """:meth:`read` with its standard-normal draws given (one per reading)."""
-        ideal = self.ideal(distance)
+        """:meth:`read` with its standard-normal draws given (one per reading).
+
+        ``distance`` is one per sensor, or ``(sensors, rays)`` for the rays of each beam.
+        """
+        ideal = self.beam_ideal(distance) if distance.ndim == 2 else self.ideal(distance)
         sigma = (self.noise_floor + self.noise_rel * ideal) * noise
         noisy = ideal + normal * sigma
         result: FloatArray = np.clip(noisy, 0.0, IR_MAX)

@@ -13,7 +13,7 @@ from app.robot.camera import CameraRenderer
 from app.robot.colours import CLOSED_DOOR, DOOR_COLOURS, ROBOT_BODY, WALL
 from app.robot.perception import OfficeSensing
 from app.robot.raycast import _pairwise_sum, sense_rays
-from app.robot.sensors import Segments, cast_discs, cast_segments
+from app.robot.sensors import IrModel, Segments, ir_beam_distances
 
 
 def _reference(
@@ -38,15 +38,22 @@ def _reference(
         + [DOOR_COLOURS[d.colour] if doors[d.room] else CLOSED_DOOR for d in world.doors],
         dtype=np.float64,
     )
-    sdir = heading + np.asarray(cfg.robot.sensor_angles)
+    angles = np.asarray(cfg.robot.sensor_angles)
+    sdir = heading + angles
     sx = x + cfg.robot.radius * np.cos(sdir)
     sy = y + cfg.robot.radius * np.sin(sdir)
-    dx, dy = np.cos(sdir), np.sin(sdir)
-    seg_d, _ = cast_segments(sx, sy, dx, dy, blockers)
-    seg_d = seg_d - cfg.wall_radius
-    if discs.shape[0]:
-        seg_d = np.minimum(seg_d, cast_discs(sx, sy, dx, dy, discs[:, 0], discs[:, 1], discs[:, 2]))
-    ir = cfg.ir_model.with_noise(np.maximum(seg_d, 0.0), normals[0], cfg.noise)
+    beams = ir_beam_distances(
+        x,
+        y,
+        heading,
+        angles,
+        cfg.robot.radius,
+        cfg.wall_radius,
+        cfg.ir_model.beam_offsets(),
+        blockers,
+        discs,
+    )
+    ir = cfg.ir_model.with_noise(beams, normals[0], cfg.noise)
     lamps = np.asarray([(lt.at[0], lt.at[1], lt.intensity) for lt in world.lights])
     ideal = cfg.light_model.ideal(sx, sy, sdir, lamps, blockers)
     light = cfg.light_model.with_noise(ideal, normals[1], cfg.noise)
@@ -63,10 +70,18 @@ def _reference(
     return ir, light, noisy
 
 
+_BEAMS = (
+    IrModel(),
+    IrModel(beam_rays=3, beam_half_width=0.35),
+    IrModel(beam_rays=5, beam_half_width=0.5, beam_edge_weight=0.6),
+)
+
+
 @pytest.mark.parametrize("scene", range(60))
 def test_the_compiled_pass_equals_the_numpy_models(office: World, scene: int) -> None:
     rng = np.random.default_rng([scene, 19])
-    cfg = SimConfig()
+    # The default (one ray a sensor), a three-ray beam and a wide beam with weaker edges.
+    cfg = SimConfig(ir_model=_BEAMS[scene % len(_BEAMS)])
     doors = {d.room: bool(rng.random() < 0.6) for d in office.doors}
     sensing = OfficeSensing(office, cfg)
     sensing.refresh_doors(doors)
@@ -87,6 +102,8 @@ def test_the_compiled_pass_equals_the_numpy_models(office: World, scene: int) ->
         *pose,
         sensing._params,
         sensing._sensor_angles,
+        sensing._beam_offsets,
+        sensing._beam_weights,
         sensing._segments,
         sensing._colours,
         np.ascontiguousarray(discs),
@@ -123,3 +140,20 @@ def test_lamp_sums_add_up_in_numpys_order(n: int) -> None:
     rows = np.random.default_rng(n).uniform(0.0, 900.0, (200, n))
     assert [_pairwise_sum(row, n) for row in rows] == rows.sum(axis=1).tolist()
     assert math.isfinite(_pairwise_sum(rows[0], n))
+
+
+def test_a_wide_beam_senses_a_post_end_off_its_axis() -> None:
+    # A wall end 25 mm ahead and 8 mm to the side of a sensor: one ray misses it.
+    blockers = Segments.from_points([(25.0, 8.0, 25.0, 200.0)])
+    none = np.zeros((0, 3))
+    angles = np.zeros(1)
+    narrow = IrModel(beam_rays=1, beam_half_width=0.0)
+    wide = IrModel(beam_rays=3, beam_half_width=0.35)
+    one = ir_beam_distances(
+        -35.0, 0.0, 0.0, angles, 35.0, 2.0, narrow.beam_offsets(), blockers, none
+    )
+    cone = ir_beam_distances(
+        -35.0, 0.0, 0.0, angles, 35.0, 2.0, wide.beam_offsets(), blockers, none
+    )
+    assert narrow.beam_ideal(one).tolist() == [0.0]
+    assert wide.beam_ideal(cone)[0] > 200.0
