@@ -1,18 +1,21 @@
 """The basic behaviour library: parse, validate and expand command definitions.
 
-A definition is JSON (stored per version in ``library_entries``)::
+A definition is JSON (stored per version in ``library_entries``): subtasks, each a name
+and its modules in order, each module a catalogue name and its parameters::
 
     {"subtasks": [{"name": "pick_up",
-                   "modules": [{"module": "navigate", "params": {}},
-                               {"module": "go_to_room", "params": {"room": "$from"}},
-                               {"module": "find_object", "params": {}}]},
+                   "modules": [{"module": <ModuleName.NAVIGATE>, "params": {}},
+                               {"module": <ModuleName.GO_TO_ROOM>, "params": {"room": "$from"}},
+                               {"module": <ModuleName.FIND_OBJECT>, "params": {}}]},
                   …]}
+
+(the start of the default *deliver* of :mod:`app.core.default_library`; in the JSON a
+module is named by its :class:`~app.core.modules.ModuleName` value).
 
 Parameters starting with ``$`` are filled from the task: ``$from`` (departure room) and
 ``$to`` (destination).  Expanding a definition for a task gives its :class:`Plan`.
-The module names and their parameters are those of the catalogue
-(:data:`app.core.modules.CATALOGUE`); the default entries are in
-:mod:`app.core.default_library`.
+The modules a definition may use and their parameters are those of the catalogue
+(:data:`app.core.modules.CATALOGUE`).
 
 Pure: no I/O; invalid input raises :class:`ValidationFailed` naming the field.
 """
