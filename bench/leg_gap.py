@@ -59,13 +59,23 @@ KINDS = ("empty", "loaded", "chained", "waste")
 Events = list[tuple[int, str, dict[str, Any]]]
 
 
-def _read(path: Path) -> tuple[Events, dict[int, tuple[str, str]]]:
-    """The run's events in order and every delivery's (from, to)."""
+def _last_delivery(path: Path) -> int:
+    """The highest delivery id in a database (the warm start's deliveries are not the run's)."""
+    with sqlite3.connect(path) as db:
+        (last,) = db.execute("SELECT coalesce(max(id), 0) FROM deliveries").fetchone()
+    return int(last)
+
+
+def _read(path: Path, after: int) -> tuple[Events, dict[int, tuple[str, str]]]:
+    """The run's events in order and its deliveries' (from, to): ids above ``after``."""
     with sqlite3.connect(path) as db:
         rows = db.execute(
-            "SELECT delivery_id, kind, data FROM delivery_events ORDER BY id"
+            "SELECT delivery_id, kind, data FROM delivery_events WHERE delivery_id > ? ORDER BY id",
+            (after,),
         ).fetchall()
-        pairs = db.execute("SELECT id, from_room, to_room FROM deliveries").fetchall()
+        pairs = db.execute(
+            "SELECT id, from_room, to_room FROM deliveries WHERE id > ?", (after,)
+        ).fetchall()
     events = [(int(d or 0), str(k), json.loads(data) if data else {}) for d, k, data in rows]
     return events, {int(i): (str(a), str(b)) for i, a, b in pairs}
 
@@ -113,6 +123,7 @@ def legs_of_run(
                     "b": t,
                     "steps": steps,
                     "find": sum(m["steps"] for m in find),
+                    "modules": [m["steps"] for m in (*find, *drop)],
                 }
             )
             counted += steps
@@ -139,6 +150,7 @@ def run_set(
     with tempfile.TemporaryDirectory(prefix="errand-legs-") as tmp:
         path = Path(tmp) / "run.db"
         copy_database(start, path)
+        after = _last_delivery(path)
         result = asyncio.run(
             run_scenario(
                 scenario,
@@ -148,7 +160,7 @@ def run_set(
                 database_url=f"sqlite+aiosqlite:///{path}",
             )
         )
-        events, pairs = _read(path)
+        events, pairs = _read(path, after)
         legs = legs_of_run(events, pairs, result.total_steps)
         return result.total_steps, legs, result.delivered
 
@@ -170,6 +182,7 @@ def main() -> None:
     least: dict[str, int] = defaultdict(int)
     single: dict[str, list[int]] = defaultdict(lambda: [0] * len(singles))
     find_steps: list[int] = []
+    module_steps: dict[str, list[list[int]]] = defaultdict(list)
     per_leg: list[dict[str, Any]] = []
     rows: list[dict[str, Any]] = []
     for k, scenario in enumerate(generate_sets(args.seed, args.sets, list(world.rooms))):
@@ -188,6 +201,7 @@ def main() -> None:
                 single[g["kind"]][i] += limit_leg(s, g)
             if g["kind"] != "empty":
                 find_steps.append(g["find"])
+                module_steps[g["kind"]].append(g["modules"])
             per_leg.append({**g, "limit": limit_leg(table, g)})
         rows.append(
             {
@@ -224,7 +238,10 @@ def main() -> None:
     worst = sorted(per_leg, key=lambda g: g["limit"] - g["steps"])[:8]
     print("largest real-over-limit legs:")
     for g in worst:
-        print(f"  {g['kind']:<8} {g['a']}->{g['b']}: {g['steps']} vs {g['limit']}")
+        modules = g.get("modules")
+        split = "" if modules is None else " (find, navigate, go_to_room, release: "
+        split += "" if modules is None else ", ".join(str(m) for m in modules) + ")"
+        print(f"  {g['kind']:<8} {g['a']}->{g['b']}: {g['steps']} vs {g['limit']}{split}")
     print(
         json.dumps(
             {
@@ -234,6 +251,10 @@ def main() -> None:
                 "mode": mode.value,
                 "estimates": args.estimates,
                 "kinds": summary,
+                "module_means": {
+                    kind: [round(statistics.mean(col), 1) for col in zip(*rows_, strict=True)]
+                    for kind, rows_ in module_steps.items()
+                },
                 "find_object_mean_steps": round(statistics.mean(find_steps), 1)
                 if find_steps
                 else None,
