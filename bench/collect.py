@@ -32,6 +32,7 @@ QUICK: dict[str, list[str]] = {
     "driving": ["--random", "5"],
     "fleet": ["--random", "4"],
     "fleet_sim": ["--steps", "300", "--rounds", "2"],
+    "leg_gap": ["--sets", "1", "--estimates", "cold", "--singles", "0"],
     "optimise_sets": ["--sets", "1", "--modes", "off,optimise"],
     "planner": ["--repeat", "5"],
     "run_setup": ["--rounds", "3"],

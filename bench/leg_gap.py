@@ -18,7 +18,7 @@ gap splits into "the least of several samples" and "what the robot did".  Prints
 table, then one line of JSON (last stdout line).
 
     .venv/bin/python bench/leg_gap.py [--sets 5] [--seed 303] [--noise 13]
-        [--mode optimise] [--estimates warm|cold]
+        [--mode optimise] [--estimates warm|cold] [--singles 3]
 """
 
 from __future__ import annotations
@@ -83,9 +83,14 @@ def _read(path: Path, after: int) -> tuple[Events, dict[int, tuple[str, str]]]:
 def legs_of_run(
     events: Events, pairs: dict[int, tuple[str, str]], total_steps: int
 ) -> list[dict[str, Any]]:
-    """The run's legs in the order the robot did them (see the module docstring)."""
+    """The run's legs, each task's when it ends (see the module docstring).
+
+    An empty leg starts where the robot was when the attempt's first module began: the
+    room of the last ``go_to_room`` done by any task (the corridor at the start).
+    """
     # Attempts: a delivery's module_done events since its last claim / switch-in / resume.
     attempt: dict[int, list[dict[str, Any]]] = defaultdict(list)
+    origin: dict[int, str] = {}
     skipped: dict[int, bool] = defaultdict(bool)
     legs: list[dict[str, Any]] = []
     place = CORRIDOR
@@ -102,7 +107,11 @@ def legs_of_run(
         elif kind == "modules_skipped" and data.get("subtask") == 0:
             skipped[delivery] = True
         elif kind == "module_done":
+            if data["subtask"] == 0 and not any(m["subtask"] == 0 for m in attempt[delivery]):
+                origin[delivery] = place
             attempt[delivery].append(data)
+            if data["module"] == "go_to_room":
+                place = data["params"]["room"]
         elif kind == "done":
             mods = attempt.pop(delivery, [])
             pick = [m for m in mods if m["subtask"] == 0]
@@ -112,7 +121,8 @@ def legs_of_run(
             f, t = pairs[delivery]
             if go_in and not skipped[delivery]:
                 steps = sum(m["steps"] for m in go_in)
-                legs.append({"kind": "empty", "a": place, "b": f, "steps": steps})
+                a = origin.get(delivery, place)
+                legs.append({"kind": "empty", "a": a, "b": f, "steps": steps})
                 counted += steps
             kind_out = "chained" if skipped[delivery] else "loaded"
             steps = sum(m["steps"] for m in (*find, *drop))
@@ -127,7 +137,6 @@ def legs_of_run(
                 }
             )
             counted += steps
-            place = t
     legs.append({"kind": "waste", "steps": max(0, total_steps - counted), "outside": True})
     return legs
 
@@ -172,11 +181,15 @@ def main() -> None:
     parser.add_argument("--noise", type=int, default=13)
     parser.add_argument("--mode", default="optimise")
     parser.add_argument("--estimates", choices=("warm", "cold"), default="warm")
+    parser.add_argument(
+        "--singles", type=int, default=3, help="single-sample tables to price the legs with"
+    )
     args = parser.parse_args()
     world = load_world()
     mode = PlannerMode(args.mode)
     table = measure_travel(world, args.noise)
-    singles = [measure_travel(world, s, samples=1) for s in noise_seeds(args.noise)]
+    seeds = noise_seeds(args.noise)[: max(0, args.singles)]
+    singles = [measure_travel(world, s, samples=1) for s in seeds]
     start = asyncio.run(_start(world, args.noise, args.estimates))
     real: dict[str, int] = defaultdict(int)
     least: dict[str, int] = defaultdict(int)
