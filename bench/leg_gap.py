@@ -18,7 +18,7 @@ gap splits into "the least of several samples" and "what the robot did".  Prints
 table, then one line of JSON (last stdout line).
 
     .venv/bin/python bench/leg_gap.py [--sets 5] [--seed 303] [--noise 13]
-        [--mode optimise] [--estimates warm|cold]
+        [--mode optimise] [--estimates warm|cold] [--singles 3]
 """
 
 from __future__ import annotations
@@ -59,13 +59,23 @@ KINDS = ("empty", "loaded", "chained", "waste")
 Events = list[tuple[int, str, dict[str, Any]]]
 
 
-def _read(path: Path) -> tuple[Events, dict[int, tuple[str, str]]]:
-    """The run's events in order and every delivery's (from, to)."""
+def _last_delivery(path: Path) -> int:
+    """The highest delivery id in a database (the warm start's deliveries are not the run's)."""
+    with sqlite3.connect(path) as db:
+        (last,) = db.execute("SELECT coalesce(max(id), 0) FROM deliveries").fetchone()
+    return int(last)
+
+
+def _read(path: Path, after: int) -> tuple[Events, dict[int, tuple[str, str]]]:
+    """The run's events in order and its deliveries' (from, to): ids above ``after``."""
     with sqlite3.connect(path) as db:
         rows = db.execute(
-            "SELECT delivery_id, kind, data FROM delivery_events ORDER BY id"
+            "SELECT delivery_id, kind, data FROM delivery_events WHERE delivery_id > ? ORDER BY id",
+            (after,),
         ).fetchall()
-        pairs = db.execute("SELECT id, from_room, to_room FROM deliveries").fetchall()
+        pairs = db.execute(
+            "SELECT id, from_room, to_room FROM deliveries WHERE id > ?", (after,)
+        ).fetchall()
     events = [(int(d or 0), str(k), json.loads(data) if data else {}) for d, k, data in rows]
     return events, {int(i): (str(a), str(b)) for i, a, b in pairs}
 
@@ -73,9 +83,14 @@ def _read(path: Path) -> tuple[Events, dict[int, tuple[str, str]]]:
 def legs_of_run(
     events: Events, pairs: dict[int, tuple[str, str]], total_steps: int
 ) -> list[dict[str, Any]]:
-    """The run's legs in the order the robot did them (see the module docstring)."""
+    """The run's legs, each task's when it ends (see the module docstring).
+
+    An empty leg starts where the robot was when the attempt's first module began: the
+    room of the last ``go_to_room`` done by any task (the corridor at the start).
+    """
     # Attempts: a delivery's module_done events since its last claim / switch-in / resume.
     attempt: dict[int, list[dict[str, Any]]] = defaultdict(list)
+    origin: dict[int, str] = {}
     skipped: dict[int, bool] = defaultdict(bool)
     legs: list[dict[str, Any]] = []
     place = CORRIDOR
@@ -92,7 +107,11 @@ def legs_of_run(
         elif kind == "modules_skipped" and data.get("subtask") == 0:
             skipped[delivery] = True
         elif kind == "module_done":
+            if data["subtask"] == 0 and not any(m["subtask"] == 0 for m in attempt[delivery]):
+                origin[delivery] = place
             attempt[delivery].append(data)
+            if data["module"] == "go_to_room":
+                place = data["params"]["room"]
         elif kind == "done":
             mods = attempt.pop(delivery, [])
             pick = [m for m in mods if m["subtask"] == 0]
@@ -102,7 +121,8 @@ def legs_of_run(
             f, t = pairs[delivery]
             if go_in and not skipped[delivery]:
                 steps = sum(m["steps"] for m in go_in)
-                legs.append({"kind": "empty", "a": place, "b": f, "steps": steps})
+                a = origin.get(delivery, place)
+                legs.append({"kind": "empty", "a": a, "b": f, "steps": steps})
                 counted += steps
             kind_out = "chained" if skipped[delivery] else "loaded"
             steps = sum(m["steps"] for m in (*find, *drop))
@@ -113,10 +133,10 @@ def legs_of_run(
                     "b": t,
                     "steps": steps,
                     "find": sum(m["steps"] for m in find),
+                    "modules": [m["steps"] for m in (*find, *drop)],
                 }
             )
             counted += steps
-            place = t
     legs.append({"kind": "waste", "steps": max(0, total_steps - counted), "outside": True})
     return legs
 
@@ -139,6 +159,7 @@ def run_set(
     with tempfile.TemporaryDirectory(prefix="errand-legs-") as tmp:
         path = Path(tmp) / "run.db"
         copy_database(start, path)
+        after = _last_delivery(path)
         result = asyncio.run(
             run_scenario(
                 scenario,
@@ -148,7 +169,7 @@ def run_set(
                 database_url=f"sqlite+aiosqlite:///{path}",
             )
         )
-        events, pairs = _read(path)
+        events, pairs = _read(path, after)
         legs = legs_of_run(events, pairs, result.total_steps)
         return result.total_steps, legs, result.delivered
 
@@ -160,16 +181,21 @@ def main() -> None:
     parser.add_argument("--noise", type=int, default=13)
     parser.add_argument("--mode", default="optimise")
     parser.add_argument("--estimates", choices=("warm", "cold"), default="warm")
+    parser.add_argument(
+        "--singles", type=int, default=3, help="single-sample tables to price the legs with"
+    )
     args = parser.parse_args()
     world = load_world()
     mode = PlannerMode(args.mode)
     table = measure_travel(world, args.noise)
-    singles = [measure_travel(world, s, samples=1) for s in noise_seeds(args.noise)]
+    seeds = noise_seeds(args.noise)[: max(0, args.singles)]
+    singles = [measure_travel(world, s, samples=1) for s in seeds]
     start = asyncio.run(_start(world, args.noise, args.estimates))
     real: dict[str, int] = defaultdict(int)
     least: dict[str, int] = defaultdict(int)
     single: dict[str, list[int]] = defaultdict(lambda: [0] * len(singles))
     find_steps: list[int] = []
+    module_steps: dict[str, list[list[int]]] = defaultdict(list)
     per_leg: list[dict[str, Any]] = []
     rows: list[dict[str, Any]] = []
     for k, scenario in enumerate(generate_sets(args.seed, args.sets, list(world.rooms))):
@@ -188,6 +214,7 @@ def main() -> None:
                 single[g["kind"]][i] += limit_leg(s, g)
             if g["kind"] != "empty":
                 find_steps.append(g["find"])
+                module_steps[g["kind"]].append(g["modules"])
             per_leg.append({**g, "limit": limit_leg(table, g)})
         rows.append(
             {
@@ -224,7 +251,10 @@ def main() -> None:
     worst = sorted(per_leg, key=lambda g: g["limit"] - g["steps"])[:8]
     print("largest real-over-limit legs:")
     for g in worst:
-        print(f"  {g['kind']:<8} {g['a']}->{g['b']}: {g['steps']} vs {g['limit']}")
+        modules = g.get("modules")
+        split = "" if modules is None else " (find, navigate, go_to_room, release: "
+        split += "" if modules is None else ", ".join(str(m) for m in modules) + ")"
+        print(f"  {g['kind']:<8} {g['a']}->{g['b']}: {g['steps']} vs {g['limit']}{split}")
     print(
         json.dumps(
             {
@@ -234,6 +264,10 @@ def main() -> None:
                 "mode": mode.value,
                 "estimates": args.estimates,
                 "kinds": summary,
+                "module_means": {
+                    kind: [round(statistics.mean(col), 1) for col in zip(*rows_, strict=True)]
+                    for kind, rows_ in module_steps.items()
+                },
                 "find_object_mean_steps": round(statistics.mean(find_steps), 1)
                 if find_steps
                 else None,
