@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from datetime import datetime
+from datetime import datetime, timedelta
 
 from app.scheduler.errors import ValidationFailed
 
@@ -70,6 +70,30 @@ class Stats:
     robots: tuple[RobotShare, ...] = ()
     room_pairs: tuple[tuple[str, str, int], ...] = field(default=())
     """(from, to, count), most frequent first (``from`` is "" for a ``go``)."""
+
+
+DEFAULT_WINDOW = timedelta(hours=24)
+"""The window when only ``until`` (or nothing) is given: the day before it."""
+
+
+def resolve_window(
+    since: datetime | None, until: datetime | None, now: datetime
+) -> tuple[datetime, datetime]:
+    """``[since, until)`` with the defaults filled in (until: now; since: a day before),
+    checked by :func:`check_window`; :class:`ValidationFailed` when a default would fall
+    outside the calendar (an ``until`` in the first day of year 1)."""
+    end = until or now
+    if since is None:
+        try:
+            since = end - DEFAULT_WINDOW
+        except OverflowError:
+            raise ValidationFailed(
+                "too early: the default window (the day before until) starts before year 1; "
+                "give since",
+                field="until",
+            ) from None
+    check_window(since, end)
+    return since, end
 
 
 def check_window(since: datetime, until: datetime) -> None:

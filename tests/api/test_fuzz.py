@@ -9,6 +9,7 @@ what a client gets.
 from __future__ import annotations
 
 import itertools
+import os
 import socket
 import threading
 from collections.abc import Iterator
@@ -88,6 +89,10 @@ def _sign_in(client: httpx.Client, name: str, password: str) -> dict[str, str]:
     return {"Authorization": f"Bearer {r.json()['access_token']}"}
 
 
+# The same examples every run, so that a run of the suite cannot fail by the luck of the draw;
+# ERRAND_FUZZ_EXPLORE=1 draws new ones (how the window bug of GET /api/stats was found).
+DERANDOMIZE = os.environ.get("ERRAND_FUZZ_EXPLORE") != "1"
+
 # The document is static: read it from the app itself (no database needed for that).
 schema = schemathesis.openapi.from_dict(create_app(Settings(run_worker=False)).openapi())
 for _path in NOT_FUZZED:
@@ -98,6 +103,7 @@ for _path in NOT_FUZZED:
 @settings(
     max_examples=30,
     deadline=None,
+    derandomize=DERANDOMIZE,
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
 )
 def test_no_5xx_and_every_answer_matches_the_schema(
@@ -200,6 +206,7 @@ DEFINITIONS = st.one_of(
 @settings(
     max_examples=60,
     deadline=None,
+    derandomize=DERANDOMIZE,
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
 )
 def test_nested_definitions_never_cause_a_5xx(live_server: LiveServer, definition: object) -> None:

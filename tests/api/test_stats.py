@@ -54,6 +54,8 @@ async def test_a_bad_window_is_422_with_its_field(api: Api, alice: Headers) -> N
         ({"since": "2026-01-01T00:00:00"}, "since"),
         ({"until": "tomorrow"}, "until"),
         ({"since": "2020-01-01T00:00:00Z", "until": "2026-01-01T00:00:00Z"}, "since"),
+        # the default since (a day before until) would fall before year 1
+        ({"until": "0001-01-01T01:01:00+00:00"}, "until"),
     ):
         r = await api.client.get("/api/stats", params=params, headers=alice)
         assert r.status_code == 422, (params, r.text)

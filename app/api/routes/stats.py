@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from datetime import datetime, timedelta
+from datetime import datetime
 from typing import Annotated
 
 from fastapi import APIRouter, Query
@@ -12,10 +12,9 @@ from app.api.deps import ContainerDep, CurrentUser
 from app.api.errors import responses
 from app.api.schemas import Rfc3339
 from app.db.figures import window_records
-from app.scheduler.stats import check_window, compute
+from app.scheduler.stats import compute, resolve_window
 
 router = APIRouter(prefix="/api", tags=["stats"])
-DEFAULT_WINDOW = timedelta(hours=24)
 
 
 class RobotSharePublic(BaseModel):
@@ -57,9 +56,7 @@ async def stats(
     until: Annotated[Rfc3339 | None, Query(description="RFC 3339; default: now")] = None,
 ) -> StatsPublic:
     """Statistics of the deliveries submitted in the window (everyone's: no notes, no names)."""
-    end = until or container.clock.now()
-    start = since or end - DEFAULT_WINDOW
-    check_window(start, end)
+    start, end = resolve_window(since, until, container.clock.now())
     deliveries, changes = await window_records(container.db, start, end)
     s = compute(deliveries, changes, start, end)
     return StatsPublic(
