@@ -1,6 +1,7 @@
 """Benchmark: deliveries per simulated hour with 1, 2 and 4 robots sharing one office.
 
-Run: ``.venv/bin/python bench/fleet.py [--seed S] [--random N] [--repeat K]``
+Run: ``.venv/bin/python bench/fleet.py [--seed S] [--random N] [--repeat K] [--doors]
+[--robots 1,2,4] [--workloads seven,random]``
 
 Each run goes through the real planner (a temporary SQLite queue, Eq 3–5 on), one
 RobotWorker per robot and one shared simulated office (robots see and avoid each
@@ -10,8 +11,9 @@ scaling is reported against the one-robot run of the same workload, in the same 
 For every run the JSON also counts ``stuck_reports`` (modules the robots reported
 stuck to the planner; the target is 0) and gives the steps per delivered task
 (``steps_per_delivery``: min / mean / max of each delivery's own steps, from the step
-its robot took it on until it was done).  The last line of stdout is JSON with the
-figures.
+its robot took it on until it was done).  With ``--doors`` the robots reserve
+doorways (one robot at a time passes a doorway; see ``app/robot/doors.py``).  The last
+line of stdout is JSON with the figures.
 """
 
 from __future__ import annotations
@@ -54,11 +56,23 @@ def main() -> None:
         help="then run four robots on the seven tasks this many more times (runs with "
         "several robots are not repeatable step for step) and report each run's deliveries",
     )
+    parser.add_argument("--doors", action="store_true", help="robots reserve doorways")
+    parser.add_argument("--robots", default="1,2,4", help="robot counts to run, e.g. 1,4")
+    parser.add_argument("--workloads", default="seven,random", help="seven, random or both")
     args = parser.parse_args()
+    counts = [int(n) for n in args.robots.split(",")]
+    chosen = set(args.workloads.split(","))
     logging.disable(logging.INFO)
     world = load_world()
     seven = parse_scenario(json.loads(SEVEN_FILE.read_text()), world)
-    workloads = {"seven": seven, f"random{args.random}": random_workload(args.random, args.seed)}
+    workloads = {
+        name: scenario
+        for name, scenario in (
+            ("seven", seven),
+            (f"random{args.random}", random_workload(args.random, args.seed)),
+        )
+        if name.rstrip("0123456789") in chosen
+    }
     figures: dict[str, dict[str, object]] = {}
     print(
         f"{'workload':<10} {'robots':>6} {'delivered':>9} {'steps':>6} {'per hour':>9} "
@@ -66,12 +80,15 @@ def main() -> None:
     )
     for name, scenario in workloads.items():
         base = None
-        for robots in (1, 2, 4):
+        for robots in counts:
             t0 = time.perf_counter()
-            result = asyncio.run(run_fleet_scenario(scenario, robots, seed=args.seed))
+            result = asyncio.run(
+                run_fleet_scenario(scenario, robots, seed=args.seed, door_reservations=args.doors)
+            )
             wall = time.perf_counter() - t0
             rate = result.deliveries_per_hour
-            base = base or rate
+            if robots == 1:
+                base = rate
             stuck = sum(st.stuck_reports for st in result.stats.values())
             per = [t.steps for t in result.tasks if t.delivered]
             figures[f"{name}_{robots}"] = {
@@ -90,19 +107,28 @@ def main() -> None:
             }
             print(
                 f"{name:<10} {robots:>6} {result.delivered:>4}/{len(result.tasks):<4} "
-                f"{result.total_steps:>6} {rate:>9.1f} {rate / base:>7.2f}x {wall:>7.1f} "
+                f"{result.total_steps:>6} {rate:>9.1f} {(rate / base if base else 0.0):>7.2f}x "
+                f"{wall:>7.1f} "
                 f"{stuck:>5} {min(per, default=0):>5} {sum(per) / max(len(per), 1):>7.1f} "
                 f"{max(per, default=0):>5}"
             )
     repeats = [
-        asyncio.run(run_fleet_scenario(seven, 4, seed=args.seed)).delivered
+        asyncio.run(
+            run_fleet_scenario(seven, 4, seed=args.seed, door_reservations=args.doors)
+        ).delivered
         for _ in range(args.repeat)
     ]
     if repeats:
         print(f"seven tasks, 4 robots, {len(repeats)} more runs: delivered {repeats}")
     print(
         json.dumps(
-            {"bench": "fleet", "seed": args.seed, **figures, "seven_4_repeats_delivered": repeats}
+            {
+                "bench": "fleet",
+                "seed": args.seed,
+                "doors": args.doors,
+                **figures,
+                "seven_4_repeats_delivered": repeats,
+            }
         )
     )
 

@@ -18,13 +18,14 @@ the networks' own selections; no action is ever chosen outside an engine):
 The status is the specific module's: SUCCEEDED, STUCK (no progress for its
 ``stuck_after`` steps) or RUNNING — or BLOCKED whenever the behaviour that acted was a
 WAIT one (waiting at a closed door), from whichever module; blocked steps do not count
-toward STUCK.
+toward STUCK.  The command carries the specific module's ``door_request`` (the
+doorway it wants to pass) whichever module's behaviour drives, or else the acting one's.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from app.behaviour.definition import BehaviourRole
 from app.behaviour.module import BehaviourModule, ModuleStatus, ModuleStep, Proposal
@@ -106,8 +107,13 @@ class ModuleController:
                 waited = proposal.role is BehaviourRole.WAIT
                 steps[module.name] = module.conclude(proposal, blocked=waited, as_helper=True)
         acted = steps[acting.module]
+        command = acted.command
+        request = steps[self.specific.name].command.door_request or command.door_request
+        if command.door_request != request:
+            # The doorway asked for is the specific module's, whichever module drives.
+            command = replace(command, door_request=request)
         return ControlStep(
-            command=acted.command,
+            command=command,
             status=steps[self.specific.name].status,
             module=acting.module,
             behaviour=acted.behaviour,

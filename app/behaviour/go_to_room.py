@@ -20,7 +20,19 @@ Behaviours (preconditions → add list):
   the wall side until the door fills the view, then the approach and the passage
   follow, square to the door frame;
 * ``approach_closed_door``: target door closed, far → near;
-* ``wait_at_closed_door`` (wait): target door closed and near → stops the wheels.
+* ``wait_at_closed_door`` (wait): target door closed and near → stops the wheels;
+* ``wait_for_door`` (wait, only where doorways are reserved): the doorway is held by
+  another robot → the doorway granted.  Backs off while the door looks near (clear of
+  the doorway's approach, stopping at anything behind), else stands still.  Every
+  behaviour that drives at or through the door then needs ``door_granted``.
+
+Where the office reserves doorways (:attr:`~app.core.percept.Percept.door_granted` is
+not ``None``), the module asks for its target's doorway
+(:attr:`~app.core.percept.MotorCommand.door_request`) from the first sighting of the
+target door at least ``request_width`` wide until it is in the target room (or
+``request_hold_steps`` after the last sighting); its network gains ``door_granted`` /
+``door_not_granted`` and ``wait_for_door`` on the first such percept.  Elsewhere (a solo
+robot) the network is exactly the one above.
 
 Vision reports a closed door as ``"black"``, whatever its room, so the module tells
 closed doors apart by where they are.  Each door it recognises by colour is marked at
@@ -46,11 +58,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Collection, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from app.behaviour.config import EngineConfig
 from app.behaviour.definition import Behaviour, BehaviourRole, NetworkDefinition
-from app.behaviour.module import BehaviourModule
+from app.behaviour.module import BehaviourModule, Proposal
 from app.behaviour.sensing import clip_unit, ir_centring_turn, largest_door, wheels
 from app.core.modules import CORRIDOR, ModuleName
 from app.core.percept import BLACK, DoorSighting, MotorCommand, Percept
@@ -134,6 +146,19 @@ class GoToRoomConfig:
     """Only a door that looked at least this wide (near) may start a slide."""
     slide_memory_steps: int = 15
     """A target sighting at most this old may start a slide."""
+    request_width: float = 0.12
+    """Where doorways are reserved: a target door seen at least this wide (about a metre
+    off) makes the robot ask for its doorway."""
+    request_hold_steps: int = 100
+    """... and it keeps asking this long after such a sighting (the door leaves the view
+    as the robot passes), until it is in the target room."""
+    back_off_width: float = 0.45
+    """Waiting for a doorway held by another robot, a target door at least this wide is
+    too near (in the way of the robot coming through): back off."""
+    back_off_speed: float = 0.3
+    """Reverse speed of that back-off."""
+    back_clear_level: float = 60.0
+    """... which stops when a rear IR sensor reads this high (a wall or robot behind)."""
 
 
 def _approach(door: DoorSighting | None, config: GoToRoomConfig, forward: float) -> MotorCommand:
@@ -178,15 +203,28 @@ class GoToRoomModule(BehaviourModule):
         self.other_colours = frozenset(other_colours) - {colour}
         self.config = config if config is not None else GoToRoomConfig()
         self._forget()
+        self._shared_doors = False
         super().__init__(
             self._definition(),
             engine_config=engine_config,
             stuck_after=self.config.stuck_after,
         )
 
-    def _definition(self) -> NetworkDefinition:
+    def _share_doors(self) -> None:
+        """Switch to the network for an office that reserves doorways (module docstring)."""
+        self._shared_doors = True
+        self._rebuild(self._definition(shared_doors=True))
+
+    def propose(self, percept: Percept) -> Proposal:
+        proposal = super().propose(percept)
+        if not self._requesting:
+            return proposal
+        return replace(proposal, command=replace(proposal.command, door_request=self.room))
+
+    def _definition(self, *, shared_doors: bool = False) -> NetworkDefinition:
         c = self.config
         colour = self.colour
+        granted: tuple[str, ...] = ("door_granted",) if shared_doors else ()
 
         def steer(percept: Percept) -> MotorCommand:
             door = largest_door(percept, colour)
@@ -225,6 +263,27 @@ class GoToRoomModule(BehaviourModule):
         def wait(_: Percept) -> MotorCommand:
             return MotorCommand.stop()
 
+        def wait_for_door(percept: Percept) -> MotorCommand:
+            door = largest_door(percept, colour)
+            behind = max(percept.ir[6], percept.ir[7])
+            if door is not None and door.width >= c.back_off_width and behind < c.back_clear_level:
+                return wheels(-c.back_off_speed, 0.0)
+            return MotorCommand.stop()
+
+        door_behaviours = (
+            (
+                Behaviour(
+                    "wait_for_door",
+                    ("door_not_granted",),
+                    ("door_granted",),
+                    (),
+                    wait_for_door,
+                    role=BehaviourRole.WAIT,
+                ),
+            )
+            if shared_doors
+            else ()
+        )
         return NetworkDefinition(
             name=ModuleName.GO_TO_ROOM,
             propositions=(
@@ -241,6 +300,7 @@ class GoToRoomModule(BehaviourModule):
                 "closed_door_far",
                 "beside_door_wall",
                 "beside_doorway",
+                *(("door_granted", "door_not_granted") if shared_doors else ()),
             ),
             goals=("in_target_room",),
             behaviours=(
@@ -254,35 +314,35 @@ class GoToRoomModule(BehaviourModule):
                 ),
                 Behaviour(
                     "steer_to_target_door",
-                    ("target_door_off_centre", "target_door_far"),
+                    ("target_door_off_centre", "target_door_far", *granted),
                     ("target_door_centred",),
                     ("target_door_off_centre",),
                     steer,
                 ),
                 Behaviour(
                     "approach_target_door",
-                    ("target_door_centred", "target_door_far"),
+                    ("target_door_centred", "target_door_far", *granted),
                     ("at_target_door",),
                     ("target_door_far",),
                     approach,
                 ),
                 Behaviour(
                     "pass_through_door",
-                    ("at_target_door", "target_door_not_closed"),
+                    ("at_target_door", "target_door_not_closed", *granted),
                     ("in_target_room",),
                     ("at_target_door", "target_door_seen"),
                     pass_through,
                 ),
                 Behaviour(
                     "slide_to_door",
-                    ("beside_door_wall",),
+                    ("beside_door_wall", *granted),
                     ("beside_doorway",),
                     ("beside_door_wall",),
                     slide,
                 ),
                 Behaviour(
                     "turn_into_door",
-                    ("beside_doorway",),
+                    ("beside_doorway", *granted),
                     ("target_door_centred",),
                     ("beside_doorway",),
                     turn_in,
@@ -302,6 +362,7 @@ class GoToRoomModule(BehaviourModule):
                     wait,
                     role=BehaviourRole.WAIT,
                 ),
+                *door_behaviours,
             ),
             description=f"go to {self.room} through its {self.colour} door",
         )
@@ -323,6 +384,8 @@ class GoToRoomModule(BehaviourModule):
         self._slide_start = 0
         self._gap_step: int | None = None
         self._marks: dict[str, tuple[float, float, int]] = {}
+        self._want_step: int | None = None
+        self._requesting = False
 
     def _place(self, percept: Percept, door: DoorSighting) -> tuple[float, float, float]:
         """Where ``door`` is, estimated in the odometry frame: ``(x, y, range)`` in mm."""
@@ -465,8 +528,28 @@ class GoToRoomModule(BehaviourModule):
         far = target is not None and target.width < c.near_width and not sliding
         centred = target is not None and abs(target.bearing) <= c.centred_bearing
         closed_near = closed is not None and closed.width >= c.wait_width
+        in_room = percept.believed_room == self.room
+        doors: dict[str, bool] = {}
+        if percept.door_granted is not None:
+            if not self._shared_doors:
+                self._share_doors()
+            if closed is None and (
+                (target is not None and target.width >= c.request_width) or sliding
+            ):
+                self._want_step = self._t
+            waiting = self._requesting and not percept.door_granted
+            if waiting:
+                self._want_step = self._t  # keep the place in the queue
+            self._requesting = (
+                not in_room
+                and self._want_step is not None
+                and self._t - self._want_step <= c.request_hold_steps
+            )
+            blocked = self._requesting and waiting
+            doors = {"door_granted": not blocked, "door_not_granted": blocked}
         return {
-            "in_target_room": percept.believed_room == self.room,
+            **doors,
+            "in_target_room": in_room,
             "target_door_seen": seen,
             "target_door_unseen": not seen and not at_door and closed is None and not sliding,
             "target_door_centred": centred,

@@ -110,6 +110,12 @@ class BehaviourModule(ABC):
         self._behaviours: dict[str, Behaviour] = {b.name: b for b in definition.behaviours}
         self._steps_without_progress = 0
 
+    def _rebuild(self, definition: NetworkDefinition) -> None:
+        """Replace the network by ``definition``'s (same goal and engine config, no activation)."""
+        self.definition = definition
+        self.network = BehaviourNetwork(definition, self.network.config)
+        self._behaviours = {b.name: b for b in definition.behaviours}
+
     @property
     def goal(self) -> str:
         """The module's one goal proposition."""

@@ -25,15 +25,22 @@ colours), it acts as in a room and leaves through the door it sees.  Once that d
 filled the view and vanished at once (the camera crossed its line) and the robot has
 driven on ``clear_steps``, it looks around afresh in the same way, instead of taking the
 door behind it for the exit again.
+
+Where the office reserves doorways (:attr:`~app.core.percept.Percept.door_granted` is
+not ``None``), the robot in a room it knows asks for that room's doorway from the first
+sighting of the exit at least ``request_width`` wide until it has cleared the frame;
+``exit_room`` then needs ``door_granted``, and ``wait_for_exit`` (wait; precondition
+``door_not_granted``) backs off from a near exit or stands still until the robot coming
+through has passed.  Elsewhere the network is exactly the one above.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from app.behaviour.definition import Behaviour, BehaviourRole, NetworkDefinition
-from app.behaviour.module import ConfiguredModule
+from app.behaviour.module import ConfiguredModule, Proposal
 from app.behaviour.sensing import (
     clip_unit,
     ir_centring_turn,
@@ -95,6 +102,15 @@ class NavigateConfig:
     room: in the corridor two door colours come into view within one turn and the
     room tracker knows it is there; if they do not, the robot is most likely in a room
     and leaves it through the only door it sees."""
+    request_width: float = 0.3
+    """Where doorways are reserved: in a room it knows, an exit seen at least this wide
+    makes the robot ask for the room's doorway, until it has cleared the door frame."""
+    back_off_width: float = 0.45
+    """Waiting for the exit's doorway, an exit at least this wide is too near: back off."""
+    back_off_speed: float = 0.3
+    """Reverse speed of that back-off."""
+    back_clear_level: float = 60.0
+    """... which stops when a rear IR sensor reads this high."""
 
 
 def _drive_at(door: DoorSighting, config: NavigateConfig) -> MotorCommand:
@@ -114,8 +130,37 @@ class NavigateModule(ConfiguredModule[NavigateConfig]):
     name = ModuleName.NAVIGATE
     config_type = NavigateConfig
 
-    def _definition(self) -> NetworkDefinition:
+    def propose(self, percept: Percept) -> Proposal:
+        proposal = super().propose(percept)
+        if self._request is None:
+            return proposal
+        return replace(proposal, command=replace(proposal.command, door_request=self._request))
+
+    def _definition(self, *, shared_doors: bool = False) -> NetworkDefinition:
         c = self.config
+        granted: tuple[str, ...] = ("door_granted",) if shared_doors else ()
+
+        def wait_for_exit(percept: Percept) -> MotorCommand:
+            door = largest_open_door(percept)
+            behind = max(percept.ir[6], percept.ir[7])
+            if door is not None and door.width >= c.back_off_width and behind < c.back_clear_level:
+                return wheels(-c.back_off_speed, 0.0)
+            return MotorCommand.stop()
+
+        door_behaviours = (
+            (
+                Behaviour(
+                    "wait_for_exit",
+                    ("door_not_granted",),
+                    ("door_granted",),
+                    (),
+                    wait_for_exit,
+                    role=BehaviourRole.WAIT,
+                ),
+            )
+            if shared_doors
+            else ()
+        )
 
         def exit_room(percept: Percept) -> MotorCommand:
             door = None if self._clearing else largest_open_door(percept)
@@ -150,12 +195,13 @@ class NavigateModule(ConfiguredModule[NavigateConfig]):
                 "door_in_view",
                 "scanning",
                 "cruising",
+                *(("door_granted", "door_not_granted") if shared_doors else ()),
             ),
             goals=("in_corridor",),
             behaviours=(
                 Behaviour(
                     "exit_room",
-                    ("in_room", "exit_door_seen"),
+                    ("in_room", "exit_door_seen", *granted),
                     ("in_corridor",),
                     ("in_room",),
                     exit_room,
@@ -195,6 +241,7 @@ class NavigateModule(ConfiguredModule[NavigateConfig]):
                 Behaviour(
                     "cruise_corridor", ("outside_rooms", "cruising"), ("door_in_view",), (), drive
                 ),
+                *door_behaviours,
             ),
             description="leave rooms, follow the corridor and scan for doors",
         )
@@ -213,6 +260,8 @@ class NavigateModule(ConfiguredModule[NavigateConfig]):
         self._clear_until: int | None = None
         self._clearing = False
         self._was_in_room = False
+        self._request: str | None = None
+        self._exit_room: str | None = None
 
     def _observe(self, percept: Percept) -> Mapping[str, bool]:
         c = self.config
@@ -275,7 +324,27 @@ class NavigateModule(ConfiguredModule[NavigateConfig]):
                 and abs(ahead.bearing) <= c.centred_bearing
             ):
                 scanning = True
+        doors: dict[str, bool] = {}
+        if percept.door_granted is not None:
+            if "door_granted" not in self.definition.propositions:
+                self._rebuild(self._definition(shared_doors=True))
+            if room is not None and room != CORRIDOR:
+                self._exit_room = room
+            elif not clearing:
+                self._exit_room = None
+            waiting = self._request is not None and not percept.door_granted
+            wants = (
+                (exit_door is not None and exit_door.width >= c.request_width)
+                or passing
+                or clearing
+            )
+            self._request = (
+                self._exit_room if self._exit_room is not None and (wants or waiting) else None
+            )
+            blocked = self._request is not None and waiting
+            doors = {"door_granted": not blocked, "door_not_granted": blocked}
         return {
+            **doors,
             "in_corridor": room == CORRIDOR and not clearing,
             "in_room": in_room,
             "outside_rooms": not in_room,

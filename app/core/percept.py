@@ -63,7 +63,11 @@ class Percept:
     taken from ground truth.  ``odometry`` is the robot's dead reckoning from its own
     wheel speeds: ``(x, y, heading)`` in mm and radians, in a frame of its own that
     starts at ``(0, 0, 0)`` where the robot was switched on; it drifts, and it says
-    nothing about where the office is.
+    nothing about where the office is.  ``door_granted`` is the office's answer to the
+    robot's last :attr:`MotorCommand.door_request` (a traffic light at the doorways, not
+    a pose): ``True`` when the robot may pass (it holds the doorway it asked for, or it
+    asked for none), ``False`` while another robot holds it, ``None`` in an office that
+    keeps no door reservations (a solo robot: always free to pass).
     """
 
     ir: tuple[float, ...]
@@ -73,6 +77,7 @@ class Percept:
     object_in_reach: bool = False
     believed_room: str | None = None
     odometry: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    door_granted: bool | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -81,11 +86,14 @@ class MotorCommand:
 
     ``left`` and ``right`` are wheel speeds as fractions of the robot's top wheel
     speed, in [-1, 1]; the robot clips anything outside.  Positive drives forward.
+    ``door_request`` names the room whose doorway the robot wants to pass (``None``:
+    none); the answer comes back as :attr:`Percept.door_granted`.
     """
 
     left: float
     right: float
     gripper: GripperAction = field(default=GripperAction.NONE)
+    door_request: str | None = None
 
     @staticmethod
     def stop() -> MotorCommand:

@@ -559,8 +559,10 @@ async def run_fleet_scenario(
     mode: PlannerMode = PlannerMode.OPTIMISE,
     world: World | None = None,
     step_limit: int = 30_000,
+    door_reservations: bool = False,
 ) -> FleetResult:
-    """Run ``scenario`` with ``robots`` robots sharing one office (starts: FLEET_STARTS)."""
+    """Run ``scenario`` with ``robots`` robots sharing one office (starts: FLEET_STARTS);
+    ``door_reservations``: the robots reserve doorways (see :class:`~app.robot.fleet.Fleet`)."""
     if not 1 <= robots <= len(FLEET_STARTS):
         raise ValueError(f"robots must be 1..{len(FLEET_STARTS)}")
     world = world or load_world()
@@ -573,7 +575,10 @@ async def run_fleet_scenario(
             actor, ids = await _submit_tasks(scenario, office)
             clock = _manual_clock(office)
             fleet = Fleet(
-                world, seed=seed, robots={f"r{k + 1}": FLEET_STARTS[k] for k in range(robots)}
+                world,
+                seed=seed,
+                robots={f"r{k + 1}": FLEET_STARTS[k] for k in range(robots)},
+                door_reservations=door_reservations,
             )
             stop = asyncio.Event()
 

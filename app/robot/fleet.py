@@ -33,9 +33,11 @@ from __future__ import annotations
 
 import asyncio
 from collections.abc import Mapping
+from dataclasses import replace
 from typing import Any
 
 from app.core.percept import MotorCommand, Percept
+from app.robot.doors import DoorReservations
 from app.robot.office import Office, RobotView, Spawn
 from app.robot.sim import resolve_start
 from app.robot.snapshot import check_snapshot, load_office, robot_state, shared_state
@@ -56,7 +58,14 @@ class Fleet:
     :class:`~app.robot.sim.Simulator`.  The same world, seed, robots, config and
     commands give bit-identical results; a one-robot fleet gives exactly what
     ``Simulator(world, seed, start)`` gives.
+
+    With ``door_reservations`` the fleet keeps a :class:`~app.robot.doors.DoorReservations`
+    for its robots: each tick it takes every command's ``door_request`` and answers in
+    the robot's next percept (``door_granted`` True or False); without, every percept's
+    ``door_granted`` is ``None`` (no reservations), as a solo robot's.
     """
+
+    _reservations: DoorReservations | None = None
 
     def __init__(
         self,
@@ -66,7 +75,9 @@ class Fleet:
         robots: Mapping[str, str | Pose] | None = None,
         config: SimConfig | None = None,
         tell_start: bool = True,
+        door_reservations: bool = False,
     ) -> None:
+        self._reservations = DoorReservations() if door_reservations else None
         starts: Mapping[str, str | Pose] = (
             robots if robots is not None else {r.id: r.start for r in world.robots}
         )
@@ -98,6 +109,9 @@ class Fleet:
         # parks or stops disengages its robot.
         self._engaged: set[str] = set(self._robots)
         self._waiters: dict[str, asyncio.Future[StepResult]] = {}
+        if self._reservations is not None:
+            for index, senses in enumerate(office.senses):
+                senses.percept = replace(office.percept(index), door_granted=True)
 
     # --- robots -----------------------------------------------------------------------
 
@@ -156,6 +170,15 @@ class Fleet:
         commands = [self._pending.get(robot_id, MotorCommand.stop()) for robot_id in self._robots]
         self._pending = {}
         results = dict(zip(self._robots, self._office.tick(commands), strict=True))
+        if self._reservations is not None:
+            granted = self._reservations.update(
+                {r: c.door_request for r, c in zip(self._robots, commands, strict=True)}
+            )
+            for index, robot_id in enumerate(self._robots):
+                result = results[robot_id]
+                percept = replace(result.percept, door_granted=granted[robot_id])
+                self._office.senses[index].percept = percept
+                results[robot_id] = replace(result, percept=percept)
         waiters, self._waiters = self._waiters, {}
         for robot_id, future in waiters.items():
             if not future.done():

@@ -73,3 +73,32 @@ def test_four_robots_deliver_at_once(office: World) -> None:
     done = deliver_fleet(fleet, tasks, budget=FLEET_BUDGET, record=False)
     assert {r: d.delivered for r, d in done.items()} == dict.fromkeys(tasks, True)
     assert fleet.step_count <= 900
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_four_robots_reserving_doorways_cross_the_same_doors_both_ways(
+    office: World, seed: int
+) -> None:
+    """room1 ↔ room3 and room2 ↔ room4 at once: each doorway is entered by one robot
+    and left by another, one robot at a time; everyone delivers."""
+    starts: dict[str, str | Pose] = {
+        "r1": "corridor_west",
+        "r2": "corridor_east",
+        "r3": "corridor",
+        "r4": "room3",
+    }
+    tasks = {
+        "r1": ("room1", "room3"),
+        "r2": ("room3", "room1"),
+        "r3": ("room2", "room4"),
+        "r4": ("room4", "room2"),
+    }
+    fleet = Fleet(office, seed=seed, robots=starts, door_reservations=True)
+    done = deliver_fleet(fleet, tasks, budget=2000, record=False)
+    for robot_id, (_, dst) in tasks.items():
+        delivery = done[robot_id]
+        runs = [(r.module, r.steps, r.outcome.value) for r in delivery.run.runs]
+        assert delivery.delivered, (robot_id, runs)
+        assert delivery.steps <= 1500, (robot_id, runs)
+        where = {o.name: o for o in fleet.ground_truth()[robot_id].objects}
+        assert where[delivery.gripped or ""].region == dst
