@@ -1,6 +1,6 @@
 """Benchmark: deliveries per simulated hour with 1, 2 and 4 robots sharing one office.
 
-Run: ``.venv/bin/python bench/fleet.py [--seed S] [--random N] [--repeat K] [--doors]
+Run: ``.venv/bin/python bench/fleet.py [--seed S] [--random N] [--repeat K] [--no-doors]
 [--robots 1,2,4] [--workloads seven,random]``
 
 Each run goes through the real planner (a temporary SQLite queue, Eq 3–5 on), one
@@ -11,8 +11,8 @@ scaling is reported against the one-robot run of the same workload, in the same 
 For every run the JSON also counts ``stuck_reports`` (modules the robots reported
 stuck to the planner; the target is 0) and gives the steps per delivered task
 (``steps_per_delivery``: min / mean / max of each delivery's own steps, from the step
-its robot took it on until it was done).  With ``--doors`` the robots reserve
-doorways (one robot at a time passes a doorway; see ``app/robot/doors.py``).  The last
+its robot took it on until it was done).  Several robots reserve doorways (one
+robot at a time passes a doorway; see ``app/robot/doors.py``) unless ``--no-doors``.  The last
 line of stdout is JSON with the figures.
 """
 
@@ -56,7 +56,12 @@ def main() -> None:
         help="then run four robots on the seven tasks this many more times (runs with "
         "several robots are not repeatable step for step) and report each run's deliveries",
     )
-    parser.add_argument("--doors", action="store_true", help="robots reserve doorways")
+    parser.add_argument(
+        "--no-doors",
+        dest="doors",
+        action="store_false",
+        help="several robots do not reserve doorways (they do by default)",
+    )
     parser.add_argument("--robots", default="1,2,4", help="robot counts to run, e.g. 1,4")
     parser.add_argument("--workloads", default="seven,random", help="seven, random or both")
     args = parser.parse_args()
@@ -83,7 +88,12 @@ def main() -> None:
         for robots in counts:
             t0 = time.perf_counter()
             result = asyncio.run(
-                run_fleet_scenario(scenario, robots, seed=args.seed, door_reservations=args.doors)
+                run_fleet_scenario(
+                    scenario,
+                    robots,
+                    seed=args.seed,
+                    door_reservations=None if args.doors else False,
+                )
             )
             wall = time.perf_counter() - t0
             rate = result.deliveries_per_hour
@@ -114,7 +124,9 @@ def main() -> None:
             )
     repeats = [
         asyncio.run(
-            run_fleet_scenario(seven, 4, seed=args.seed, door_reservations=args.doors)
+            run_fleet_scenario(
+                seven, 4, seed=args.seed, door_reservations=None if args.doors else False
+            )
         ).delivered
         for _ in range(args.repeat)
     ]

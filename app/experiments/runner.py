@@ -559,10 +559,11 @@ async def run_fleet_scenario(
     mode: PlannerMode = PlannerMode.OPTIMISE,
     world: World | None = None,
     step_limit: int = 30_000,
-    door_reservations: bool = False,
+    door_reservations: bool | None = None,
 ) -> FleetResult:
     """Run ``scenario`` with ``robots`` robots sharing one office (starts: FLEET_STARTS);
-    ``door_reservations``: the robots reserve doorways (see :class:`~app.robot.fleet.Fleet`)."""
+    ``door_reservations``: whether the robots reserve doorways (default: with several
+    robots; see :class:`~app.robot.fleet.Fleet`)."""
     if not 1 <= robots <= len(FLEET_STARTS):
         raise ValueError(f"robots must be 1..{len(FLEET_STARTS)}")
     world = world or load_world()

@@ -59,10 +59,12 @@ class Fleet:
     commands give bit-identical results; a one-robot fleet gives exactly what
     ``Simulator(world, seed, start)`` gives.
 
-    With ``door_reservations`` the fleet keeps a :class:`~app.robot.doors.DoorReservations`
-    for its robots: each tick it takes every command's ``door_request`` and answers in
-    the robot's next percept (``door_granted`` True or False); without, every percept's
-    ``door_granted`` is ``None`` (no reservations), as a solo robot's.
+    With ``door_reservations`` (by default: when the fleet has several robots) the fleet
+    keeps a :class:`~app.robot.doors.DoorReservations` for its robots: each tick it takes
+    every command's ``door_request`` and answers in the robot's next percept
+    (``door_granted`` True or False); without, every percept's ``door_granted`` is
+    ``None`` (no reservations), as a solo robot's, so a one-robot fleet stays exactly a
+    :class:`~app.robot.sim.Simulator`.
     """
 
     _reservations: DoorReservations | None = None
@@ -75,9 +77,8 @@ class Fleet:
         robots: Mapping[str, str | Pose] | None = None,
         config: SimConfig | None = None,
         tell_start: bool = True,
-        door_reservations: bool = False,
+        door_reservations: bool | None = None,
     ) -> None:
-        self._reservations = DoorReservations() if door_reservations else None
         starts: Mapping[str, str | Pose] = (
             robots if robots is not None else {r.id: r.start for r in world.robots}
         )
@@ -94,6 +95,9 @@ class Fleet:
         check_robot_positions(
             [(robot_id, pose.x, pose.y) for robot_id, pose, _ in spawns], world.name, "robots"
         )
+        if door_reservations is None:
+            door_reservations = len(spawns) > 1
+        self._reservations = DoorReservations() if door_reservations else None
         self._build(Office(world, int(seed), spawns, config or SimConfig()))
 
     def _build(self, office: Office) -> None:
@@ -109,7 +113,12 @@ class Fleet:
         # parks or stops disengages its robot.
         self._engaged: set[str] = set(self._robots)
         self._waiters: dict[str, asyncio.Future[StepResult]] = {}
+        self._light_doors()
+
+    def _light_doors(self) -> None:
+        """With reservations, every current percept says "free to pass" (none held yet)."""
         if self._reservations is not None:
+            office = self._office
             for index, senses in enumerate(office.senses):
                 senses.percept = replace(office.percept(index), door_granted=True)
 
@@ -241,12 +250,19 @@ class Fleet:
 
     @classmethod
     def restore(
-        cls, world: World, snap: Mapping[str, Any], *, config: SimConfig | None = None
+        cls,
+        world: World,
+        snap: Mapping[str, Any],
+        *,
+        config: SimConfig | None = None,
+        door_reservations: bool | None = None,
     ) -> Fleet:
         """A fleet in the state ``snap`` was taken in (same world and config).
 
-        Ticking the restored fleet gives exactly what ticking the original would have.
-        Raises ``ValueError`` for a snapshot of another format or world.
+        Ticking the restored fleet gives exactly what ticking the original would have,
+        except that door reservations (``door_reservations`` as for the constructor) start
+        with no doorway held: a snapshot does not save them.  Raises ``ValueError`` for a
+        snapshot of another format or world.
         """
         check_snapshot(world, snap, FLEET_SNAPSHOT_FORMAT)
         spawns = [
@@ -259,8 +275,12 @@ class Fleet:
         ]
         fleet = cls.__new__(cls)
         # Built directly: robots in contact may be closer than a fresh start allows.
+        if door_reservations is None:
+            door_reservations = len(spawns) > 1
+        fleet._reservations = DoorReservations() if door_reservations else None
         fleet._build(Office(world, int(snap["seed"]), spawns, config or SimConfig()))
         load_office(fleet._office, snap, snap["robots"])
+        fleet._light_doors()
         return fleet
 
 

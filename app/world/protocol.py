@@ -18,7 +18,9 @@ behaviours: eight IR and eight light readings, the recognised doors, gripper sta
 believed room, odometry — plus its ground truth for display (pose, region, held object, energy,
 collisions) and ``seq``, the last command of this robot the world has executed
 (``grip`` is that tick's gripper outcome when its command ran in it).  ``objects`` and
-``doors`` come only when they changed since this client's last message.
+``doors`` come only when they changed since this client's last message.  A command may
+carry ``"dq": "room2"`` (the doorway the robot asks for) and a tick then ``"dg"`` (whether
+it may pass), when the world's fleet reserves doorways.
 
 Observer (an API process; read only)::
 
@@ -65,13 +67,16 @@ def loads(text: str | bytes) -> dict[str, Any]:
 
 
 def command_message(seq: int, command: MotorCommand) -> dict[str, Any]:
-    return {
+    message: dict[str, Any] = {
         "t": "cmd",
         "seq": seq,
         "l": command.left,
         "r": command.right,
         "g": str(command.gripper),
     }
+    if command.door_request is not None:
+        message["dq"] = command.door_request
+    return message
 
 
 def command_from(message: Mapping[str, Any]) -> tuple[int, MotorCommand]:
@@ -83,7 +88,11 @@ def command_from(message: Mapping[str, Any]) -> tuple[int, MotorCommand]:
     left, right = float(message["l"]), float(message["r"])
     if not (math.isfinite(left) and math.isfinite(right)):
         raise ValueError(f"wheel speeds must be finite, got {left!r}, {right!r}")
-    return int(message["seq"]), MotorCommand(left, right, GripperAction(message.get("g", "none")))
+    request = message.get("dq")
+    if request is not None and not (isinstance(request, str) and request):
+        raise ValueError(f"dq (door request) must be a room name, got {request!r}")
+    gripper = GripperAction(message.get("g", "none"))
+    return int(message["seq"]), MotorCommand(left, right, gripper, door_request=request)
 
 
 # --- percepts and truth ---------------------------------------------------------------
@@ -106,7 +115,9 @@ def tick_message(
     """One robot's state after a tick (``objects``/``doors`` are added by the sender)."""
     p = result.percept
     pose = truth.pose
+    door = {} if p.door_granted is None else {"dg": p.door_granted}
     return {
+        **door,
         "t": "tick",
         "step": result.step,
         "seq": seq,
@@ -139,6 +150,7 @@ def percept_from(message: Mapping[str, Any]) -> Percept:
         object_in_reach=bool(message["re"]),
         believed_room=message["br"],
         odometry=_odometry(message.get("od")),
+        door_granted=None if message.get("dg") is None else bool(message["dg"]),
     )
 
 

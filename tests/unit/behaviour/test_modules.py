@@ -6,6 +6,8 @@ wheel slower than the left.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 
 from app.behaviour.avoid_obstacles import AvoidObstaclesConfig, AvoidObstaclesModule
@@ -19,7 +21,7 @@ from app.behaviour.find_object import (
 from app.behaviour.go_to_room import GoToRoomConfig, GoToRoomModule
 from app.behaviour.module import ModuleStatus
 from app.behaviour.navigate import NavigateConfig, NavigateModule
-from app.core.percept import GripperAction, MotorCommand
+from app.core.percept import GripperAction, MotorCommand, Percept
 from tests.unit.behaviour.percepts import door, percept
 
 STOP = MotorCommand(0.0, 0.0)
@@ -109,6 +111,50 @@ def test_target_door_turning_black_makes_the_robot_wait_with_wheels_stopped() ->
     assert step.status is ModuleStatus.BLOCKED
     # It opens: the robot goes on at once.
     assert module.step(percept(doors=(door("red", 0.08, 0.4),))).behaviour == "approach_target_door"
+
+
+def _granted(p: Percept, granted: bool | None) -> Percept:
+    return replace(p, door_granted=granted)
+
+
+def test_go_to_room_asks_for_its_doorway_and_waits_while_another_robot_holds_it() -> None:
+    module = GoToRoomModule("room1", "red")
+    near = percept(doors=(door("red", 0.0, 0.5),))
+    # A solo robot (no reservations): no request, the plain network.
+    solo = module.step(near)
+    assert (solo.behaviour, solo.command.door_request) == ("approach_target_door", None)
+    assert "wait_for_door" not in module.network.definition.behaviour_names
+    module = GoToRoomModule("room1", "red")
+    first = module.step(_granted(near, True))
+    assert (first.behaviour, first.command.door_request) == ("approach_target_door", "room1")
+    # Another robot holds the doorway: the robot backs off from the near door, blocked.
+    held = module.step(_granted(near, False))
+    assert (held.behaviour, held.status, held.command.door_request) == (
+        "wait_for_door",
+        ModuleStatus.BLOCKED,
+        "room1",
+    )
+    assert held.command.left == held.command.right < 0.0
+    far = module.step(_granted(percept(doors=(door("red", 0.0, 0.3),)), False))
+    assert (far.behaviour, far.command) == (
+        "wait_for_door",
+        MotorCommand(0.0, 0.0, door_request="room1"),
+    )
+    # Granted: on it goes.
+    assert module.step(_granted(near, True)).behaviour == "approach_target_door"
+    # In the room: it lets go of the doorway.
+    inside = module.step(_granted(percept(room="room1"), True))
+    assert (inside.status, inside.command.door_request) == (ModuleStatus.SUCCEEDED, None)
+
+
+def test_navigate_waits_inside_for_its_exit_while_another_robot_comes_in() -> None:
+    module = NavigateModule()
+    exit_door = percept(room="room2", doors=(door("green", 0.0, 0.5),))
+    first = module.step(_granted(exit_door, True))
+    assert (first.behaviour, first.command.door_request) == ("exit_room", "room2")
+    held = module.step(_granted(exit_door, False))
+    assert (held.behaviour, held.status) == ("wait_for_exit", ModuleStatus.BLOCKED)
+    assert module.step(_granted(exit_door, True)).behaviour == "exit_room"
 
 
 def test_closed_door_recognised_by_elimination_is_approached_then_waited_at() -> None:

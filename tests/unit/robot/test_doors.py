@@ -103,6 +103,10 @@ def test_a_fleet_answers_door_requests_in_the_next_percept() -> None:
         False,
     )
     assert fleet.percept("r2").door_granted is False
-    # Without reservations (the default, and a solo robot) nobody is told anything.
-    plain = Fleet(world, seed=1, robots={"r1": "corridor_west"})
-    assert plain.step({"r1": ask})["r1"].percept.door_granted is None
+    # A one-robot fleet (as a solo robot) and a fleet with the setting off keep none.
+    alone = Fleet(world, seed=1, robots={"r1": "corridor_west"})
+    assert alone.step({"r1": ask})["r1"].percept.door_granted is None
+    two = {"r1": "corridor_west", "r2": "corridor_east"}
+    assert Fleet(world, seed=1, robots=two).percept("r2").door_granted is True
+    off = Fleet(world, seed=1, robots=two, door_reservations=False)
+    assert off.step({"r1": ask})["r1"].percept.door_granted is None

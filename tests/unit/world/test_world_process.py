@@ -139,6 +139,17 @@ def test_a_command_with_a_non_finite_wheel_speed_is_refused() -> None:
     assert (seq, command) == (3, MotorCommand(2.0, -0.5))
 
 
+def test_door_requests_and_grants_cross_the_wire() -> None:
+    ask = MotorCommand(0.5, 0.5, door_request="room2")
+    assert protocol.command_from(protocol.command_message(4, ask)) == (4, ask)
+    assert "dq" not in protocol.command_message(4, MotorCommand(0.5, 0.5))
+    with pytest.raises(ValueError, match="dq"):
+        protocol.command_from({"t": "cmd", "seq": 1, "l": 0.0, "r": 0.0, "dq": 7})
+    base = {"ir": [0.0] * 8, "li": [0.0] * 8, "dr": [], "h": False, "re": False, "br": None}
+    assert protocol.percept_from(base).door_granted is None
+    assert protocol.percept_from({**base, "dg": False}).door_granted is False
+
+
 async def test_refused_controllers(two: World) -> None:
     server = world_server(two)
     async with running(server) as url, bodies(url, two, "r1"):
