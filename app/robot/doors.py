@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 
 @dataclass
@@ -45,6 +46,32 @@ class DoorReservations:
         self._silent: dict[str, int] = {}
         """Ticks since each requesting robot last asked."""
         self._tick = 0
+
+    def state(self) -> dict[str, Any]:
+        """Everything as a JSON-serialisable dict (see :meth:`load`)."""
+        return {
+            "tick": self._tick,
+            "doors": {
+                d: {"holder": e.holder, "since": e.since, "queue": list(e.queue)}
+                for d, e in self._doors.items()
+            },
+            "wants": dict(self._wants),
+            "silent": dict(self._silent),
+        }
+
+    def load(self, state: Mapping[str, Any]) -> None:
+        """Take up a :meth:`state`: the updates that follow are what they would have been."""
+        self._tick = int(state["tick"])
+        self._doors = {
+            str(d): _Door(
+                None if e["holder"] is None else str(e["holder"]),
+                int(e["since"]),
+                [str(r) for r in e["queue"]],
+            )
+            for d, e in state["doors"].items()
+        }
+        self._wants = {str(r): str(d) for r, d in state["wants"].items()}
+        self._silent = {str(r): int(n) for r, n in state["silent"].items()}
 
     def holder(self, door: str) -> str | None:
         """The robot that holds ``door`` now, or ``None``."""
@@ -93,7 +120,9 @@ class DoorReservations:
             if entry.holder is None and entry.queue:
                 entry.holder = entry.queue.pop(0)
                 entry.since = self._tick
-        return {
-            robot: robot not in self._wants or self._doors[self._wants[robot]].holder == robot
-            for robot in requests
-        }
+        return {robot: self.granted(robot) for robot in requests}
+
+    def granted(self, robot: str) -> bool:
+        """Whether ``robot`` may pass now: it holds what it asked for, or asked for nothing."""
+        door = self._wants.get(robot)
+        return door is None or self._doors[door].holder == robot

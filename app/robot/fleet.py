@@ -116,11 +116,15 @@ class Fleet:
         self._light_doors()
 
     def _light_doors(self) -> None:
-        """With reservations, every current percept says "free to pass" (none held yet)."""
-        if self._reservations is not None:
+        """With reservations, every current percept gets its robot's answer."""
+        reservations = self._reservations
+        if reservations is not None:
             office = self._office
-            for index, senses in enumerate(office.senses):
-                senses.percept = replace(office.percept(index), door_granted=True)
+            for index, (robot_id, senses) in enumerate(
+                zip(self._robots, office.senses, strict=True)
+            ):
+                granted = reservations.granted(robot_id)
+                senses.percept = replace(office.percept(index), door_granted=granted)
 
     # --- robots -----------------------------------------------------------------------
 
@@ -246,6 +250,11 @@ class Fleet:
             "robots": [
                 {"id": robot.id, **robot_state(office, robot.index)} for robot in office.robots
             ],
+            **(
+                {}
+                if self._reservations is None
+                else {"door_reservations": self._reservations.state()}
+            ),
         }
 
     @classmethod
@@ -260,8 +269,8 @@ class Fleet:
         """A fleet in the state ``snap`` was taken in (same world and config).
 
         Ticking the restored fleet gives exactly what ticking the original would have,
-        except that door reservations (``door_reservations`` as for the constructor) start
-        with no doorway held: a snapshot does not save them.  Raises ``ValueError`` for a
+        door reservations included (``door_reservations`` as for the constructor; a
+        snapshot without them starts with no doorway held).  Raises ``ValueError`` for a
         snapshot of another format or world.
         """
         check_snapshot(world, snap, FLEET_SNAPSHOT_FORMAT)
@@ -280,6 +289,9 @@ class Fleet:
         fleet._reservations = DoorReservations() if door_reservations else None
         fleet._build(Office(world, int(snap["seed"]), spawns, config or SimConfig()))
         load_office(fleet._office, snap, snap["robots"])
+        saved = snap.get("door_reservations")
+        if fleet._reservations is not None and saved is not None:
+            fleet._reservations.load(saved)
         fleet._light_doors()
         return fleet
 

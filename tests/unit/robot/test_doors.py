@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from app.core.percept import MotorCommand
@@ -110,3 +112,20 @@ def test_a_fleet_answers_door_requests_in_the_next_percept() -> None:
     assert Fleet(world, seed=1, robots=two).percept("r2").door_granted is True
     off = Fleet(world, seed=1, robots=two, door_reservations=False)
     assert off.step({"r1": ask})["r1"].percept.door_granted is None
+
+
+def test_a_fleet_snapshot_keeps_who_holds_and_who_waits() -> None:
+    world = load_world()
+    fleet = Fleet(world, seed=1, robots={"r1": "corridor_west", "r2": "corridor_east"})
+    ask = MotorCommand(0.0, 0.0, door_request="room1")
+    fleet.step({"r1": ask, "r2": ask})
+    restored = Fleet.restore(world, json.loads(json.dumps(fleet.snapshot())))
+    assert restored.percept("r2") == fleet.percept("r2")
+    assert restored.percept("r2").door_granted is False
+    # r1 lets go (after the 15 ticks a request is kept): r2 passes, in both fleets alike.
+    lets_go = {"r1": MotorCommand(0.0, 0.0), "r2": ask}
+    for _ in range(16):
+        a, b = fleet.step(lets_go), restored.step(lets_go)
+        assert a["r2"].percept == b["r2"].percept
+    assert restored.percept("r2").door_granted is True
+    assert restored.snapshot() == fleet.snapshot()
