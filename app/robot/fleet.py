@@ -33,9 +33,11 @@ from __future__ import annotations
 
 import asyncio
 from collections.abc import Mapping
+from dataclasses import replace
 from typing import Any
 
 from app.core.percept import MotorCommand, Percept
+from app.robot.doors import DoorReservations
 from app.robot.office import Office, RobotView, Spawn
 from app.robot.sim import resolve_start
 from app.robot.snapshot import check_snapshot, load_office, robot_state, shared_state
@@ -56,7 +58,16 @@ class Fleet:
     :class:`~app.robot.sim.Simulator`.  The same world, seed, robots, config and
     commands give bit-identical results; a one-robot fleet gives exactly what
     ``Simulator(world, seed, start)`` gives.
+
+    With ``door_reservations`` (by default: when the fleet has several robots) the fleet
+    keeps a :class:`~app.robot.doors.DoorReservations` for its robots: each tick it takes
+    every command's ``door_request`` and answers in the robot's next percept
+    (``door_granted`` True or False); without, every percept's ``door_granted`` is
+    ``None`` (no reservations), as a solo robot's, so a one-robot fleet stays exactly a
+    :class:`~app.robot.sim.Simulator`.
     """
+
+    _reservations: DoorReservations | None = None
 
     def __init__(
         self,
@@ -66,6 +77,7 @@ class Fleet:
         robots: Mapping[str, str | Pose] | None = None,
         config: SimConfig | None = None,
         tell_start: bool = True,
+        door_reservations: bool | None = None,
     ) -> None:
         starts: Mapping[str, str | Pose] = (
             robots if robots is not None else {r.id: r.start for r in world.robots}
@@ -83,6 +95,9 @@ class Fleet:
         check_robot_positions(
             [(robot_id, pose.x, pose.y) for robot_id, pose, _ in spawns], world.name, "robots"
         )
+        if door_reservations is None:
+            door_reservations = len(spawns) > 1
+        self._reservations = DoorReservations() if door_reservations else None
         self._build(Office(world, int(seed), spawns, config or SimConfig()))
 
     def _build(self, office: Office) -> None:
@@ -98,6 +113,18 @@ class Fleet:
         # parks or stops disengages its robot.
         self._engaged: set[str] = set(self._robots)
         self._waiters: dict[str, asyncio.Future[StepResult]] = {}
+        self._light_doors()
+
+    def _light_doors(self) -> None:
+        """With reservations, every current percept gets its robot's answer."""
+        reservations = self._reservations
+        if reservations is not None:
+            office = self._office
+            for index, (robot_id, senses) in enumerate(
+                zip(self._robots, office.senses, strict=True)
+            ):
+                granted = reservations.granted(robot_id)
+                senses.percept = replace(office.percept(index), door_granted=granted)
 
     # --- robots -----------------------------------------------------------------------
 
@@ -156,6 +183,15 @@ class Fleet:
         commands = [self._pending.get(robot_id, MotorCommand.stop()) for robot_id in self._robots]
         self._pending = {}
         results = dict(zip(self._robots, self._office.tick(commands), strict=True))
+        if self._reservations is not None:
+            granted = self._reservations.update(
+                {r: c.door_request for r, c in zip(self._robots, commands, strict=True)}
+            )
+            for index, robot_id in enumerate(self._robots):
+                result = results[robot_id]
+                percept = replace(result.percept, door_granted=granted[robot_id])
+                self._office.senses[index].percept = percept
+                results[robot_id] = replace(result, percept=percept)
         waiters, self._waiters = self._waiters, {}
         for robot_id, future in waiters.items():
             if not future.done():
@@ -214,16 +250,28 @@ class Fleet:
             "robots": [
                 {"id": robot.id, **robot_state(office, robot.index)} for robot in office.robots
             ],
+            **(
+                {}
+                if self._reservations is None
+                else {"door_reservations": self._reservations.state()}
+            ),
         }
 
     @classmethod
     def restore(
-        cls, world: World, snap: Mapping[str, Any], *, config: SimConfig | None = None
+        cls,
+        world: World,
+        snap: Mapping[str, Any],
+        *,
+        config: SimConfig | None = None,
+        door_reservations: bool | None = None,
     ) -> Fleet:
         """A fleet in the state ``snap`` was taken in (same world and config).
 
-        Ticking the restored fleet gives exactly what ticking the original would have.
-        Raises ``ValueError`` for a snapshot of another format or world.
+        Ticking the restored fleet gives exactly what ticking the original would have,
+        door reservations included (``door_reservations`` as for the constructor; a
+        snapshot without them starts with no doorway held).  Raises ``ValueError`` for a
+        snapshot of another format or world.
         """
         check_snapshot(world, snap, FLEET_SNAPSHOT_FORMAT)
         spawns = [
@@ -236,8 +284,15 @@ class Fleet:
         ]
         fleet = cls.__new__(cls)
         # Built directly: robots in contact may be closer than a fresh start allows.
+        if door_reservations is None:
+            door_reservations = len(spawns) > 1
+        fleet._reservations = DoorReservations() if door_reservations else None
         fleet._build(Office(world, int(snap["seed"]), spawns, config or SimConfig()))
         load_office(fleet._office, snap, snap["robots"])
+        saved = snap.get("door_reservations")
+        if fleet._reservations is not None and saved is not None:
+            fleet._reservations.load(saved)
+        fleet._light_doors()
         return fleet
 
 
