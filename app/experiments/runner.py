@@ -523,7 +523,7 @@ async def _task_results(
                 late=view.late,
                 steps=tstats.steps if tstats else 0,
                 done_step=tstats.done_step if tstats else None,
-                failure_reason=view.failure_reason,
+                failure_reason=view.delivery.failure_reason,
                 delivery_id=delivery_id,
             )
         )

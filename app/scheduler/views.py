@@ -13,7 +13,7 @@ from enum import StrEnum
 
 from app.scheduler.adjustment import SwitchDecision
 from app.scheduler.history import lateness_s
-from app.scheduler.model import DeliveryStatus, EventRecord, FeedbackKind
+from app.scheduler.model import Delivery, DeliveryStatus, EventRecord, QueueEntry
 from app.scheduler.priority import DispatchClass, PriorityComponents
 
 # ---------------------------------------------------------------------------------------
@@ -69,31 +69,20 @@ class SubtaskView:
 class DeliveryView:
     """A delivery as its owner (or an operator) sees it.
 
-    ``priority``, ``position`` (1-based, in the whole open queue) and ``dispatch`` are
-    None once the delivery is finished.  ``late`` is true once the deadline has passed
-    before completion.  ``events`` is the history (only in detail views).
+    ``delivery`` is a copy of the stored task, taken when the view was made (the
+    service's own object goes on changing; this one is never changed): its fields are
+    the task's own, read as ``view.delivery.to_room``.  The view adds only what it
+    derives from them and from the rest of the queue; where a name is in both
+    (``late``, ``sequence``, ``priority``, ``eta_*``), the view's is the one to show:
+
+    ``late`` is true once the deadline has passed before completion, even before the
+    task records it.  ``priority``, ``position`` (1-based, in the whole open queue) and
+    ``dispatch`` are None once the delivery is finished.  ``events`` is the history
+    (only in detail views).
     """
 
-    id: int
-    user_id: int
-    command: str
-    from_room: str | None
-    to_room: str
-    deadline: datetime
-    note: str | None
-    created_at: datetime
-    updated_at: datetime
-    status: DeliveryStatus
-    feedback: FeedbackKind | None
-    hold_until: datetime | None
+    delivery: Delivery
     late: bool
-    attempts: int
-    failure_reason: str | None
-    finished_at: datetime | None
-    robot_id: str | None
-    checkpoint: int
-    module_index: int
-    library_version: int | None
     sequence: tuple[SubtaskView, ...]
     priority: PriorityComponents | None
     position: int | None
@@ -108,33 +97,46 @@ class DeliveryView:
     (it holds the object from then on); None before that, and for ``go``."""
 
     @property
+    def id(self) -> int:
+        """The delivery's id (the key every caller looks a view up by)."""
+        return self.delivery.id
+
+    @property
+    def status(self) -> DeliveryStatus:
+        """The delivery's status."""
+        return self.delivery.status
+
+    @property
     def delivered_at(self) -> datetime | None:
         """When it was delivered (``finished_at`` of a done task), else None."""
-        return self.finished_at if self.status is DeliveryStatus.DONE else None
+        d = self.delivery
+        return d.finished_at if d.status is DeliveryStatus.DONE else None
 
     @property
     def lateness_s(self) -> float | None:
         """Seconds after the deadline it arrived (negative: early); None if not delivered."""
-        return lateness_s(self.deadline, self.delivered_at)
+        return lateness_s(self.delivery.deadline, self.delivered_at)
 
 
 @dataclass(frozen=True, slots=True)
 class QueueItem:
-    """One open delivery in dispatch order (no note: the queue is public)."""
+    """One open delivery in dispatch order.
+
+    ``entry`` is the open task as ordering loads it (it holds no note: the queue is
+    public); the item adds its 1-based ``position``, ``late`` (the deadline has passed,
+    recorded or not), its ``dispatch`` class and its ``priority`` components.
+    """
 
     position: int
-    delivery_id: int
-    user_id: int
-    command: str
-    from_room: str | None
-    to_room: str
-    deadline: datetime
-    status: DeliveryStatus
-    feedback: FeedbackKind | None
-    robot_id: str | None
+    entry: QueueEntry
     late: bool
     dispatch: DispatchClass
     priority: PriorityComponents
+
+    @property
+    def delivery_id(self) -> int:
+        """The delivery's id."""
+        return self.entry.id
 
 
 # ---------------------------------------------------------------------------------------

@@ -42,20 +42,21 @@ def status_text(
 
     ``set_aside_at``: the room whose closed door the delivery was set aside for (while
     that door stays closed)."""
-    s = view.status
+    d = view.delivery
+    s = d.status
     if s is DeliveryStatus.DONE:
-        when = view.delivered_at or view.finished_at
+        when = view.delivered_at or d.finished_at
         late = view.lateness_s or 0.0
         how = f"late by {span(late)}" if late > 0 else f"on time by {span(late)}"
-        return f"delivered to {view.to_room} at {clock(when)}, {how}" if when else "delivered"
+        return f"delivered to {d.to_room} at {clock(when)}, {how}" if when else "delivered"
     if s is DeliveryStatus.FAILED:
-        return f"failed: {view.failure_reason or 'no reason given'}"
+        return f"failed: {d.failure_reason or 'no reason given'}"
     if s is DeliveryStatus.CANCELLED:
         return "cancelled"
     if s is DeliveryStatus.NEEDS_INPUT:
-        return f"needs a module sequence for “{view.command}” from its owner"
+        return f"needs a module sequence for “{d.command}” from its owner"
     if s is DeliveryStatus.WAITING:
-        until = f" until {clock(view.hold_until)}" if view.hold_until else ""
+        until = f" until {clock(d.hold_until)}" if d.hold_until else ""
         return f"held by Wait{until}; Critical or Minor lets it go"
     if s is DeliveryStatus.QUEUED:
         if set_aside_at is not None:
@@ -67,22 +68,22 @@ def status_text(
     current = next(
         (m for sub in view.sequence for m in sub.modules if m.state is ModuleState.CURRENT), None
     )
-    carrying = view.from_room is not None and view.checkpoint >= 0
-    heading_to = view.to_room if carrying or view.from_room is None else view.from_room
+    carrying = d.from_room is not None and d.checkpoint >= 0
+    heading_to = d.to_room if carrying or d.from_room is None else d.from_room
     room = (current.params.get("room") if current else None) or heading_to
     if door_wait_since is not None:
         return f"waiting for {room}'s door since {clock(door_wait_since)}"
     if current is None:
         return "the robot is about to start on it"
     if current.module == ModuleName.FIND_OBJECT:
-        return f"looking for the object in {view.from_room or room}"
+        return f"looking for the object in {d.from_room or room}"
     if current.module == ModuleName.RELEASE_OBJECT:
-        return f"putting the object down in {view.to_room}"
+        return f"putting the object down in {d.to_room}"
     if carrying:
-        return f"on its way to {view.to_room} with the object"
-    if view.from_room is not None:
-        return f"on its way to {view.from_room} to pick up"
-    return f"on its way to {view.to_room}"
+        return f"on its way to {d.to_room} with the object"
+    if d.from_room is not None:
+        return f"on its way to {d.from_room} to pick up"
+    return f"on its way to {d.to_room}"
 
 
 def position_reason(item: QueueItem, ahead: QueueItem | None) -> str:
@@ -92,10 +93,10 @@ def position_reason(item: QueueItem, ahead: QueueItem | None) -> str:
     if ahead is None:
         if item.dispatch is DispatchClass.IN_PROGRESS:
             return head + "the robot is working on it"
-        if item.feedback is FeedbackKind.CRITICAL:
+        if item.entry.feedback is FeedbackKind.CRITICAL:
             return head + "it is marked Critical"
-        if p.location > 0 and item.from_room:
-            return head + f"first in line; the robot is already in {item.from_room}"
+        if p.location > 0 and item.entry.from_room:
+            return head + f"first in line; the robot is already in {item.entry.from_room}"
         return head + "first in line"
     a, q = ahead.priority, f"#{ahead.delivery_id}"
     if ahead.dispatch < item.dispatch:
@@ -111,7 +112,7 @@ def position_reason(item: QueueItem, ahead: QueueItem | None) -> str:
         return head + why
     if a.feedback - p.feedback >= FEEDBACK_GAP:
         return head + f"{q} is marked Critical"
-    if p.feedback - a.feedback >= FEEDBACK_GAP or item.feedback is FeedbackKind.MINOR:
+    if p.feedback - a.feedback >= FEEDBACK_GAP or item.entry.feedback is FeedbackKind.MINOR:
         return head + f"it is marked Minor; {q} is not"
     if a.total < p.total:
         return head + f"{q} comes first on the planner's shortest route"
@@ -120,7 +121,7 @@ def position_reason(item: QueueItem, ahead: QueueItem | None) -> str:
             (a.deadline - p.deadline, f"{q} is due sooner"),
             (
                 a.location - p.location,
-                f"the robot is already in {ahead.from_room} for {q}",
+                f"the robot is already in {ahead.entry.from_room} for {q}",
             ),
             (a.order - p.order, f"{q} was asked for earlier"),
         ],

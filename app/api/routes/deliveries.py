@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from datetime import timedelta
 from typing import Annotated
 
@@ -29,7 +29,7 @@ from app.container import Container
 from app.core.limits import MAX_NOTE_LENGTH
 from app.db.figures import door_waits, set_aside_rooms
 from app.scheduler.history import HistoryFilter
-from app.scheduler.model import Actor, DeliveryStatus, EventRecord
+from app.scheduler.model import Actor, Delivery, DeliveryStatus, EventRecord
 from app.scheduler.priority import PriorityComponents
 from app.scheduler.views import DeliveryView
 from app.scheduler.wording import position_reason, status_text
@@ -43,22 +43,18 @@ def actor_of(user: User) -> Actor:
     return Actor(user_id=user.id, role=user.role)
 
 
-def priority_public(p: PriorityComponents | None) -> PriorityPublic | None:
-    if p is None:
-        return None
-    return PriorityPublic(
-        deadline=p.deadline,
-        order=p.order,
-        location=p.location,
-        feedback=p.feedback,
-        total=p.total,
-        remaining_s=p.remaining_s,
-        order_rank=p.order_rank,
-    )
+def priority_public(p: PriorityComponents) -> PriorityPublic:
+    return PriorityPublic.model_validate(p, from_attributes=True)
 
 
 def event_public(e: EventRecord) -> EventPublic:
     return EventPublic(id=e.id, kind=e.kind, at=e.at, data=dict(e.data), robot_id=e.robot_id)
+
+
+_PUBLIC_STORED = tuple(f.name for f in fields(Delivery) if f.name in DeliveryPublic.model_fields)
+"""The task's own fields the public form shows as they are stored (where the view
+derives a field of the same name, ``late``, ``sequence`` or ``priority``, its
+value wins)."""
 
 
 def delivery_public(
@@ -68,36 +64,18 @@ def delivery_public(
     status: str = "",
     reason: str | None = None,
 ) -> DeliveryPublic:
-    return DeliveryPublic(
-        id=view.id,
-        owner=owner,
-        command=view.command,
-        from_room=view.from_room,
-        to_room=view.to_room,
-        deadline=view.deadline,
-        note=view.note,
-        created_at=view.created_at,
-        updated_at=view.updated_at,
-        status=view.status,
-        late=view.late,
-        feedback=view.feedback,
-        hold_until=view.hold_until,
-        attempts=view.attempts,
-        failure_reason=view.failure_reason,
-        finished_at=view.finished_at,
-        picked_up_at=view.picked_up_at,
-        delivered_at=view.delivered_at,
-        lateness_s=view.lateness_s,
-        robot_id=view.robot_id,
-        status_text=status,
-        position_reason=reason,
-        checkpoint=view.checkpoint,
-        module_index=view.module_index,
-        library_version=view.library_version,
-        position=view.position,
-        dispatch=view.dispatch.name.lower() if view.dispatch is not None else None,
-        priority=priority_public(view.priority),
-        sequence=[
+    derived: dict[str, object] = {
+        "owner": owner,
+        "late": view.late,
+        "picked_up_at": view.picked_up_at,
+        "delivered_at": view.delivered_at,
+        "lateness_s": view.lateness_s,
+        "status_text": status,
+        "position_reason": reason,
+        "position": view.position,
+        "dispatch": view.dispatch.name.lower() if view.dispatch is not None else None,
+        "priority": None if view.priority is None else priority_public(view.priority),
+        "sequence": [
             SubtaskPublic(
                 index=s.index,
                 name=s.name,
@@ -109,9 +87,11 @@ def delivery_public(
             )
             for s in view.sequence
         ],
-        eta=EtaPublic(pickup_at=view.eta_pickup_at, delivered_at=view.eta_delivered_at),
-        events=[event_public(e) for e in view.events],
-    )
+        "eta": EtaPublic(pickup_at=view.eta_pickup_at, delivered_at=view.eta_delivered_at),
+        "events": [event_public(e) for e in view.events],
+    }
+    stored = {name: getattr(view.delivery, name) for name in _PUBLIC_STORED if name not in derived}
+    return DeliveryPublic.model_validate(stored | derived)
 
 
 async def publish(
@@ -119,7 +99,7 @@ async def publish(
 ) -> list[DeliveryPublic]:
     """The public form of ``views``: owners other than ``viewer`` looked up by id, and
     each one's plain-language status and, for open ones, why it stands where it does."""
-    names = await container.accounts.usernames({v.user_id for v in views} - {viewer.id})
+    names = await container.accounts.usernames({v.delivery.user_id for v in views} - {viewer.id})
     names[viewer.id] = viewer.username
     reasons: dict[int, str] = {}
     if any(not v.status.is_terminal for v in views):
@@ -128,15 +108,17 @@ async def publish(
             item.delivery_id: position_reason(item, ahead)
             for ahead, item in zip([None, *items], items, strict=False)
         }
-    waits = await door_waits(container.db) if any(v.robot_id for v in views) else {}
+    waits = await door_waits(container.db) if any(v.delivery.robot_id for v in views) else {}
     queued = [v.id for v in views if v.status is DeliveryStatus.QUEUED]
     aside = await set_aside_rooms(container.db, queued) if queued else {}
     return [
         delivery_public(
             v,
-            names.get(v.user_id, "?"),
+            names.get(v.delivery.user_id, "?"),
             status=status_text(
-                v, door_wait_since=waits.get(v.robot_id or ""), set_aside_at=aside.get(v.id)
+                v,
+                door_wait_since=waits.get(v.delivery.robot_id or ""),
+                set_aside_at=aside.get(v.id),
             ),
             reason=reasons.get(v.id),
         )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import fields
 from typing import Annotated
 
 from fastapi import APIRouter, Path, Query, Response
@@ -18,7 +19,6 @@ from app.api.schemas import (
     LibrarySequencePublic,
     LibraryUpdate,
     ModulePublic,
-    PriorityPublic,
     QueueItemPublic,
     QueuePublic,
     SubtaskPublic,
@@ -28,7 +28,7 @@ from app.core.modules import CATALOGUE
 from app.db.feed import latest_event_id
 from app.scheduler import library as lib
 from app.scheduler.errors import ValidationFailed
-from app.scheduler.model import LibraryEntry
+from app.scheduler.model import LibraryEntry, QueueEntry
 from app.scheduler.wording import position_reason
 
 router = APIRouter(prefix="/api", tags=["queue"])
@@ -74,33 +74,28 @@ class ViewerQueue:
         return answer
 
 
+_QUEUE_STORED = tuple(f.name for f in fields(QueueEntry) if f.name in QueueItemPublic.model_fields)
+"""The open task's fields the public queue shows as ordering loaded them (``late``,
+which the item derives, comes from the item)."""
+
+
 async def build_queue(container: Container) -> ViewerQueue:
     items = await container.queue.queue()
-    names = await container.accounts.usernames({i.user_id for i in items})
+    names = await container.accounts.usernames({i.entry.user_id for i in items})
     data = []
     for ahead, item in zip([None, *items], items, strict=False):
-        priority = priority_public(item.priority)
-        assert isinstance(priority, PriorityPublic)
-        data.append(
-            QueueItemPublic(
-                position=item.position,
-                id=item.delivery_id,
-                owner=names.get(item.user_id, "?"),
-                mine=False,
-                command=item.command,
-                from_room=item.from_room,
-                to_room=item.to_room,
-                deadline=item.deadline,
-                status=item.status,
-                late=item.late,
-                feedback=item.feedback,
-                robot_id=item.robot_id,
-                dispatch=item.dispatch.name.lower(),
-                priority=priority,
-                position_reason=position_reason(item, ahead),
-            )
-        )
-    return ViewerQueue(data, [item.user_id for item in items])
+        derived: dict[str, object] = {
+            "position": item.position,
+            "owner": names.get(item.entry.user_id, "?"),
+            "mine": False,
+            "late": item.late,
+            "dispatch": item.dispatch.name.lower(),
+            "priority": priority_public(item.priority),
+            "position_reason": position_reason(item, ahead),
+        }
+        stored = {name: getattr(item.entry, name) for name in _QUEUE_STORED if name not in derived}
+        data.append(QueueItemPublic.model_validate(stored | derived))
+    return ViewerQueue(data, [item.entry.user_id for item in items])
 
 
 def library_public(entry: LibraryEntry) -> LibraryEntryPublic:

@@ -103,7 +103,7 @@ class QueueContract:
         )
         assert view.status is DeliveryStatus.QUEUED
         assert view.position == 1
-        assert view.library_version == 1
+        assert view.delivery.library_version == 1
         assert [s.name for s in view.sequence] == ["pick_up", "drop_off"]
         assert view.sequence[0].modules[1].params == {"room": "room2"}
         assert view.sequence[1].modules[1].params == {"room": "room1"}
@@ -208,7 +208,7 @@ class QueueContract:
             MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 600)
         )
         assert again.status is DeliveryStatus.QUEUED
-        assert len([q for q in await service.queue() if q.user_id == MEMBER_A.user_id]) == 3
+        assert len([q for q in await service.queue() if q.entry.user_id == MEMBER_A.user_id]) == 3
 
     async def test_history_pages_back_from_the_newest_events(
         self, service: QueueService, clock: ManualClock
@@ -488,7 +488,7 @@ class QueueContract:
         ]
         done = await service.get(MEMBER_A, view.id)
         assert done.status is DeliveryStatus.DONE
-        assert done.checkpoint == 1 and done.position is None and not done.late
+        assert done.delivery.checkpoint == 1 and done.position is None and not done.late
         history = [e.kind for e in done.events]
         assert history.count("done") == 1
         assert history.count("checkpoint") == 2
@@ -534,7 +534,7 @@ class QueueContract:
         assert directive.finished == (view.id,)
         failed = await service.get(MEMBER_A, view.id)
         assert failed.status is DeliveryStatus.FAILED
-        assert failed.failure_reason == "stuck in navigate 3 times: no progress"
+        assert failed.delivery.failure_reason == "stuck in navigate 3 times: no progress"
         assert [e.kind for e in failed.events].count("retry") == 2
 
     async def test_wait_before_the_pick_up_frees_the_robot_at_once(
@@ -552,8 +552,8 @@ class QueueContract:
         assert a is not None and not a.carrying
         held = await service.feedback(MEMBER_A, view.id, FeedbackKind.WAIT)
         # back on the queue as waiting, no robot: the robot's claim is gone at once
-        assert held.status is DeliveryStatus.WAITING and held.robot_id is None
-        assert held.hold_until == clock.now() + timedelta(seconds=600)
+        assert held.status is DeliveryStatus.WAITING and held.delivery.robot_id is None
+        assert held.delivery.hold_until == clock.now() + timedelta(seconds=600)
         with pytest.raises(LeaseLost):
             await service.heartbeat("r1", a.delivery_id, a.lease_token)
         b = await service.claim("r1", room)
@@ -583,8 +583,8 @@ class QueueContract:
     ) -> None:
         delivery_id, a, _ = await self._carrying(service, clock)
         held = await service.feedback(MEMBER_A, delivery_id, FeedbackKind.WAIT)
-        assert held.status is DeliveryStatus.WAITING and held.robot_id == "r1"
-        assert held.hold_until == clock.now() + timedelta(seconds=60)
+        assert held.status is DeliveryStatus.WAITING and held.delivery.robot_id == "r1"
+        assert held.delivery.hold_until == clock.now() + timedelta(seconds=60)
         status = await service.heartbeat("r1", a.delivery_id, a.lease_token)
         assert status.paused
         for _ in range(3):  # 59 s pass; heartbeats keep the lease
@@ -603,8 +603,8 @@ class QueueContract:
         ends = []
         for _ in range(20):  # a Wait every 50 s, for 1,000 s
             view = await service.feedback(MEMBER_A, delivery_id, FeedbackKind.WAIT)
-            assert view.hold_until is not None
-            ends.append(view.hold_until)
+            assert view.delivery.hold_until is not None
+            ends.append(view.delivery.hold_until)
             for _ in range(2):
                 clock.advance(25)
                 status = await service.heartbeat("r1", a.delivery_id, a.lease_token)
@@ -625,7 +625,7 @@ class QueueContract:
         await service.feedback(MEMBER_A, view.id, FeedbackKind.WAIT)
         clock.advance(500)
         again = await service.feedback(MEMBER_A, view.id, FeedbackKind.WAIT)
-        assert again.hold_until == first + timedelta(seconds=900)
+        assert again.delivery.hold_until == first + timedelta(seconds=900)
         clock.advance(401)
         claimed = await service.claim("r1", "corridor")
         assert claimed is not None and claimed.delivery_id == view.id
@@ -682,7 +682,7 @@ class QueueContract:
         at_risk = [e for e in risky if e.kind == "at_risk"]
         assert len(at_risk) == 1, [e.kind for e in risky]
         assert at_risk[0].data["late_by_s"] > 0
-        assert datetime.fromisoformat(at_risk[0].data["eta"]) > tight.deadline
+        assert datetime.fromisoformat(at_risk[0].data["eta"]) > tight.delivery.deadline
         assert "at_risk" not in await kinds(service, ample.id)
 
     async def _optimise_passing_room3(
@@ -717,7 +717,7 @@ class QueueContract:
         assert directive.decision is not None and directive.decision.reason is SwitchReason.PLANNED
         assert b.module == "find_object"  # the moves into room3 are skipped
         left = await service.get(OPERATOR, first)
-        assert left.status is DeliveryStatus.ACTIVE and left.checkpoint == -1
+        assert left.status is DeliveryStatus.ACTIVE and left.delivery.checkpoint == -1
         history = await kinds(service, first)
         assert "switched_out" in history
 
@@ -823,7 +823,7 @@ class QueueContract:
             )
         assert caught.value.field == "definition.subtasks[0].modules[0].module"
         planned = await service.supply_sequence(MEMBER_A, view.id, FETCH_MAIL)
-        assert planned.status is DeliveryStatus.QUEUED and planned.library_version == 1
+        assert planned.status is DeliveryStatus.QUEUED and planned.delivery.library_version == 1
         assert [s.name for s in planned.sequence] == ["collect", "hand_over"]
         entries = {e.command: e.version for e in await service.library()}
         assert entries == {"deliver": 1, "go": 1, "fetch_mail": 1}

@@ -61,7 +61,7 @@ async def test_an_empty_handed_robot_sets_the_delivery_aside_and_works_on_anothe
     nxt = directive.assignment
     assert nxt is not None and nxt.delivery_id == other.id  # other work, at once
     aside = await service.get(OPERATOR, blocked.id)
-    assert aside.status is DeliveryStatus.QUEUED and aside.robot_id is None
+    assert aside.status is DeliveryStatus.QUEUED and aside.delivery.robot_id is None
     (event,) = [e for e in aside.events if e.kind == "set_aside"]
     assert event.data["room"] == "room1" and event.data["waited_s"] == 120.0
     assert status_text(aside, set_aside_at="room1") == "set aside: room1's door is closed"
