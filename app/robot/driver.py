@@ -62,6 +62,11 @@ SequenceItem = tuple[str, Mapping[str, str]]
 """One entry of a module sequence: a module name and its parameters, rooms filled in."""
 
 
+class RunOver(RuntimeError):
+    """A module run or a sequence was driven on after it ended: the caller's bug (it
+    asks :attr:`ModuleRunner.done` / :attr:`SequenceRunner.done` first)."""
+
+
 class RunOutcome(StrEnum):
     """How a module run (or a sequence run) ended."""
 
@@ -267,7 +272,8 @@ class ModuleRunner:
 
     def decide(self) -> ControlStep:
         """The controller's choice for the next cycle (only while not :attr:`done`)."""
-        assert self.result is None, "the module run is over"
+        if self.result is not None:
+            raise RunOver("the module run is over")
         return self.session.decide()
 
     def apply(self, control: ControlStep, result: StepResult) -> DriveStep:
@@ -372,12 +378,14 @@ class SequenceRunner:
 
     def decide(self) -> ControlStep:
         """The running module's choice for the next cycle (only while not :attr:`done`)."""
-        assert self._current is not None, "the sequence is over"
+        if self._current is None:
+            raise RunOver("the sequence is over")
         return self._current.decide()
 
     def apply(self, control: ControlStep, result: StepResult) -> DriveStep:
         """Record the cycle's result; start the next module when this one is over."""
-        assert self._current is not None, "the sequence is over"
+        if self._current is None:
+            raise RunOver("the sequence is over")
         drive = self._current.apply(control, result)
         self._advance()
         return drive

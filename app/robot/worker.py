@@ -56,7 +56,7 @@ from app.robot.body import RobotBody
 from app.robot.driver import DriveStep, ModuleSession
 from app.robot.sim import ParcelError, Pose, Simulator, StepResult
 from app.robot.world import World
-from app.scheduler.errors import DomainError, LeaseLost, ReportMismatch
+from app.scheduler.errors import BrokenInvariant, DomainError, LeaseLost, ReportMismatch
 from app.scheduler.service import QueueService
 from app.scheduler.views import (
     Assignment,
@@ -292,7 +292,8 @@ class RobotWorker:
         snapshot = None if self._given_sim else await self.robots.snapshot(self.robot_id)
         sim: RobotBody
         if self._given_sim:
-            assert self.sim is not None
+            if self.sim is None:
+                raise BrokenInvariant(f"robot {self.robot_id}: its given body is gone")
             sim = self.sim
         elif snapshot is not None:
             sim = Simulator.restore(self.world, snapshot)
@@ -358,7 +359,8 @@ class RobotWorker:
         return self.stats
 
     async def _step(self, sim: RobotBody) -> None:
-        assert self.assignment is not None and self.session is not None
+        if self.assignment is None or self.session is None:
+            raise BrokenInvariant(f"robot {self.robot_id}: a step without a module to run")
         if self.assignment.paused:
             await self._sim_step(sim, MotorCommand.stop())
             self._after_step(sim, None)
@@ -467,7 +469,8 @@ class RobotWorker:
     # check events
 
     async def _report_success(self, sim: RobotBody, believed: str | None) -> None:
-        assert self.assignment is not None
+        if self.assignment is None:
+            raise BrokenInvariant(f"robot {self.robot_id}: a success without an assignment")
         if believed != self._believed and believed is not None:
             self._believed = believed
             self.stats.locations.append((sim.step_count, believed))
@@ -486,7 +489,8 @@ class RobotWorker:
         await self._report(sim, event)
 
     async def _report(self, sim: RobotBody, event: CheckEvent) -> None:
-        assert self.assignment is not None
+        if self.assignment is None:
+            raise BrokenInvariant(f"robot {self.robot_id}: a report without an assignment")
         # The snapshot goes first: a crash between the two leaves a world that is at
         # least as far as the planner believes, and goals are states, so a re-run
         # module succeeds at once.
@@ -600,7 +604,8 @@ class RobotWorker:
             return  # same module: keep running it, with the new lease token
         # A new module, or a retry after STUCK: a fresh controller (its stuck count and
         # memory start again, so the retry gets the module's whole stuck limit).
-        assert self.sim is not None
+        if self.sim is None:
+            raise BrokenInvariant(f"robot {self.robot_id}: an assignment before its body")
         if assignment.module == ModuleName.FIND_OBJECT and not assignment.carrying:
             # The sender has put the parcel under the light of the room it is picked up
             # from (placing is a no-op when a parcel already waits there).  On a retry

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
-from app.robot.driver import delivery_calls, go_calls
+import pytest
+
+from app.robot import Simulator, World
+from app.robot.driver import ModuleRunner, RunOver, SequenceRunner, delivery_calls, go_calls
 
 
 def test_the_robots_stand_alone_runs_use_the_library_sequence() -> None:
@@ -15,3 +18,14 @@ def test_the_robots_stand_alone_runs_use_the_library_sequence() -> None:
         ("release_object", {}),
     ]
     assert go_calls("room3") == [("navigate", {}), ("go_to_room", {"room": "room3"})]
+
+
+def test_driving_a_run_on_after_it_ended_raises_a_named_error(office: World) -> None:
+    sim = Simulator(office, seed=11, start="room2")
+    module = ModuleRunner(sim, "go_to_room", {"room": "room1"}, budget=0)
+    sequence = SequenceRunner(sim, [], budget=10)
+    assert module.done and sequence.done
+    with pytest.raises(RunOver, match="module run is over"):
+        module.decide()
+    with pytest.raises(RunOver, match="sequence is over"):
+        sequence.decide()
