@@ -100,7 +100,7 @@ async def test_a_door_closed_for_three_minutes_sets_the_delivery_aside_until_it_
     finished = await queue.get(actor, other.id)
     assert finished.status is DeliveryStatus.DONE
     # the robot did the other delivery between setting this one aside and finishing it
-    assert finished.finished_at is not None and done.finished_at is not None
-    assert aside_event.at < finished.finished_at < done.finished_at
+    assert finished.delivery.finished_at is not None and done.delivery.finished_at is not None
+    assert aside_event.at < finished.delivery.finished_at < done.delivery.finished_at
     # the owner's history says why it went back to the queue
     assert "set_aside" in kinds and kinds.index("set_aside") < kinds.index("done")

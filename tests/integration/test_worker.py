@@ -161,7 +161,7 @@ async def test_wait_before_the_pick_up_frees_the_robot_for_other_work(db: Databa
         assert live.worker.sim is not None
         assert live.worker.sim.step_count - asked_at <= 20
         held = await live.queue.get(live.actor, view.id)
-        assert held.status is DeliveryStatus.WAITING and held.robot_id is None
+        assert held.status is DeliveryStatus.WAITING and held.delivery.robot_id is None
     finally:
         stop.set()
         await asyncio.wait_for(task, timeout=30)
