@@ -187,27 +187,32 @@ def test_toasts_tell_of_a_door_that_holds_the_robot_up_and_of_the_delivery(
     member = make_user()
     page = pages.signed_in(member)
     operator = pages.signed_in(make_user("operator"))
-    api.call("POST", "/api/world/doors/room3", ADMIN, json={"open": False})
+    # A room the robot is not in, so that it has to pass that room's door: an earlier
+    # test may have left it in any room (a delivery to its own room is done at once).
+    robot = api.call("GET", "/api/robots", ADMIN).json()["data"][0]
+    here = {robot["believed_room"], robot["true_room"]}
+    target = next(room for room in ("room3", "room1", "room4", "room2") if room not in here)
+    api.call("POST", f"/api/world/doors/{target}", ADMIN, json={"open": False})
     api.call("PUT", "/api/world/speed", ADMIN, json={"speed": 0})
     answer = api.call(
         "POST",
         "/api/deliveries",
         member,
-        json={"command": "go", "to_room": "room3", "due_in_s": 1800},
+        json={"command": "go", "to_room": target, "due_in_s": 1800},
     )
     delivery_id = answer.json()["id"]
     stalled = page.locator(f".toast[data-type=stalled][data-id='{delivery_id}']")
     # generous bounds: the robot may still be finishing earlier tests' deliveries
-    expect(stalled).to_contain_text("room3's closed door", timeout=120_000)
+    expect(stalled).to_contain_text(f"{target}'s closed door", timeout=120_000)
     # the operators hear of it too
     expect(operator.locator(f".toast[data-type=stalled][data-id='{delivery_id}']")).to_be_visible(
         timeout=30_000
     )
     screenshot(page, "notice-toast", full_page=False)
-    api.call("POST", "/api/world/doors/room3", ADMIN, json={"open": True})
+    api.call("POST", f"/api/world/doors/{target}", ADMIN, json={"open": True})
     assert wait_finished(api, member, delivery_id) == "done"
     delivered = page.locator(f".toast[data-type=delivered][data-id='{delivery_id}']")
-    expect(delivered).to_contain_text("delivered to room3", timeout=30_000)
+    expect(delivered).to_contain_text(f"delivered to {target}", timeout=30_000)
 
 
 def test_the_statistics_view_draws_its_charts_from_the_data(
