@@ -62,6 +62,7 @@ from dataclasses import dataclass, replace
 
 from app.behaviour.config import EngineConfig
 from app.behaviour.definition import Behaviour, BehaviourRole, NetworkDefinition
+from app.behaviour.doorway import doorway_wait
 from app.behaviour.module import BehaviourModule, Proposal
 from app.behaviour.sensing import clip_unit, ir_centring_turn, largest_door, wheels
 from app.core.modules import CORRIDOR, ModuleName
@@ -263,26 +264,13 @@ class GoToRoomModule(BehaviourModule):
         def wait(_: Percept) -> MotorCommand:
             return MotorCommand.stop()
 
-        def wait_for_door(percept: Percept) -> MotorCommand:
-            door = largest_door(percept, colour)
-            behind = max(percept.ir[6], percept.ir[7])
-            if door is not None and door.width >= c.back_off_width and behind < c.back_clear_level:
-                return wheels(-c.back_off_speed, 0.0)
-            return MotorCommand.stop()
-
-        door_behaviours = (
-            (
-                Behaviour(
-                    "wait_for_door",
-                    ("door_not_granted",),
-                    ("door_granted",),
-                    (),
-                    wait_for_door,
-                    role=BehaviourRole.WAIT,
-                ),
-            )
-            if shared_doors
-            else ()
+        door_behaviours = doorway_wait(
+            "wait_for_door",
+            lambda percept: largest_door(percept, colour),
+            back_off_width=c.back_off_width,
+            back_clear_level=c.back_clear_level,
+            back_off_speed=c.back_off_speed,
+            shared_doors=shared_doors,
         )
         return NetworkDefinition(
             name=ModuleName.GO_TO_ROOM,

@@ -40,6 +40,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
 from app.behaviour.definition import Behaviour, BehaviourRole, NetworkDefinition
+from app.behaviour.doorway import doorway_wait
 from app.behaviour.module import ConfiguredModule, Proposal
 from app.behaviour.sensing import (
     clip_unit,
@@ -140,26 +141,13 @@ class NavigateModule(ConfiguredModule[NavigateConfig]):
         c = self.config
         granted: tuple[str, ...] = ("door_granted",) if shared_doors else ()
 
-        def wait_for_exit(percept: Percept) -> MotorCommand:
-            door = largest_open_door(percept)
-            behind = max(percept.ir[6], percept.ir[7])
-            if door is not None and door.width >= c.back_off_width and behind < c.back_clear_level:
-                return wheels(-c.back_off_speed, 0.0)
-            return MotorCommand.stop()
-
-        door_behaviours = (
-            (
-                Behaviour(
-                    "wait_for_exit",
-                    ("door_not_granted",),
-                    ("door_granted",),
-                    (),
-                    wait_for_exit,
-                    role=BehaviourRole.WAIT,
-                ),
-            )
-            if shared_doors
-            else ()
+        door_behaviours = doorway_wait(
+            "wait_for_exit",
+            largest_open_door,
+            back_off_width=c.back_off_width,
+            back_clear_level=c.back_clear_level,
+            back_off_speed=c.back_off_speed,
+            shared_doors=shared_doors,
         )
 
         def exit_room(percept: Percept) -> MotorCommand:
