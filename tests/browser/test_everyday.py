@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import csv
+import json
 import re
 import time
 from collections.abc import Callable
 from pathlib import Path
 
+import httpx
 import pytest
 from playwright.sync_api import expect
 
@@ -20,15 +22,40 @@ __all__ = ["empty_queue"]  # the autouse fixture: each test leaves an empty queu
 DONE_TIMEOUT_S = 120.0
 
 
+FINAL = ("done", "failed", "cancelled")
+
+
 def wait_finished(api: Api, user: tuple[str, str], delivery_id: int) -> str:
-    """The delivery's final status, polled within a bounded time."""
+    """The delivery's final status, told by the live feed (within ``DONE_TIMEOUT_S``).
+
+    Subscribes first, then reads the status once: a change after that reaches the feed as
+    a queue event of the delivery, on which the status is read again.  No polling.
+    """
+
+    def status() -> str:
+        return str(api.call("GET", f"/api/deliveries/{delivery_id}", user).json()["status"])
+
     deadline = time.monotonic() + DONE_TIMEOUT_S
-    while time.monotonic() < deadline:
-        status = str(api.call("GET", f"/api/deliveries/{delivery_id}", user).json()["status"])
-        if status in ("done", "failed", "cancelled"):
-            return status
-        time.sleep(0.2)
-    pytest.fail(f"delivery {delivery_id} did not finish in {DONE_TIMEOUT_S} s")
+    headers = {"Authorization": f"Bearer {api.token(*user)}"}
+    timeout = httpx.Timeout(30.0, read=DONE_TIMEOUT_S)
+    with (
+        httpx.Client(base_url=api.client.base_url, timeout=timeout) as client,
+        client.stream("GET", "/api/events", headers=headers) as feed,
+    ):
+        feed.raise_for_status()
+        now = status()
+        lines = feed.iter_lines()
+        while now not in FINAL and time.monotonic() < deadline:
+            line = next(lines, None)
+            if line is None:  # the server ended the feed
+                break
+            if line.startswith("data:"):
+                data = json.loads(line[5:])
+                if isinstance(data, dict) and data.get("delivery_id") == delivery_id:
+                    now = status()
+    if now not in FINAL:
+        pytest.fail(f"delivery {delivery_id} did not finish in {DONE_TIMEOUT_S} s ({now})")
+    return now
 
 
 def test_history_filters_show_arrival_and_download_as_csv(
