@@ -166,7 +166,7 @@ class QueueFeed:
             if r.delivery_id and (r.kind == "needs_input" or r.kind in NOTICE_EVENTS)
         }
         briefs = await self._briefs(needing) if needing else {}
-        owners = {i: b.user_id for i, b in briefs.items()}
+        owners = {i: b.order.user_id for i, b in briefs.items()}
         for record in records:
             self._hub.publish(queue_event(record))
             brief = briefs.get(record.delivery_id) if record.delivery_id else None

@@ -26,7 +26,7 @@ import numpy as np
 from app.scheduler import library as lib
 from app.scheduler.dispatch import LOOKAHEAD
 from app.scheduler.estimates import TravelCosts
-from app.scheduler.model import DeliveryStatus, FeedbackKind, Plan, QueueEntry
+from app.scheduler.model import DeliveryStatus, FeedbackKind, Order, Plan, QueueEntry
 from app.scheduler.priority import (
     PriorityWeights,
     QueueArrays,
@@ -77,11 +77,13 @@ def make_queue(n: int, now: datetime, seed: int = 1) -> list[QueueEntry]:
         queue.append(
             QueueEntry(
                 id=task_id,
-                user_id=rng.randint(1, 50),
-                command="deliver",
-                from_room=src,
-                to_room=dst,
-                deadline=now + timedelta(seconds=rng.uniform(-600, 7200)),
+                order=Order(
+                    user_id=rng.randint(1, 50),
+                    command="deliver",
+                    from_room=src,
+                    to_room=dst,
+                    deadline=now + timedelta(seconds=rng.uniform(-600, 7200)),
+                ),
                 status=DeliveryStatus.WAITING
                 if feedback is FeedbackKind.WAIT
                 else DeliveryStatus.QUEUED,
@@ -114,10 +116,10 @@ def decision_bench(n: int, now: datetime, repeat: int) -> dict[str, float | int 
     subtasks = lib.parse_definition(DELIVER, [*ROOMS, "corridor"])
     plans: dict[tuple[str | None, str], Plan] = {}
     for e in queue:
-        key = (e.from_room, e.to_room)
+        key = (e.order.from_room, e.order.to_room)
         if key not in plans:
             plans[key] = lib.expand(
-                "deliver", 1, subtasks, from_room=e.from_room, to_room=e.to_room
+                "deliver", 1, subtasks, from_room=e.order.from_room, to_room=e.order.to_room
             )
     costs = TravelCosts()
 
@@ -138,9 +140,9 @@ def decision_bench(n: int, now: datetime, repeat: int) -> dict[str, float | int 
             tasks.append(
                 OpenTask(
                     id=e.id,
-                    plan=plans[(e.from_room, e.to_room)],
+                    plan=plans[(e.order.from_room, e.order.to_room)],
                     checkpoint=-1,
-                    deadline_steps=(e.deadline - now).total_seconds() / STEP_S,
+                    deadline_steps=(e.order.deadline - now).total_seconds() / STEP_S,
                     rank=positions[e.id][0],
                     critical=e.feedback is FeedbackKind.CRITICAL,
                     minor=e.feedback is FeedbackKind.MINOR,

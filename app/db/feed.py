@@ -5,23 +5,21 @@ from __future__ import annotations
 from sqlalchemy import func, select
 
 from app.db.engine import Database
+from app.db.queue_repository import ORDER_COLUMNS
 from app.db.tables import DeliveryEventRow, DeliveryRow
+from app.scheduler.model import Order
 from app.scheduler.notices import DeliveryBrief
 
 
 async def briefs(db: Database, delivery_ids: set[int]) -> dict[int, DeliveryBrief]:
-    """What the notices need of each delivery (owner, rooms, deadline)."""
+    """What the notices need of each delivery (its order: owner, rooms, deadline)."""
     async with db.read_session() as session:
         rows = await session.execute(
-            select(
-                DeliveryRow.id,
-                DeliveryRow.user_id,
-                DeliveryRow.from_room,
-                DeliveryRow.to_room,
-                DeliveryRow.deadline,
-            ).where(DeliveryRow.id.in_(delivery_ids))
+            select(DeliveryRow.id, *(getattr(DeliveryRow, name) for name in ORDER_COLUMNS)).where(
+                DeliveryRow.id.in_(delivery_ids)
+            )
         )
-        return {int(r[0]): DeliveryBrief(int(r[0]), int(r[1]), r[2], r[3], r[4]) for r in rows}
+        return {int(r[0]): DeliveryBrief(int(r[0]), Order(*r[1:])) for r in rows}
 
 
 async def latest_event_id(db: Database) -> int:

@@ -12,9 +12,8 @@ from __future__ import annotations
 
 from collections.abc import AsyncIterator, Collection, Mapping, Sequence
 from contextlib import asynccontextmanager
-from dataclasses import replace
+from dataclasses import fields, replace
 from datetime import datetime
-from itertools import starmap
 from typing import Any, cast
 
 from sqlalchemy import Select, Table, and_, bindparam, func, insert, or_, select, update
@@ -41,6 +40,7 @@ from app.scheduler.model import (
     EventRecord,
     LibraryEntry,
     NewEvent,
+    Order,
     Plan,
     QueueEntry,
     TravelStat,
@@ -51,9 +51,16 @@ from app.scheduler.stalls import SET_ASIDE_KINDS, set_aside_room
 _OPEN = sorted(OPEN_STATUSES)
 _DELIVERIES = cast(Table, DeliveryRow.__table__)
 _EVENTS = cast(Table, DeliveryEventRow.__table__)
+ORDER_COLUMNS = tuple(f.name for f in fields(Order))
+"""The columns that hold a delivery's :class:`Order`, each named as the field it holds."""
+_ENTRY_COLUMNS = tuple(f.name for f in fields(QueueEntry) if f.name not in ("id", "order"))
+"""The other columns of a :class:`QueueEntry`, in its order."""
 _OPEN_ENTRIES = (
-    # QueueEntry's fields, in its order
-    select(*(_DELIVERIES.c[name] for name in QueueEntry.__dataclass_fields__))
+    select(
+        _DELIVERIES.c.id,
+        *(_DELIVERIES.c[name] for name in ORDER_COLUMNS),
+        *(_DELIVERIES.c[name] for name in _ENTRY_COLUMNS),
+    )
     .where(_DELIVERIES.c.status.in_(_OPEN))
     .order_by(_DELIVERIES.c.id)
 )
@@ -78,14 +85,18 @@ class SqlQueueStore:
             yield SqlQueueUnit(session, postgres=not self.db.is_sqlite)
 
 
+def _order_of(row: DeliveryRow) -> Order:
+    return Order(**{name: getattr(row, name) for name in ORDER_COLUMNS})
+
+
+def _order_columns(order: Order) -> dict[str, Any]:
+    return {name: getattr(order, name) for name in ORDER_COLUMNS}
+
+
 def _to_delivery(row: DeliveryRow) -> Delivery:
     return Delivery(
         id=row.id,
-        user_id=row.user_id,
-        command=row.command,
-        from_room=row.from_room,
-        to_room=row.to_room,
-        deadline=row.deadline,
+        order=_order_of(row),
         note=row.note,
         created_at=row.created_at,
         updated_at=row.updated_at,
@@ -190,11 +201,7 @@ class SqlQueueUnit:
             insert(_DELIVERIES).returning(_DELIVERIES.c.id, sort_by_parameter_order=True),
             [
                 {
-                    "user_id": d.user_id,
-                    "command": d.command,
-                    "from_room": d.from_room,
-                    "to_room": d.to_room,
-                    "deadline": d.deadline,
+                    **_order_columns(d.order),
                     "note": d.note,
                     "created_at": d.created_at,
                     **_management_fields(d),
@@ -264,7 +271,8 @@ class SqlQueueUnit:
         # Only the ordering columns, selected from the table rather than the entity (no
         # ORM loading): this runs for every ranking of the whole queue.
         result = await self.session.execute(_OPEN_ENTRIES)
-        return list(starmap(QueueEntry, result))
+        end = 1 + len(ORDER_COLUMNS)
+        return [QueueEntry(row[0], Order(*row[1:end]), *row[end:]) for row in result]
 
     async def held_by(self, robot_id: str) -> list[Delivery]:
         rows = await self._rows(

@@ -40,18 +40,18 @@ def risk_events(
     events: list[NewEvent] = []
     for delivery_id, eta in etas.items():
         d = deliveries.get(delivery_id)
-        if d is None or eta is None or now > d.deadline:
+        if d is None or eta is None or now > d.order.deadline:
             continue  # no estimate, or already late (the ``late`` event says so)
-        at_risk = eta > d.deadline
+        at_risk = eta > d.order.deadline
         if d.eta_delivered_at is not None:
-            before = d.eta_delivered_at > d.deadline
+            before = d.eta_delivered_at > d.order.deadline
         else:
             before = history.get(delivery_id, False)
         if at_risk == before:
             continue
-        data = {"eta": eta.isoformat(), "deadline": d.deadline.isoformat()}
+        data = {"eta": eta.isoformat(), "deadline": d.order.deadline.isoformat()}
         if at_risk:
-            late_by = round((eta - d.deadline).total_seconds(), 3)
+            late_by = round((eta - d.order.deadline).total_seconds(), 3)
             events.append(
                 NewEvent(
                     delivery_id,
@@ -79,7 +79,7 @@ def needs_history(
         if eta is not None
         and (d := deliveries.get(i)) is not None
         and d.eta_delivered_at is None
-        and now <= d.deadline
+        and now <= d.order.deadline
     ]
 
 

@@ -74,7 +74,7 @@ def held_task(d: Delivery, *, current: bool) -> HeldTask:
         raise unplanned(d)
     return HeldTask(
         id=d.id,
-        deadline=d.deadline,
+        deadline=d.order.deadline,
         plan=d.sequence,
         checkpoint=d.checkpoint,
         module_index=d.module_index,
@@ -120,9 +120,9 @@ def assignment_of(d: Delivery, reason: str) -> Assignment:
         paused=d.status is DeliveryStatus.WAITING,
         carrying=lib.load_after(d.sequence, d.checkpoint, d.module_index) > 0,
         reason=reason,
-        from_room=d.from_room,
-        to_room=d.to_room,
-        deadline=d.deadline,
+        from_room=d.order.from_room,
+        to_room=d.order.to_room,
+        deadline=d.order.deadline,
     )
 
 
@@ -477,7 +477,7 @@ class Dispatch:
             plan=d.sequence,
             checkpoint=d.checkpoint,
             module_index=d.module_index if current else 0,
-            deadline_steps=(d.deadline - self.now).total_seconds() / self.settings.step_s,
+            deadline_steps=(d.order.deadline - self.now).total_seconds() / self.settings.step_s,
             rank=rank,
             critical=d.feedback is FeedbackKind.CRITICAL,
             minor=d.feedback is FeedbackKind.MINOR,

@@ -329,9 +329,25 @@ class HoldLimits:
     longest: timedelta
 
 
+@dataclass(frozen=True, slots=True)
+class Order:
+    """What its user asked for: fixed at submission, never changed after.
+
+    ``user_id`` is the owner; ``command`` names the library entry whose module sequence
+    does the work; ``from_room`` is where the object is picked up (None for a command
+    that goes to one room); ``to_room`` where it goes; ``deadline`` is tz-aware.
+    """
+
+    user_id: int
+    command: str
+    from_room: str | None
+    to_room: str
+    deadline: datetime
+
+
 @dataclass(slots=True)
 class Delivery:
-    """A queue item q_i: the user's fields and the planner's management fields.
+    """A queue item q_i: the user's :class:`Order` and the planner's management fields.
 
     ``checkpoint`` is the index of the last finished subtask (-1: none yet);
     ``module_index`` is the module of subtask ``checkpoint + 1`` the robot is at.
@@ -342,11 +358,7 @@ class Delivery:
     """
 
     id: int
-    user_id: int
-    command: str
-    from_room: str | None
-    to_room: str
-    deadline: datetime
+    order: Order
     note: str | None
     created_at: datetime
     status: DeliveryStatus
@@ -384,16 +396,16 @@ class Delivery:
 
     def mark_late(self, now: datetime) -> list[NewEvent]:
         """Record, once, that the deadline passed before the task was done."""
-        if self.late or now <= self.deadline:
+        if self.late or now <= self.order.deadline:
             return []
         self.late = True
-        overdue = (now - self.deadline).total_seconds()
+        overdue = (now - self.order.deadline).total_seconds()
         return [
             NewEvent(
                 self.id,
                 EventKind.LATE,
                 now,
-                {"deadline": self.deadline.isoformat(), "overdue_s": round(overdue, 3)},
+                {"deadline": self.order.deadline.isoformat(), "overdue_s": round(overdue, 3)},
                 robot_id=self.robot_id,
             )
         ]
@@ -629,12 +641,12 @@ class Delivery:
                 EventKind.SUBMITTED,
                 now,
                 {
-                    "command": self.command,
-                    "from_room": self.from_room,
-                    "to_room": self.to_room,
-                    "deadline": self.deadline.isoformat(),
+                    "command": self.order.command,
+                    "from_room": self.order.from_room,
+                    "to_room": self.order.to_room,
+                    "deadline": self.order.deadline.isoformat(),
                 },
-                actor_id=self.user_id,
+                actor_id=self.order.user_id,
             )
         ]
         if self.status is DeliveryStatus.NEEDS_INPUT:
@@ -644,9 +656,9 @@ class Delivery:
                     EventKind.NEEDS_INPUT,
                     now,
                     {
-                        "command": self.command,
-                        "user_id": self.user_id,
-                        "message": f"no library entry for command {self.command!r}: send the "
+                        "command": self.order.command,
+                        "user_id": self.order.user_id,
+                        "message": f"no library entry for command {self.order.command!r}: send the "
                         "module sequence to use (subtasks of navigate, go_to_room, find_object, "
                         "release_object)",
                     },
@@ -866,11 +878,7 @@ class QueueEntry:
     """The few fields of an open task that ordering needs (loaded for every open task)."""
 
     id: int
-    user_id: int
-    command: str
-    from_room: str | None
-    to_room: str
-    deadline: datetime
+    order: Order
     status: DeliveryStatus
     feedback: FeedbackKind | None
     hold_until: datetime | None

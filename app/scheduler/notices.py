@@ -15,7 +15,7 @@ from datetime import datetime
 from enum import StrEnum
 from typing import Any
 
-from app.scheduler.model import EventKind, EventRecord
+from app.scheduler.model import EventKind, EventRecord, Order
 
 
 class NoticeKind(StrEnum):
@@ -35,13 +35,10 @@ class NoticeKind(StrEnum):
 
 @dataclass(frozen=True, slots=True)
 class DeliveryBrief:
-    """What a notice needs to know of its delivery."""
+    """What a notice needs to know of its delivery: its id and what was asked."""
 
     id: int
-    user_id: int
-    from_room: str | None
-    to_room: str
-    deadline: datetime
+    order: Order
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,29 +86,30 @@ def span(seconds: float) -> str:
 def notice_for(record: EventRecord, d: DeliveryBrief) -> Notice | None:
     """The notice ``record`` (an event of delivery ``d``) gives, or None."""
     kind = record.kind
+    o = d.order
 
     def notice(k: NoticeKind, message: str, **data: Any) -> Notice:
-        return Notice(k, d.id, d.user_id, record.at, f"#{d.id} {message}", record.id, data)
+        return Notice(k, d.id, o.user_id, record.at, f"#{d.id} {message}", record.id, data)
 
     if kind == EventKind.CHECKPOINT:
-        if record.data.get("checkpoint") != 0 or d.from_room is None:
+        if record.data.get("checkpoint") != 0 or o.from_room is None:
             return None
         return notice(
             NoticeKind.PICKED_UP,
-            f"picked up in {d.from_room}, on its way to {d.to_room}",
-            room=d.from_room,
+            f"picked up in {o.from_room}, on its way to {o.to_room}",
+            room=o.from_room,
         )
     if kind == EventKind.DONE:
-        lateness = (record.at - d.deadline).total_seconds()
+        lateness = (record.at - o.deadline).total_seconds()
         how = f"late by {span(lateness)}" if lateness > 0 else f"on time by {span(lateness)}"
         return notice(
-            NoticeKind.DELIVERED, f"delivered to {d.to_room}, {how}", lateness_s=round(lateness, 3)
+            NoticeKind.DELIVERED, f"delivered to {o.to_room}, {how}", lateness_s=round(lateness, 3)
         )
     if kind == EventKind.FAILED:
         reason = record.data.get("reason") or "no reason given"
         return notice(NoticeKind.FAILED, f"failed: {reason}", reason=reason)
     if kind == EventKind.STALLED:
-        room = str(record.data.get("room") or d.to_room)
+        room = str(record.data.get("room") or o.to_room)
         waited = float(record.data.get("waited_s") or 0.0)
         return notice(
             NoticeKind.STALLED,
@@ -124,7 +122,7 @@ def notice_for(record: EventRecord, d: DeliveryBrief) -> Notice | None:
         late_by = float(record.data.get("late_by_s") or 0.0)
         return notice(
             NoticeKind.AT_RISK,
-            f"is at risk: the plan delivers it to {d.to_room} {span(late_by)} after its deadline",
+            f"is at risk: the plan delivers it to {o.to_room} {span(late_by)} after its deadline",
             eta=record.data.get("eta"),
             late_by_s=late_by,
         )

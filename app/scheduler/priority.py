@@ -146,7 +146,7 @@ def priority_components(
 
     ``entries`` are all the open tasks (the Max terms are taken over them).
     """
-    remaining = [max(0.0, (e.deadline - now).total_seconds()) for e in entries]
+    remaining = [max(0.0, (e.order.deadline - now).total_seconds()) for e in entries]
     t_max = max(remaining, default=0.0)
     ranks = {task_id: rank for rank, task_id in enumerate(sorted(e.id for e in entries))}
     o_max = max(len(entries) - 1, 0)
@@ -156,7 +156,11 @@ def priority_components(
         rank = ranks[entry.id]
         deadline = weights.alpha * (1.0 - t / t_max) if t_max > 0 else weights.alpha
         order = weights.beta * (1.0 - rank / o_max) if o_max > 0 else weights.beta
-        location = weights.lam if entry.from_room is not None and entry.from_room in rooms else 0.0
+        location = (
+            weights.lam
+            if entry.order.from_room is not None and entry.order.from_room in rooms
+            else 0.0
+        )
         feedback = feedback_term(entry, weights)
         result.append(
             PriorityComponents(
@@ -197,7 +201,7 @@ _STATUS_CODE = {
     DeliveryStatus.ACTIVE: 3,
 }
 _NEVER = np.inf
-_DEADLINE = attrgetter("deadline")
+_DEADLINE = attrgetter("order.deadline")
 
 
 @dataclass(frozen=True, slots=True)
@@ -225,7 +229,7 @@ class QueueArrays:
         codes: dict[str, int] = {}
         from_code = np.fromiter(
             (
-                -1 if e.from_room is None else codes.setdefault(e.from_room, len(codes))
+                -1 if e.order.from_room is None else codes.setdefault(e.order.from_room, len(codes))
                 for e in entries
             ),
             dtype=np.int64,

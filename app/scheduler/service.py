@@ -59,6 +59,7 @@ from app.scheduler.model import (
     LibraryEntry,
     ModuleCall,
     NewEvent,
+    Order,
     QueueEntry,
 )
 from app.scheduler.ports import DeliveryQuery, QueueStore, QueueUnit
@@ -160,7 +161,7 @@ class QueueService:
             entries = await unit.open_entries()
             robot_rooms = await self._robot_room_set(unit)
             open_count = len(entries)
-            open_by_user = Counter(e.user_id for e in entries)
+            open_by_user = Counter(e.order.user_id for e in entries)
             plans: dict[str, tuple[LibraryEntry | None, tuple[Any, ...] | None]] = {}
             for index, (actor, request) in enumerate(requests):
                 try:
@@ -201,11 +202,13 @@ class QueueService:
                     continue
                 delivery = Delivery(
                     id=0,
-                    user_id=actor.user_id,
-                    command=request.command,
-                    from_room=request.from_room,
-                    to_room=request.to_room,
-                    deadline=request.deadline,
+                    order=Order(
+                        user_id=actor.user_id,
+                        command=request.command,
+                        from_room=request.from_room,
+                        to_room=request.to_room,
+                        deadline=request.deadline,
+                    ),
                     note=request.note,
                     created_at=now,
                     updated_at=now,
@@ -253,9 +256,9 @@ class QueueService:
             delivery = await self._visible(unit, actor, delivery_id)
             ranking = await self._ranking(unit, now)
             events = await unit.events_for(delivery_id, limit=events_limit, before=events_before)
-            pickup = (await unit.pickup_times([delivery_id] if delivery.from_room else [])).get(
-                delivery_id
-            )
+            pickup = (
+                await unit.pickup_times([delivery_id] if delivery.order.from_room else [])
+            ).get(delivery_id)
         view = self._view(delivery, ranking.positions(), now, events=events)
         return replace(view, picked_up_at=pickup)
 
@@ -288,7 +291,7 @@ class QueueService:
                     offset=max(0, offset),
                 )
             )
-            pickups = await unit.pickup_times([d.id for d in deliveries if d.from_room])
+            pickups = await unit.pickup_times([d.id for d in deliveries if d.order.from_room])
             ranking = await self._ranking(unit, now)
         positions = ranking.positions()
         return [
@@ -389,14 +392,14 @@ class QueueService:
                 )
             subtasks = lib.parse_definition(definition, self.rooms)
             lib.expand(
-                delivery.command,
+                delivery.order.command,
                 0,
                 subtasks,
-                from_room=delivery.from_room,
-                to_room=delivery.to_room,
+                from_room=delivery.order.from_room,
+                to_room=delivery.order.to_room,
             )
             entry = await unit.add_library_version(
-                delivery.command,
+                delivery.order.command,
                 definition,
                 at=now,
                 created_by=actor.user_id,
@@ -460,7 +463,7 @@ class QueueService:
                 QueueItem(
                     position=position,
                     entry=e,
-                    late=e.late or now > e.deadline,
+                    late=e.late or now > e.order.deadline,
                     dispatch=ranking.dispatch_class(i),
                     priority=ranking.component(i),
                 )
@@ -794,7 +797,11 @@ class QueueService:
         for d in waiting:
             try:
                 plan = lib.expand(
-                    entry.command, entry.version, subtasks, from_room=d.from_room, to_room=d.to_room
+                    entry.command,
+                    entry.version,
+                    subtasks,
+                    from_room=d.order.from_room,
+                    to_room=d.order.to_room,
                 )
             except ValidationFailed:
                 continue  # this one needs a departure room the definition cannot fill
@@ -805,7 +812,7 @@ class QueueService:
         self, unit: QueueUnit, actor: Actor, delivery_id: int, *, for_update: bool = False
     ) -> Delivery:
         delivery = await unit.get_delivery(delivery_id, for_update=for_update)
-        if delivery is None or not actor.may_act_on(delivery.user_id):
+        if delivery is None or not actor.may_act_on(delivery.order.user_id):
             raise NotFound(f"no delivery {delivery_id}", field="id")
         return delivery
 
@@ -835,7 +842,7 @@ class QueueService:
         ranked = None if d.status.is_terminal else positions.get(d.id)
         return DeliveryView(
             delivery=replace(d),
-            late=d.late or (not d.status.is_terminal and now > d.deadline),
+            late=d.late or (not d.status.is_terminal and now > d.order.deadline),
             sequence=self._sequence_view(d),
             priority=None if ranked is None else ranked[1],
             position=None if ranked is None else ranked[0],

@@ -55,7 +55,7 @@ async def record_stall(
         if d is None or d.status.is_terminal or d.robot_id != robot_id:
             return False
         data = {
-            "room": room or d.to_room,
+            "room": room or d.order.to_room,
             "since": since.isoformat(),
             "waited_s": round((now - since).total_seconds(), 3),
         }

@@ -115,7 +115,7 @@ class DeliveryView:
     @property
     def lateness_s(self) -> float | None:
         """Seconds after the deadline it arrived (negative: early); None if not delivered."""
-        return lateness_s(self.delivery.deadline, self.delivered_at)
+        return lateness_s(self.delivery.order.deadline, self.delivered_at)
 
 
 @dataclass(frozen=True, slots=True)

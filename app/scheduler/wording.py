@@ -48,13 +48,13 @@ def status_text(
         when = view.delivered_at or d.finished_at
         late = view.lateness_s or 0.0
         how = f"late by {span(late)}" if late > 0 else f"on time by {span(late)}"
-        return f"delivered to {d.to_room} at {clock(when)}, {how}" if when else "delivered"
+        return f"delivered to {d.order.to_room} at {clock(when)}, {how}" if when else "delivered"
     if s is DeliveryStatus.FAILED:
         return f"failed: {d.failure_reason or 'no reason given'}"
     if s is DeliveryStatus.CANCELLED:
         return "cancelled"
     if s is DeliveryStatus.NEEDS_INPUT:
-        return f"needs a module sequence for “{d.command}” from its owner"
+        return f"needs a module sequence for “{d.order.command}” from its owner"
     if s is DeliveryStatus.WAITING:
         until = f" until {clock(d.hold_until)}" if d.hold_until else ""
         return f"held by Wait{until}; Critical or Minor lets it go"
@@ -68,22 +68,22 @@ def status_text(
     current = next(
         (m for sub in view.sequence for m in sub.modules if m.state is ModuleState.CURRENT), None
     )
-    carrying = d.from_room is not None and d.checkpoint >= 0
-    heading_to = d.to_room if carrying or d.from_room is None else d.from_room
+    carrying = d.order.from_room is not None and d.checkpoint >= 0
+    heading_to = d.order.to_room if carrying or d.order.from_room is None else d.order.from_room
     room = (current.params.get("room") if current else None) or heading_to
     if door_wait_since is not None:
         return f"waiting for {room}'s door since {clock(door_wait_since)}"
     if current is None:
         return "the robot is about to start on it"
     if current.module == ModuleName.FIND_OBJECT:
-        return f"looking for the object in {d.from_room or room}"
+        return f"looking for the object in {d.order.from_room or room}"
     if current.module == ModuleName.RELEASE_OBJECT:
-        return f"putting the object down in {d.to_room}"
+        return f"putting the object down in {d.order.to_room}"
     if carrying:
-        return f"on its way to {d.to_room} with the object"
-    if d.from_room is not None:
-        return f"on its way to {d.from_room} to pick up"
-    return f"on its way to {d.to_room}"
+        return f"on its way to {d.order.to_room} with the object"
+    if d.order.from_room is not None:
+        return f"on its way to {d.order.from_room} to pick up"
+    return f"on its way to {d.order.to_room}"
 
 
 def position_reason(item: QueueItem, ahead: QueueItem | None) -> str:
@@ -95,8 +95,8 @@ def position_reason(item: QueueItem, ahead: QueueItem | None) -> str:
             return head + "the robot is working on it"
         if item.entry.feedback is FeedbackKind.CRITICAL:
             return head + "it is marked Critical"
-        if p.location > 0 and item.entry.from_room:
-            return head + f"first in line; the robot is already in {item.entry.from_room}"
+        if p.location > 0 and item.entry.order.from_room:
+            return head + f"first in line; the robot is already in {item.entry.order.from_room}"
         return head + "first in line"
     a, q = ahead.priority, f"#{ahead.delivery_id}"
     if ahead.dispatch < item.dispatch:
@@ -121,7 +121,7 @@ def position_reason(item: QueueItem, ahead: QueueItem | None) -> str:
             (a.deadline - p.deadline, f"{q} is due sooner"),
             (
                 a.location - p.location,
-                f"the robot is already in {ahead.entry.from_room} for {q}",
+                f"the robot is already in {ahead.entry.order.from_room} for {q}",
             ),
             (a.order - p.order, f"{q} was asked for earlier"),
         ],

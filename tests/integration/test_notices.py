@@ -21,7 +21,7 @@ from app.db.robot_repository import SqlRobotStore
 from app.events import NOTICE, EventHub, LiveEvent, QueueFeed
 from app.robot import Simulator, load_world
 from app.robot.worker import RobotWorker, WorkerConfig
-from app.scheduler.model import Actor, DeliveryStatus, EventRecord
+from app.scheduler.model import Actor, DeliveryStatus, EventRecord, Order
 from app.scheduler.notices import DeliveryBrief, Notice, NoticeKind, notice_for
 from app.scheduler.service import QueueService
 from app.scheduler.stalls import record_stall
@@ -158,7 +158,7 @@ async def test_a_plan_past_the_deadline_tells_the_owner_the_operators_and_the_we
 
 
 def test_notice_rules() -> None:
-    brief = DeliveryBrief(7, 1, "room2", "room1", T0)
+    brief = DeliveryBrief(7, Order(1, "deliver", "room2", "room1", T0))
 
     def event(kind: str, **data: object) -> EventRecord:
         return EventRecord(1, 7, kind, T0 + timedelta(seconds=120), data, "r1", None)
@@ -166,7 +166,7 @@ def test_notice_rules() -> None:
     picked = notice_for(event("checkpoint", checkpoint=0), brief)
     assert picked is not None and picked.kind is NoticeKind.PICKED_UP
     assert notice_for(event("checkpoint", checkpoint=1), brief) is None
-    go = DeliveryBrief(8, 1, None, "room3", T0)
+    go = DeliveryBrief(8, Order(1, "go", None, "room3", T0))
     assert notice_for(event("checkpoint", checkpoint=0), go) is None  # nothing is carried
     late = notice_for(event("done"), brief)
     assert late is not None and late.message == "#7 delivered to room1, late by 2 min"

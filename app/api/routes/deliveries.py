@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
 from datetime import timedelta
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, Path, Query, Response, status
+from pydantic import BaseModel
 
 from app.accounts.service import User
 from app.api.deps import ContainerDep, CurrentUser
@@ -29,7 +31,7 @@ from app.container import Container
 from app.core.limits import MAX_NOTE_LENGTH
 from app.db.figures import door_waits, set_aside_rooms
 from app.scheduler.history import HistoryFilter
-from app.scheduler.model import Actor, Delivery, DeliveryStatus, EventRecord
+from app.scheduler.model import Actor, Delivery, DeliveryStatus, EventRecord, Order, QueueEntry
 from app.scheduler.priority import PriorityComponents
 from app.scheduler.views import DeliveryView
 from app.scheduler.wording import position_reason, status_text
@@ -51,10 +53,32 @@ def event_public(e: EventRecord) -> EventPublic:
     return EventPublic(id=e.id, kind=e.kind, at=e.at, data=dict(e.data), robot_id=e.robot_id)
 
 
-_PUBLIC_STORED = tuple(f.name for f in fields(Delivery) if f.name in DeliveryPublic.model_fields)
-"""The task's own fields the public form shows as they are stored (where the view
-derives a field of the same name, ``late``, ``sequence`` or ``priority``, its
-value wins)."""
+StoredNames = tuple[tuple[str, ...], tuple[str, ...]]
+"""The fields a public form shows as stored: its :class:`Order`'s, then the task's own."""
+
+
+def stored_names(task_type: type[Delivery | QueueEntry], public: type[BaseModel]) -> StoredNames:
+    """The fields of ``task_type`` (and of its order) that ``public`` has, same-named."""
+    shown = public.model_fields
+    return (
+        tuple(f.name for f in fields(Order) if f.name in shown),
+        tuple(f.name for f in fields(task_type) if f.name in shown),
+    )
+
+
+def stored_values(
+    task: Delivery | QueueEntry, names: StoredNames, derived: Mapping[str, object]
+) -> dict[str, object]:
+    """The values of ``names`` (see :func:`stored_names`) but for those in ``derived``:
+    where the view derives a field of the same name (``late``, ``sequence``,
+    ``priority``), its value wins."""
+    of_order, of_task = names
+    values = {name: getattr(task.order, name) for name in of_order if name not in derived}
+    values.update((name, getattr(task, name)) for name in of_task if name not in derived)
+    return values
+
+
+_PUBLIC_STORED = stored_names(Delivery, DeliveryPublic)
 
 
 def delivery_public(
@@ -90,7 +114,7 @@ def delivery_public(
         "eta": EtaPublic(pickup_at=view.eta_pickup_at, delivered_at=view.eta_delivered_at),
         "events": [event_public(e) for e in view.events],
     }
-    stored = {name: getattr(view.delivery, name) for name in _PUBLIC_STORED if name not in derived}
+    stored = stored_values(view.delivery, _PUBLIC_STORED, derived)
     return DeliveryPublic.model_validate(stored | derived)
 
 
@@ -99,7 +123,9 @@ async def publish(
 ) -> list[DeliveryPublic]:
     """The public form of ``views``: owners other than ``viewer`` looked up by id, and
     each one's plain-language status and, for open ones, why it stands where it does."""
-    names = await container.accounts.usernames({v.delivery.user_id for v in views} - {viewer.id})
+    names = await container.accounts.usernames(
+        {v.delivery.order.user_id for v in views} - {viewer.id}
+    )
     names[viewer.id] = viewer.username
     reasons: dict[int, str] = {}
     if any(not v.status.is_terminal for v in views):
@@ -114,7 +140,7 @@ async def publish(
     return [
         delivery_public(
             v,
-            names.get(v.delivery.user_id, "?"),
+            names.get(v.delivery.order.user_id, "?"),
             status=status_text(
                 v,
                 door_wait_since=waits.get(v.delivery.robot_id or ""),

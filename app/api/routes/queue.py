@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import fields
 from typing import Annotated
 
 from fastapi import APIRouter, Path, Query, Response
@@ -10,7 +9,7 @@ from fastapi import APIRouter, Path, Query, Response
 from app.api.deps import ContainerDep, CurrentUser, OperatorUser, QueueCacheDep
 from app.api.errors import problem, responses
 from app.api.queue_cache import QueueAnswers
-from app.api.routes.deliveries import actor_of, priority_public
+from app.api.routes.deliveries import actor_of, priority_public, stored_names, stored_values
 from app.api.schemas import (
     CatalogueModulePublic,
     CataloguePublic,
@@ -74,28 +73,28 @@ class ViewerQueue:
         return answer
 
 
-_QUEUE_STORED = tuple(f.name for f in fields(QueueEntry) if f.name in QueueItemPublic.model_fields)
+_QUEUE_STORED = stored_names(QueueEntry, QueueItemPublic)
 """The open task's fields the public queue shows as ordering loaded them (``late``,
 which the item derives, comes from the item)."""
 
 
 async def build_queue(container: Container) -> ViewerQueue:
     items = await container.queue.queue()
-    names = await container.accounts.usernames({i.entry.user_id for i in items})
+    names = await container.accounts.usernames({i.entry.order.user_id for i in items})
     data = []
     for ahead, item in zip([None, *items], items, strict=False):
         derived: dict[str, object] = {
             "position": item.position,
-            "owner": names.get(item.entry.user_id, "?"),
+            "owner": names.get(item.entry.order.user_id, "?"),
             "mine": False,
             "late": item.late,
             "dispatch": item.dispatch.name.lower(),
             "priority": priority_public(item.priority),
             "position_reason": position_reason(item, ahead),
         }
-        stored = {name: getattr(item.entry, name) for name in _QUEUE_STORED if name not in derived}
+        stored = stored_values(item.entry, _QUEUE_STORED, derived)
         data.append(QueueItemPublic.model_validate(stored | derived))
-    return ViewerQueue(data, [item.entry.user_id for item in items])
+    return ViewerQueue(data, [item.entry.order.user_id for item in items])
 
 
 def library_public(entry: LibraryEntry) -> LibraryEntryPublic:

@@ -208,7 +208,10 @@ class QueueContract:
             MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 600)
         )
         assert again.status is DeliveryStatus.QUEUED
-        assert len([q for q in await service.queue() if q.entry.user_id == MEMBER_A.user_id]) == 3
+        assert (
+            len([q for q in await service.queue() if q.entry.order.user_id == MEMBER_A.user_id])
+            == 3
+        )
 
     async def test_history_pages_back_from_the_newest_events(
         self, service: QueueService, clock: ManualClock
@@ -682,7 +685,7 @@ class QueueContract:
         at_risk = [e for e in risky if e.kind == "at_risk"]
         assert len(at_risk) == 1, [e.kind for e in risky]
         assert at_risk[0].data["late_by_s"] > 0
-        assert datetime.fromisoformat(at_risk[0].data["eta"]) > tight.delivery.deadline
+        assert datetime.fromisoformat(at_risk[0].data["eta"]) > tight.delivery.order.deadline
         assert "at_risk" not in await kinds(service, ample.id)
 
     async def _optimise_passing_room3(

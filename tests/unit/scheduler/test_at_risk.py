@@ -6,7 +6,7 @@ from dataclasses import replace
 from datetime import UTC, datetime, timedelta
 
 from app.scheduler.at_risk import needs_history, risk_events, was_at_risk
-from app.scheduler.model import Delivery, DeliveryStatus, EventKind, EventRecord
+from app.scheduler.model import Delivery, DeliveryStatus, EventKind, EventRecord, Order
 from app.scheduler.notices import DeliveryBrief, NoticeKind, notice_for
 
 T0 = datetime(2026, 1, 1, 9, 0, tzinfo=UTC)
@@ -16,11 +16,13 @@ DEADLINE = T0 + timedelta(minutes=10)
 def delivery(eta: datetime | None) -> Delivery:
     return Delivery(
         id=4,
-        user_id=1,
-        command="fetch",
-        from_room="room2",
-        to_room="room1",
-        deadline=DEADLINE,
+        order=Order(
+            user_id=1,
+            command="fetch",
+            from_room="room2",
+            to_room="room1",
+            deadline=DEADLINE,
+        ),
         note=None,
         created_at=T0,
         status=DeliveryStatus.ACTIVE,
@@ -79,7 +81,7 @@ def test_was_at_risk_reads_the_latest_spell() -> None:
 
 
 def test_an_at_risk_event_gives_a_notice_for_the_owner() -> None:
-    brief = DeliveryBrief(4, 1, "room2", "room1", DEADLINE)
+    brief = DeliveryBrief(4, Order(1, "fetch", "room2", "room1", DEADLINE))
     event = EventRecord(
         9, 4, EventKind.AT_RISK, T0, {"eta": LATE.isoformat(), "late_by_s": 240.0}, "r1", None
     )

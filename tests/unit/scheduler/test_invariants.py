@@ -11,7 +11,7 @@ import pytest
 
 from app.scheduler.dispatch import assignment_of
 from app.scheduler.errors import BrokenInvariant, DomainError
-from app.scheduler.model import Delivery, DeliveryStatus
+from app.scheduler.model import Delivery, DeliveryStatus, Order
 
 ROOT = Path(__file__).resolve().parents[3]
 PURE = ("app/scheduler", "app/core", "app/behaviour")
@@ -21,11 +21,13 @@ NOW = datetime(2026, 1, 5, 9, 0, tzinfo=UTC)
 def unplanned_delivery() -> Delivery:
     return Delivery(
         id=7,
-        user_id=1,
-        command="deliver",
-        from_room="room1",
-        to_room="room2",
-        deadline=NOW,
+        order=Order(
+            user_id=1,
+            command="deliver",
+            from_room="room1",
+            to_room="room2",
+            deadline=NOW,
+        ),
         note=None,
         created_at=NOW,
         status=DeliveryStatus.QUEUED,

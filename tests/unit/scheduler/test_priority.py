@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from app.scheduler.model import DeliveryStatus, FeedbackKind, QueueEntry
+from app.scheduler.model import DeliveryStatus, FeedbackKind, Order, QueueEntry
 from app.scheduler.priority import (
     DispatchClass,
     PriorityWeights,
@@ -37,11 +37,13 @@ def entry(
 ) -> QueueEntry:
     return QueueEntry(
         id=task_id,
-        user_id=1,
-        command="deliver",
-        from_room=from_room,
-        to_room="room1" if from_room != "room1" else "room2",
-        deadline=NOW + timedelta(seconds=due_s),
+        order=Order(
+            user_id=1,
+            command="deliver",
+            from_room=from_room,
+            to_room="room1" if from_room != "room1" else "room2",
+            deadline=NOW + timedelta(seconds=due_s),
+        ),
         status=status,
         feedback=feedback,
         hold_until=None if hold_s is None else NOW + timedelta(seconds=hold_s),

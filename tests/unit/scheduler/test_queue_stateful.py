@@ -207,7 +207,7 @@ class QueueMachine(RuleBasedStateMachine):
 
     def _owner(self, delivery_id: int) -> Any:
         d = self._deliveries()[delivery_id]
-        return MEMBER_A if d.user_id == MEMBER_A.user_id else MEMBER_B
+        return MEMBER_A if d.order.user_id == MEMBER_A.user_id else MEMBER_B
 
     def _try(self, coro: Any) -> None:
         with contextlib.suppress(DomainError):

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from app.scheduler.model import Delivery, DeliveryStatus, FeedbackKind, QueueEntry
+from app.scheduler.model import Delivery, DeliveryStatus, FeedbackKind, Order, QueueEntry
 from app.scheduler.priority import (
     DispatchClass,
     dispatch_class,
@@ -63,11 +63,13 @@ def test_the_ranking_equals_the_reference_loop(
 def test_entry_of_copies_the_ordering_fields() -> None:
     d = Delivery(
         id=7,
-        user_id=3,
-        command="deliver",
-        from_room="room1",
-        to_room="room2",
-        deadline=NOW,
+        order=Order(
+            user_id=3,
+            command="deliver",
+            from_room="room1",
+            to_room="room2",
+            deadline=NOW,
+        ),
         note=None,
         created_at=NOW,
         status=DeliveryStatus.QUEUED,
@@ -77,7 +79,8 @@ def test_entry_of_copies_the_ordering_fields() -> None:
         checkpoint=0,
     )
     e = entry_of(d)
-    assert (e.id, e.user_id, e.from_room, e.to_room, e.deadline) == (7, 3, "room1", "room2", NOW)
+    assert (e.id, e.order) == (7, d.order)
+    assert (e.order.user_id, e.order.from_room, e.order.to_room) == (3, "room1", "room2")
     assert (e.status, e.feedback, e.checkpoint, e.late) == (
         DeliveryStatus.QUEUED,
         FeedbackKind.MINOR,
