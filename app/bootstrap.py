@@ -228,8 +228,13 @@ def build_worker(
     remote = sim is None and settings.world_url is not None
     robot_id = config.robot_id if config is not None else robot_id or settings.robot_id
     if remote:
-        assert settings.world_url is not None
-        sim = RemoteBody(settings.world_url, robot_id, container.world)
+        assert settings.world_url is not None and settings.world_token is not None
+        sim = RemoteBody(
+            settings.world_url,
+            robot_id,
+            container.world,
+            token=settings.world_token.get_secret_value(),
+        )
         speed = 0.0  # the world paces its ticks; the worker answers as fast as it can
     body = sim
 
@@ -299,8 +304,11 @@ async def build_world(container: Container, *, url: str | None = None) -> WorldS
         if state is not None
         else Fleet(world, seed=settings.seed)
     )
+    if settings.world_token is None:
+        raise ValueError("`errand world` needs ERRAND_WORLD_TOKEN")
     return WorldServer(
         fleet,
+        token=settings.world_token.get_secret_value(),
         url=url or settings.world_url or DEFAULT_WORLD_URL,
         checkpoints=store,
         speed=container.office.speed,
@@ -317,7 +325,8 @@ def build_observer(container: Container) -> WorldObserver | None:
     """With ``ERRAND_WORLD_URL``: what shows the world's robots on this process's
     dashboard (each observation becomes live ``robot`` events); else None."""
     url = container.settings.world_url
-    if url is None:
+    token = container.settings.world_token
+    if url is None or token is None:  # the settings allow no URL without a token
         return None
     last: dict[str, tuple[int, str | None, object]] = {}
 
@@ -329,7 +338,7 @@ def build_observer(container: Container) -> WorldObserver | None:
             last[telemetry.robot_id] = key
             container.hub.publish(LiveEvent(ROBOT, telemetry.to_json()))
 
-    return WorldObserver(url, publish)
+    return WorldObserver(url, publish, token=token.get_secret_value())
 
 
 async def build_workers(container: Container) -> list[RobotWorker]:

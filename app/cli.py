@@ -310,6 +310,12 @@ async def _run_world(settings: Settings) -> None:
 def cmd_world(args: argparse.Namespace) -> None:
     settings = load_settings()
     configure_logging(settings.log_level)
+    if settings.world_token is None:
+        raise CliError(
+            "errand world: set ERRAND_WORLD_TOKEN, the secret workers and API processes "
+            "must send to connect (e.g. `openssl rand -hex 16`)",
+            EXIT_USAGE,
+        )
     asyncio.run(_require_database(settings))
     asyncio.run(_run_world(settings))
 

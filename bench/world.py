@@ -33,6 +33,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 STARTS = ("corridor", "corridor_east", "room1", "room3")
 SIZES = (1, 2, 4)
+TOKEN = "bench-world-token-0001"
+"""The world token of the bench's own world (it listens on 127.0.0.1 only)."""
 
 
 def script(n: int, phase: int) -> list[MotorCommand]:
@@ -50,7 +52,7 @@ async def controller(url: str, robot: str, index: int) -> None:
     """One robot's controller: step its script round and round until the world goes."""
     from app.world.remote import RemoteBody
 
-    body = RemoteBody(url, robot, load_world(), retry_s=0.05)
+    body = RemoteBody(url, robot, load_world(), token=TOKEN, retry_s=0.05)
     await body.start()
     commands = script(1000, 37 * index)
     i = 0
@@ -71,7 +73,7 @@ async def remote_round(n: int, ticks: int) -> float:
     ids = [f"r{k + 1}" for k in range(n)]
     fleet = Fleet(load_world(), seed=1, robots=dict(zip(ids, STARTS[:n], strict=True)))
     url = f"ws://127.0.0.1:{free_port()}"
-    server = WorldServer(fleet, url=url, config=WorldConfig(tick_deadline_s=2.0))
+    server = WorldServer(fleet, token=TOKEN, url=url, config=WorldConfig(tick_deadline_s=2.0))
     stop = asyncio.Event()
     task = asyncio.create_task(server.run(stop))
     await asyncio.wait_for(server.ready.wait(), timeout=30)

@@ -147,6 +147,12 @@ class Settings(BaseSettings):
         "there and `errand serve` shows its robots; unset: each process simulates its own office "
         "(`errand world` itself listens on ws://127.0.0.1:8765 when unset)",
     )
+    world_token: SecretStr | None = Field(
+        None,
+        description="shared secret of the `errand world` process: it refuses every connection "
+        "that does not send it; workers and `errand serve` send it on connect (required by "
+        "`errand world` and with ERRAND_WORLD_URL; never logged)",
+    )
     world_tick_deadline_s: float = Field(
         0.25, gt=0, description="`errand world`: longest a tick waits for a robot's command"
     )
@@ -210,7 +216,25 @@ class Settings(BaseSettings):
             return None
         if not value.startswith(("ws://", "wss://")):
             raise ValueError(f"must start with ws:// or wss:// (got {value.split('://', 1)[0]!r})")
+        if "@" in value.split("://", 1)[1].split("/", 1)[0]:
+            # URLs are logged; the credential goes in ERRAND_WORLD_TOKEN
+            raise ValueError("must not carry a user or password: set ERRAND_WORLD_TOKEN instead")
         return value
+
+    @field_validator("world_token")
+    @classmethod
+    def _world_token(cls, value: SecretStr | None) -> SecretStr | None:
+        if value is None or not value.get_secret_value().strip():
+            return None
+        if len(value.get_secret_value()) < 16:
+            raise ValueError("must be at least 16 characters (e.g. `openssl rand -hex 16`)")
+        return value
+
+    @model_validator(mode="after")
+    def _world_url_needs_a_token(self) -> Settings:
+        if self.world_url is not None and self.world_token is None:
+            raise ValueError("ERRAND_WORLD_URL needs ERRAND_WORLD_TOKEN, the world's shared secret")
+        return self
 
     @model_validator(mode="after")
     def _webhook_needs_a_secret(self) -> Settings:

@@ -71,7 +71,7 @@ class DeliveryView:
 
     ``delivery`` is a copy of the stored task, taken when the view was made (the
     service's own object goes on changing; this one is never changed): its fields are
-    the task's own, read as ``view.delivery.to_room``.  The view adds only what it
+    the task's own, read as ``view.delivery.order.to_room``.  The view adds only what it
     derives from them and from the rest of the queue; where a name is in both
     (``late``, ``sequence``, ``priority``, ``eta_*``), the view's is the one to show:
 

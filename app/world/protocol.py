@@ -1,5 +1,11 @@
 """The world's wire format: JSON text messages over one WebSocket per client.
 
+Every connection carries the world's shared secret (``ERRAND_WORLD_TOKEN``) in its
+opening handshake, as ``Authorization: Bearer <token>`` (:func:`auth_headers`).  A
+connection without it, or with another, is closed before its first message is read,
+with close code 1008 (policy violation) and a reason saying which; the world is left as
+it was.  The token is never part of a URL.
+
 A client's first message says who it is; everything after depends on that role.
 
 Controller (one robot's software, at most one per robot)::
@@ -38,6 +44,7 @@ away decides on the very numbers a controller in the office's own process would.
 
 from __future__ import annotations
 
+import hmac
 import json
 import math
 from collections.abc import Mapping, Sequence
@@ -48,6 +55,31 @@ from app.robot.types import GroundTruth, ObjectTruth, Pose, StepResult
 
 CONTROLLER = "controller"
 OBSERVER = "observer"
+
+REFUSED = 1008
+"""The close code of a connection refused for its token (RFC 6455: policy violation)."""
+NO_TOKEN = "no world token: send Authorization: Bearer <ERRAND_WORLD_TOKEN>"
+WRONG_TOKEN = "wrong world token (ERRAND_WORLD_TOKEN differs from the world's)"
+
+
+def auth_headers(token: str) -> dict[str, str]:
+    """The handshake header that carries the world token."""
+    return {"Authorization": f"Bearer {token}"}
+
+
+def token_problem(authorization: str | None, token: str) -> str | None:
+    """Why a handshake's ``Authorization`` header does not open the world (None: it does).
+
+    Compared in constant time, so the answer's timing tells nothing of the token.
+    """
+    if not authorization:
+        return NO_TOKEN
+    scheme, _, given = authorization.partition(" ")
+    if scheme.lower() != "bearer" or not given:
+        return NO_TOKEN
+    if not hmac.compare_digest(given.strip().encode(), token.encode()):
+        return WRONG_TOKEN
+    return None
 
 
 def dumps(message: Mapping[str, Any]) -> str:

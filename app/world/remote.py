@@ -45,7 +45,14 @@ _CONNECT_ERRORS = (OSError, TimeoutError, ConnectionClosed, InvalidHandshake, Va
 
 
 class WorldRefused(RuntimeError):
-    """The world answered the hello with an error (wrong world, unknown or taken robot)."""
+    """The world refused this client for good: a missing or wrong token, another world,
+    an unknown or taken robot."""
+
+
+def refusal(exc: ConnectionClosed) -> str | None:
+    """The world's reason when it closed the connection for the token, else None."""
+    rcvd = exc.rcvd
+    return rcvd.reason if rcvd is not None and rcvd.code == protocol.REFUSED else None
 
 
 class RemoteBody:
@@ -55,8 +62,11 @@ class RemoteBody:
     the body, and :meth:`close` at the end.
     """
 
-    def __init__(self, url: str, robot_id: str, world: World, *, retry_s: float = 0.5) -> None:
+    def __init__(
+        self, url: str, robot_id: str, world: World, *, token: str, retry_s: float = 0.5
+    ) -> None:
         self.url = url
+        self._headers = protocol.auth_headers(token)
         self._robot_id = robot_id
         self._world = world
         self.retry_s = retry_s
@@ -82,7 +92,7 @@ class RemoteBody:
         """Connect (retrying until the world is up) and return once welcomed.
 
         Raises :class:`WorldRefused` when the world refuses this robot for good
-        (another world, an unknown robot).
+        (a missing or wrong token, another world, an unknown robot).
         """
         if self._task is None:
             self._task = asyncio.create_task(self._supervise(), name=f"world-{self._robot_id}")
@@ -104,7 +114,11 @@ class RemoteBody:
         while True:
             try:
                 async with connect(
-                    self.url, compression=None, max_size=2**22, open_timeout=5
+                    self.url,
+                    additional_headers=self._headers,
+                    compression=None,
+                    max_size=2**22,
+                    open_timeout=5,
                 ) as ws:
                     await ws.send(
                         protocol.dumps(
@@ -128,6 +142,9 @@ class RemoteBody:
             except WorldRefused:
                 raise
             except (*_CONNECT_ERRORS, ConnectionError) as exc:
+                refused = refusal(exc) if isinstance(exc, ConnectionClosed) else None
+                if refused is not None:  # the token: retrying would not change it
+                    raise WorldRefused(f"world {self.url}: {refused}") from None
                 problem = f"{type(exc).__name__}: {exc}"
                 if problem != last_problem:  # each new reason once, not every retry
                     log.warning(
@@ -286,9 +303,13 @@ class WorldObserver:
         url: str,
         on_observation: Callable[[dict[str, Any]], None],
         *,
+        token: str,
         retry_s: float = 1.0,
     ) -> None:
         self.url = url
+        self._headers = protocol.auth_headers(token)
+        self.refused: str | None = None
+        """The world's reason when it last refused this observer's token (None: never)."""
         self._on_observation = on_observation
         self.retry_s = retry_s
         self.latest: dict[str, Any] | None = None
@@ -298,7 +319,9 @@ class WorldObserver:
         announced = False
         while not stop.is_set():
             try:
-                async with connect(self.url, compression=None, max_size=2**22) as ws:
+                async with connect(
+                    self.url, additional_headers=self._headers, compression=None, max_size=2**22
+                ) as ws:
                     await ws.send(protocol.dumps({"t": "hello", "role": protocol.OBSERVER}))
                     announced = False
                     reader = asyncio.ensure_future(self._read(ws))
@@ -306,10 +329,16 @@ class WorldObserver:
                     await asyncio.wait({reader, stopper}, return_when="FIRST_COMPLETED")
                     stopper.cancel()
                     reader.cancel()
-                    with contextlib.suppress(asyncio.CancelledError, *_CONNECT_ERRORS):
-                        await reader
+                    with contextlib.suppress(asyncio.CancelledError):
+                        await reader  # a connection the world closed raises below
             except (*_CONNECT_ERRORS, InvalidURI) as exc:
-                if not announced:
+                refused = refusal(exc) if isinstance(exc, ConnectionClosed) else None
+                if refused is not None:
+                    # said once per reason; it goes on trying: the world's token may change
+                    if refused != self.refused:
+                        log.error("world %s refused this observer: %s", self.url, refused)
+                    self.refused = refused
+                elif not announced:
                     log.warning("world %s unreachable (%s); retrying", self.url, exc)
                     announced = True
             with contextlib.suppress(TimeoutError):

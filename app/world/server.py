@@ -31,6 +31,10 @@ latest telemetry record its worker sent, the doors and objects, and the smallest
 distance between two robot centres seen over every tick (``min_distance``), at most
 ``observe_hz`` times a second.
 
+**Authentication.**  Every connection must carry the world token in its handshake
+(:mod:`app.world.protocol`); one that does not is closed with code 1008 and a reason,
+before anything it sends is read.
+
 Every client has a mailbox holding only its newest message: a reader that falls behind
 (or is stopped) skips old states instead of filling buffers or slowing the tick.
 """
@@ -142,6 +146,7 @@ class WorldServer:
         self,
         fleet: Fleet,
         *,
+        token: str,
         url: str = DEFAULT_WORLD_URL,
         checkpoints: WorldCheckpoints | None = None,
         speed: float | Callable[[], Awaitable[float]] = 0.0,
@@ -149,7 +154,12 @@ class WorldServer:
         min_distance: float | None = None,
         outage: Callable[[BaseException], bool] | None = None,
     ) -> None:
+        if not token:
+            raise ValueError("a world needs a token (ERRAND_WORLD_TOKEN)")
         self.fleet = fleet
+        self._token = token
+        self.refused = 0
+        """Connections closed for a missing or wrong token."""
         self._outage = outage or (lambda exc: isinstance(exc, ConnectionError | TimeoutError))
         self.url = url
         self.config = config or WorldConfig()
@@ -432,6 +442,15 @@ class WorldServer:
     # --- clients ------------------------------------------------------------------------
 
     async def _handle(self, ws: ServerConnection) -> None:
+        headers = ws.request.headers if ws.request is not None else None
+        problem = protocol.token_problem(
+            None if headers is None else headers.get("Authorization"), self._token
+        )
+        if problem is not None:
+            self.refused += 1
+            log.warning("world: refused a connection from %s: %s", _peer(ws), problem)
+            await ws.close(protocol.REFUSED, problem)
+            return
         try:
             hello = protocol.loads(await asyncio.wait_for(ws.recv(), timeout=10))
         except (TimeoutError, ValueError, ConnectionClosed):
@@ -543,6 +562,11 @@ class WorldServer:
         except (ValueError, KeyError, TypeError, ParcelError) as exc:
             # a parcel already gone, a door of an unknown room: the office stays as it is
             log.info("robot %s: ignored a message (%s)", c.robot_id, exc)
+
+
+def _peer(ws: ServerConnection) -> str:
+    address = ws.remote_address
+    return f"{address[0]}:{address[1]}" if isinstance(address, tuple) else "?"
 
 
 async def _sleep_or_stop(stop: asyncio.Event, seconds: float) -> None:

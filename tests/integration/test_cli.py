@@ -134,10 +134,25 @@ def test_serve_on_an_inherited_socket_answers_a_request_made_before_it_was_up(
 
 
 def test_world_with_a_bad_url_or_a_taken_port_fails_in_one_line(tmp_path: Path) -> None:
-    env = {"ERRAND_DATABASE_URL": f"sqlite+aiosqlite:///{tmp_path / 'w.db'}"}
+    token = "cli-test-world-token"
+    env = {
+        "ERRAND_DATABASE_URL": f"sqlite+aiosqlite:///{tmp_path / 'w.db'}",
+        "ERRAND_WORLD_TOKEN": token,
+    }
     bad = run(["world"], {**env, "ERRAND_WORLD_URL": "http://127.0.0.1:1"})
     assert bad.returncode == 2 and "ERRAND_WORLD_URL" in bad.stderr
     assert len(bad.stderr.strip().splitlines()) == 1 and "Traceback" not in bad.stderr
+    # the credential is a setting of its own, never part of the (logged) URL
+    in_url = run(["world"], {**env, "ERRAND_WORLD_URL": f"ws://r1:{token}@127.0.0.1:1"})
+    assert in_url.returncode == 2 and "ERRAND_WORLD_TOKEN instead" in in_url.stderr
+    assert token not in in_url.stderr
+    # a world without a token would open the office to anyone who can reach its port
+    no_token = {k: v for k, v in env.items() if k != "ERRAND_WORLD_TOKEN"}
+    bare = run(["world"], no_token)
+    assert bare.returncode == 2 and "set ERRAND_WORLD_TOKEN" in bare.stderr
+    short = run(["world"], {**env, "ERRAND_WORLD_TOKEN": "short"})
+    assert short.returncode == 2 and "at least 16 characters" in short.stderr
+    assert "'short'" not in short.stderr  # the value itself is never echoed
     assert run(["db", "upgrade"], env).returncode == 0
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))

@@ -42,6 +42,7 @@ def world_settings(database_url: str, **extra: Any) -> Settings:
         database_url=database_url,
         world="office-two-robots",
         world_url=f"ws://127.0.0.1:{free_port()}",
+        world_token="remote-workers-test-token",
         sim_speed=0.0,
         world_tick_deadline_s=0.5,
         **extra,

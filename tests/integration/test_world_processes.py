@@ -46,6 +46,7 @@ pytestmark = [
 DEADLINE_S = 0.3
 DELIVERIES = 30
 ROBOTS = ("r1", "r2")
+TOKEN = "world-processes-test-token"
 
 
 class World:
@@ -83,7 +84,7 @@ class World:
 @contextlib.asynccontextmanager
 async def observing(url: str) -> AsyncIterator[World]:
     world = World(url)
-    observer = WorldObserver(url, world.on_observation, retry_s=0.1)
+    observer = WorldObserver(url, world.on_observation, token=TOKEN, retry_s=0.1)
     stop = asyncio.Event()
     task = asyncio.create_task(observer.run(stop))
     try:
@@ -136,6 +137,7 @@ async def test_one_world_two_workers_two_apis_thirty_deliveries_through_kills_an
     shared = {
         "ERRAND_WORLD": "office-two-robots",
         "ERRAND_WORLD_URL": url,
+        "ERRAND_WORLD_TOKEN": TOKEN,
         "ERRAND_SIM_SPEED": "0",
         "ERRAND_WORLD_TICK_DEADLINE_S": str(DEADLINE_S),
         "ERRAND_PLANNER_LEASE_S": "3",

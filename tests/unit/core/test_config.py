@@ -52,3 +52,18 @@ def test_bad_values_name_the_field(
     with pytest.raises(ValidationError) as info:
         Settings()
     assert [e["loc"][0] for e in info.value.errors()] == [field]
+
+
+def test_a_world_url_needs_the_world_token_and_never_carries_it(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.delenv("ERRAND_WORLD_TOKEN", raising=False)
+    assert Settings().world_url is None and Settings().world_token is None  # `make run`
+    with pytest.raises(ValidationError, match="needs ERRAND_WORLD_TOKEN"):
+        Settings(world_url="ws://127.0.0.1:8765")
+    with pytest.raises(ValidationError, match="set ERRAND_WORLD_TOKEN instead"):
+        Settings(world_url="ws://r1:a-long-enough-token@127.0.0.1:8765")
+    monkeypatch.setenv("ERRAND_WORLD_TOKEN", "a-long-enough-token")
+    settings = Settings(world_url="ws://127.0.0.1:8765")
+    assert settings.world_token is not None
+    assert "a-long-enough-token" not in repr(settings)  # a SecretStr: masked wherever shown

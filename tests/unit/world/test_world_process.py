@@ -4,12 +4,17 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import io
+import logging
 import math
 from collections.abc import AsyncIterator
 from typing import Any
 
 import pytest
+from websockets.asyncio.client import connect
+from websockets.exceptions import ConnectionClosed
 
+from app.core.logging import RedactingFilter
 from app.core.percept import GripperAction, MotorCommand
 from app.robot.fleet import Fleet
 from app.robot.world import World, load_world
@@ -18,6 +23,7 @@ from app.world.remote import RemoteBody, WorldObserver, WorldRefused, robot_tele
 from app.world.server import WorldConfig, WorldServer
 
 DEADLINE = 0.2
+TOKEN = "world-token-for-tests"
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +58,7 @@ async def running(server: WorldServer) -> AsyncIterator[str]:
 
 @contextlib.asynccontextmanager
 async def bodies(url: str, world: World, *ids: str) -> AsyncIterator[list[RemoteBody]]:
-    out = [RemoteBody(url, i, world, retry_s=0.05) for i in ids]
+    out = [RemoteBody(url, i, world, token=TOKEN, retry_s=0.05) for i in ids]
     try:
         for body in out:
             await asyncio.wait_for(body.start(), timeout=10)
@@ -64,7 +70,7 @@ async def bodies(url: str, world: World, *ids: str) -> AsyncIterator[list[Remote
 
 def world_server(world: World, **kwargs: Any) -> WorldServer:
     kwargs.setdefault("config", WorldConfig(tick_deadline_s=DEADLINE, checkpoint_every=50))
-    return WorldServer(Fleet(world, seed=3), url="ws://127.0.0.1:0", **kwargs)
+    return WorldServer(Fleet(world, seed=3), token=TOKEN, url="ws://127.0.0.1:0", **kwargs)
 
 
 COMMANDS = {"r1": MotorCommand(0.6, 0.5), "r2": MotorCommand(0.4, 0.7)}
@@ -154,12 +160,12 @@ async def test_refused_controllers(two: World) -> None:
     server = world_server(two)
     async with running(server) as url, bodies(url, two, "r1"):
         with pytest.raises(WorldRefused, match="no robot 'r9'"):
-            await asyncio.wait_for(RemoteBody(url, "r9", two).start(), timeout=10)
+            await asyncio.wait_for(RemoteBody(url, "r9", two, token=TOKEN).start(), timeout=10)
         other = load_world(name="office")
         with pytest.raises(WorldRefused, match="not 'office'"):
-            await asyncio.wait_for(RemoteBody(url, "r1", other).start(), timeout=10)
+            await asyncio.wait_for(RemoteBody(url, "r1", other, token=TOKEN).start(), timeout=10)
         # a second controller for r1 is kept waiting until the first one is gone
-        second = RemoteBody(url, "r1", two, retry_s=0.05)
+        second = RemoteBody(url, "r1", two, token=TOKEN, retry_s=0.05)
         starting = asyncio.create_task(second.start())
         await asyncio.sleep(0.3)
         assert not starting.done()
@@ -191,7 +197,7 @@ async def test_checkpoints_resume_a_restarted_world_and_controllers_reconnect(
 ) -> None:
     store = MemoryCheckpoints()
     server = world_server(two, checkpoints=store)
-    r1 = RemoteBody("ws://127.0.0.1:0", "r1", two, retry_s=0.05)
+    r1 = RemoteBody("ws://127.0.0.1:0", "r1", two, token=TOKEN, retry_s=0.05)
     async with running(server) as url:
         r1.url = url
         await asyncio.wait_for(r1.start(), timeout=10)
@@ -205,6 +211,7 @@ async def test_checkpoints_resume_a_restarted_world_and_controllers_reconnect(
     assert fleet.pose("r1") == pose
     again = WorldServer(
         fleet,
+        token=TOKEN,
         url=r1.url,
         checkpoints=store,
         config=WorldConfig(tick_deadline_s=DEADLINE),
@@ -275,7 +282,7 @@ async def test_observers_see_every_robot_its_telemetry_and_the_closest_approach(
             got.set()
 
     async with running(server) as url, bodies(url, two, "r1", "r2") as (r1, r2):
-        observer = WorldObserver(url, on, retry_s=0.05)
+        observer = WorldObserver(url, on, token=TOKEN, retry_s=0.05)
         stop = asyncio.Event()
         task = asyncio.create_task(observer.run(stop))
         r1.send_telemetry(
@@ -312,3 +319,92 @@ def server_now() -> Any:
     from datetime import UTC, datetime
 
     return datetime.now(UTC)
+
+
+# --------------------------------------------------------------- the world token
+
+
+async def raw_refusal(url: str, headers: dict[str, str]) -> tuple[int, str]:
+    """Connect with ``headers``, send a door change, and return how the world closed."""
+    async with connect(url, additional_headers=headers) as ws:
+        with pytest.raises(ConnectionClosed) as closed:
+            await ws.send(protocol.dumps({"t": "hello", "role": "controller", "robot": "r1"}))
+            await ws.send(protocol.dumps({"t": "door", "room": "room1", "open": False}))
+            await asyncio.wait_for(ws.recv(), timeout=10)
+    rcvd = closed.value.rcvd
+    assert rcvd is not None
+    return rcvd.code, rcvd.reason
+
+
+async def test_a_connection_without_the_world_token_is_closed_and_changes_nothing(
+    two: World,
+) -> None:
+    server = world_server(two)
+    async with running(server) as url:
+        doors = server.fleet.doors()
+        assert await raw_refusal(url, {}) == (1008, protocol.NO_TOKEN)
+        assert await raw_refusal(url, {"Authorization": "Basic cjE6eA=="}) == (
+            1008,
+            protocol.NO_TOKEN,
+        )
+        assert await raw_refusal(url, protocol.auth_headers(TOKEN + "x")) == (
+            1008,
+            protocol.WRONG_TOKEN,
+        )
+        # nothing it sent was read: no controller, no tick, the door still open
+        assert server.refused == 3 and server.controllers() == {} and server.ticks == 0
+        assert server.fleet.doors() == doors and doors["room1"] is True
+        # the right token opens it
+        async with bodies(url, two, "r1") as (r1,):
+            await r1.step_async(MotorCommand(0.5, 0.5))
+            assert server.ticks == 1 and server.controllers() == {"r1": "engaged"}
+
+
+async def test_a_worker_with_a_wrong_token_is_refused_for_good_and_an_observer_sees_nothing(
+    two: World,
+) -> None:
+    server = world_server(two)
+    async with running(server) as url:
+        with pytest.raises(WorldRefused, match=r"wrong world token"):
+            await asyncio.wait_for(
+                RemoteBody(url, "r1", two, token="not-the-world-token").start(), timeout=10
+            )
+        seen: list[dict[str, Any]] = []
+        observer = WorldObserver(url, seen.append, token="not-the-world-token", retry_s=0.05)
+        stop = asyncio.Event()
+        task = asyncio.create_task(observer.run(stop))
+        for _ in range(500):  # bounded: until the world has refused it twice
+            if server.refused >= 3:
+                break
+            await asyncio.sleep(0.01)
+        stop.set()
+        await asyncio.wait_for(task, timeout=10)
+        assert server.refused >= 3 and seen == [] and observer.latest is None
+        assert observer.refused == protocol.WRONG_TOKEN
+
+
+async def test_the_token_is_never_logged_even_at_debug(two: World) -> None:
+    lines = io.StringIO()
+    handler = logging.StreamHandler(lines)
+    handler.addFilter(RedactingFilter())  # what every handler of the service carries
+    root = logging.getLogger()
+    level = root.level
+    root.addHandler(handler)
+    root.setLevel(logging.DEBUG)  # websockets logs each handshake header at DEBUG
+    try:
+        server = world_server(two)
+        async with running(server) as url, bodies(url, two, "r1") as (r1,):
+            await r1.step_async(MotorCommand(0.5, 0.5))
+            await raw_refusal(url, protocol.auth_headers("a-wrong-token-of-some-length"))
+    finally:
+        root.removeHandler(handler)
+        root.setLevel(level)
+    text = lines.getvalue()
+    assert "Authorization" in text and "[redacted]" in text  # the header was logged, masked
+    assert TOKEN not in text and "a-wrong-token-of-some-length" not in text
+    assert "refused a connection from 127.0.0.1" in text
+
+
+def test_a_world_needs_a_token() -> None:
+    with pytest.raises(ValueError, match="ERRAND_WORLD_TOKEN"):
+        WorldServer(Fleet(load_world(name="office-two-robots"), seed=3), token="")
