@@ -408,3 +408,17 @@ async def test_the_token_is_never_logged_even_at_debug(two: World) -> None:
 def test_a_world_needs_a_token() -> None:
     with pytest.raises(ValueError, match="ERRAND_WORLD_TOKEN"):
         WorldServer(Fleet(load_world(name="office-two-robots"), seed=3), token="")
+
+
+async def test_the_world_reserves_doorways_for_its_remote_robots(two: World) -> None:
+    server = world_server(two)
+    async with running(server) as url, bodies(url, two, "r1", "r2") as (r1, r2):
+        ask = MotorCommand(0.0, 0.0, door_request="room1")
+        # r1 asks first: it holds the doorway; r2, asking in the next tick, waits behind it
+        await asyncio.gather(r1.step_async(ask), r2.step_async(MotorCommand.stop()))
+        first, second = await asyncio.gather(r1.step_async(ask), r2.step_async(ask))
+        assert first.percept.door_granted is True and second.percept.door_granted is False
+        # r1 asks for another doorway: room1 passes to r2
+        other = MotorCommand(0.0, 0.0, door_request="room2")
+        a, b = await asyncio.gather(r1.step_async(other), r2.step_async(ask))
+        assert a.percept.door_granted is True and b.percept.door_granted is True
