@@ -251,12 +251,14 @@ async def test_one_world_two_workers_two_apis_thirty_deliveries_through_kills_an
         statuses = await wait_all_terminal(db, ids, seconds=600)
         final = world.latest
     events = await events_of(db, ids)
-    # Every delivery ends, once. The robots' own stuck limit still fails a few in a
-    # shared office (a robot pressed against the other or a door post past max_attempts
-    # retries: behaviour, not this deployment; measured 27-30 of 30 done), so a failure
-    # must say why, and at least two thirds are done.
+    # Every delivery ends, once. With doorways reserved one robot at a time (the world's
+    # fleet grants them; the commands carry the requests) 30 of 30 were done in each of
+    # three runs; before reservations 27-30. The robots' own stuck limit can still fail
+    # one in a shared office (a robot pressed against the other past max_attempts
+    # retries: behaviour, not this deployment), so a failure must say why, and at most
+    # three fail: the floor measured before reservations, not a hope of three runs.
     assert statuses["done"] + statuses["failed"] == DELIVERIES, statuses
-    assert statuses["done"] >= DELIVERIES * 2 // 3, statuses
+    assert statuses["done"] >= DELIVERIES - 3, statuses
     assert all(e.data.get("reason") for e in events if e.kind == "failed"), statuses
     assert set((await terminal_events(db, ids)).values()) == {1}  # nothing finished twice
     workers_seen = Counter(e.robot_id for e in events if e.kind == "module_done")
