@@ -22,7 +22,9 @@ from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncSession
 
+from app.core.robot_state import RobotState
 from app.db.engine import Database
+from app.db.robot_repository import write_robot
 from app.db.tables import (
     DeliveryEventRow,
     DeliveryRow,
@@ -168,6 +170,9 @@ class SqlQueueUnit:
     def __init__(self, session: AsyncSession, *, postgres: bool) -> None:
         self.session = session
         self._postgres = postgres
+        # The rows this unit loaded, held for its lifetime: the session's identity map
+        # holds rows weakly, and a save of a delivery read earlier would read it again.
+        self._loaded: dict[int, DeliveryRow] = {}
 
     async def _rows(
         self, statement: Select[DeliveryRow], *, lock: bool = False, skip: bool = False
@@ -176,7 +181,9 @@ class SqlQueueUnit:
             statement = statement.with_for_update(skip_locked=skip)
         # populate_existing: a row read earlier in this unit is refreshed by a locking read.
         result = await self.session.scalars(statement.execution_options(populate_existing=True))
-        return list(result)
+        rows = list(result)
+        self._loaded.update((row.id, row) for row in rows)
+        return rows
 
     async def add_delivery(self, delivery: Delivery) -> Delivery:
         return (await self.add_deliveries([delivery]))[0]
@@ -212,7 +219,7 @@ class SqlQueueUnit:
         return _to_delivery(rows[0]) if rows else None
 
     async def save_delivery(self, delivery: Delivery) -> None:
-        row = await self.session.get(DeliveryRow, delivery.id)
+        row = self._loaded.get(delivery.id) or await self.session.get(DeliveryRow, delivery.id)
         if row is None:
             raise KeyError(f"delivery {delivery.id} was never added")
         for name, value in _management_fields(delivery).items():
@@ -483,6 +490,11 @@ class SqlQueueUnit:
     async def robot_rooms(self) -> dict[str, str | None]:
         result = await self.session.execute(select(RobotRow.id, RobotRow.believed_room))
         return {robot_id: room for robot_id, room in result}
+
+    async def save_robot(
+        self, state: RobotState, now: datetime, snapshot: Mapping[str, Any] | None = None
+    ) -> None:
+        await write_robot(self.session, state, now, snapshot, postgres=self._postgres)
 
 
 async def set_aside_at_closed_doors(session: AsyncSession, ids: Collection[int]) -> dict[int, str]:

@@ -2,14 +2,20 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from datetime import datetime
-from typing import Any
+from typing import Any, cast
 
-from sqlalchemy import select
+from sqlalchemy import Table, bindparam, exists, insert, select
+from sqlalchemy.dialects import postgresql, sqlite
+from sqlalchemy.ext.asyncio import AsyncSession
 
 from app.core.robot_state import RobotState
 from app.db.engine import Database
 from app.db.tables import RobotRow, RobotStatusRow
+
+_ROBOTS = cast(Table, RobotRow.__table__)
+_STATUS_LOG = cast(Table, RobotStatusRow.__table__)
 
 
 def _state(row: RobotRow) -> RobotState:
@@ -29,6 +35,58 @@ def _state(row: RobotRow) -> RobotState:
     )
 
 
+async def write_robot(
+    session: AsyncSession,
+    state: RobotState,
+    now: datetime,
+    snapshot: Mapping[str, Any] | None = None,
+    *,
+    postgres: bool,
+) -> None:
+    """Write the robot's row (and, when given, its simulator snapshot) in ``session``.
+
+    Two statements, neither of which reads the row back (its snapshot is some 20 KB):
+    a status-log row when the status changed (or the robot is new), then an upsert.
+    """
+    status = str(state.status)
+    # a change of status: the statistics' time shares come from these rows
+    unchanged = exists().where(_ROBOTS.c.id == state.id, _ROBOTS.c.status == status)
+    await session.execute(
+        insert(_STATUS_LOG).from_select(
+            ["robot_id", "status", "at"],
+            select(
+                bindparam("robot_id", state.id, type_=_STATUS_LOG.c.robot_id.type),
+                bindparam("status", status, type_=_STATUS_LOG.c.status.type),
+                bindparam("at", now, type_=_STATUS_LOG.c.at.type),
+            ).where(~unchanged),
+        )
+    )
+    values: dict[str, Any] = {
+        "status": status,
+        "step": state.step,
+        "believed_room": state.believed_room,
+        "true_room": state.true_room,
+        "x": state.x,
+        "y": state.y,
+        "heading": state.heading,
+        "module": state.module,
+        "behaviour": state.behaviour,
+        "carrying": state.carrying,
+        "heartbeat_at": now,
+        "updated_at": now,
+    }
+    if snapshot is not None:
+        values["snapshot"] = dict(snapshot)
+    dialect_insert = postgresql.insert if postgres else sqlite.insert
+    statement = dialect_insert(_ROBOTS).values(id=state.id, **values)
+    await session.execute(
+        statement.on_conflict_do_update(
+            index_elements=[_ROBOTS.c.id],
+            set_={name: statement.excluded[name] for name in values},
+        )
+    )
+
+
 class SqlRobotStore:
     """Reads and writes ``robots`` rows; one short transaction per call."""
 
@@ -40,23 +98,7 @@ class SqlRobotStore:
     ) -> None:
         """Write the robot's state (and, when given, its simulator snapshot)."""
         async with self._db.session.begin() as session:
-            row = await session.get(RobotRow, state.id)
-            if row is None or row.status != state.status:
-                # a change of status: the statistics' time shares come from these rows
-                session.add(RobotStatusRow(robot_id=state.id, status=str(state.status), at=now))
-            if row is None:
-                row = RobotRow(id=state.id, updated_at=now, step=0, status=state.status)
-                session.add(row)
-            row.status = state.status
-            row.step = state.step
-            row.believed_room = state.believed_room
-            row.true_room = state.true_room
-            row.x, row.y, row.heading = state.x, state.y, state.heading
-            row.module, row.behaviour, row.carrying = state.module, state.behaviour, state.carrying
-            row.heartbeat_at = now
-            row.updated_at = now
-            if snapshot is not None:
-                row.snapshot = snapshot
+            await write_robot(session, state, now, snapshot, postgres=not self._db.is_sqlite)
 
     async def snapshot(self, robot_id: str) -> dict[str, Any] | None:
         """The last saved simulator snapshot of the robot, or None."""

@@ -13,9 +13,10 @@ steps the simulator.  It talks to the planner only at *check events*:
   and fails the task with a reason after bounded tries);
 * an operator's door change reached the world → ``DoorChanged``.
 
-Crash safety: before every report the simulator snapshot is written to the robot's
-row, so after a crash (even ``kill -9``) the worker restores the world as it was at the
-last report or periodic save and the planner gives the robot its own task back.  Goals
+Crash safety: every report writes the simulator snapshot to the robot's row in the
+report's own transaction, so after a crash (even ``kill -9``) the worker restores the
+world as it was at the last report or periodic save and the planner gives the robot
+its own task back.  Goals
 are states (in the room, holding the object, …), so a module that is re-run after a
 restore succeeds at once if it had already succeeded: nothing is done twice, and the
 planner's fencing tokens refuse any report from an older process of the same robot.
@@ -491,13 +492,23 @@ class RobotWorker:
     async def _report(self, sim: RobotBody, event: CheckEvent) -> None:
         if self.assignment is None:
             raise BrokenInvariant(f"robot {self.robot_id}: a report without an assignment")
-        # The snapshot goes first: a crash between the two leaves a world that is at
-        # least as far as the planner believes, and goals are states, so a re-run
-        # module succeeds at once.
-        await self._save(sim, with_snapshot=True)
-        directive = await self.queue.report(
-            self.robot_id, self.assignment.delivery_id, self.assignment.lease_token, event
-        )
+        # The robot's row and snapshot are written in the report's own transaction: a
+        # crash leaves the world and the planner's belief both before or both after it.
+        state, snapshot = self._state(sim), sim.snapshot()
+        self._last_state = time.monotonic()
+        try:
+            directive = await self.queue.report(
+                self.robot_id,
+                self.assignment.delivery_id,
+                self.assignment.lease_token,
+                event,
+                robot=state,
+                snapshot=snapshot,
+            )
+        except DomainError:
+            # Refused (fenced, a duplicate): nothing was written; the world still is.
+            await self.robots.save(state, self.clock.now(), snapshot)
+            raise
         self.stats.reports += 1
         self._finish(sim, directive)
         await self._take(directive.assignment, previous=self.assignment)
@@ -684,9 +695,15 @@ class RobotWorker:
         self._pacer.set_speed(float(speed))
 
     async def _save(self, sim: RobotBody, *, with_snapshot: bool) -> None:
+        state = self._state(sim)
+        self._last_state = time.monotonic()
+        await self.robots.save(state, self.clock.now(), sim.snapshot() if with_snapshot else None)
+
+    def _state(self, sim: RobotBody) -> RobotState:
+        """What the robot's row says of it now."""
         truth = sim.ground_truth()
         control = self.session.last.control if self.session and self.session.last else None
-        state = RobotState(
+        return RobotState(
             id=self.robot_id,
             status=self.status,
             step=sim.step_count,
@@ -699,8 +716,6 @@ class RobotWorker:
             behaviour=control.behaviour if control else None,
             carrying=self.assignment.delivery_id if self.assignment and truth.holding else None,
         )
-        self._last_state = time.monotonic()
-        await self.robots.save(state, self.clock.now(), sim.snapshot() if with_snapshot else None)
 
     def _telemetry(self, sim: RobotBody, drive: DriveStep | None, *, force: bool = False) -> None:
         if self._publish is None:

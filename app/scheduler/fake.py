@@ -14,6 +14,7 @@ from dataclasses import dataclass, field, replace
 from datetime import datetime
 from typing import Any
 
+from app.core.robot_state import RobotState
 from app.scheduler.estimates import observe
 from app.scheduler.history import ascii_lower
 from app.scheduler.model import (
@@ -39,6 +40,7 @@ class _State:
     library: list[LibraryEntry] = field(default_factory=list)
     travel: dict[tuple[str, str], TravelStat] = field(default_factory=dict)
     robots: dict[str, str | None] = field(default_factory=dict)
+    snapshots: dict[str, Mapping[str, Any]] = field(default_factory=dict)
     closed_doors: set[str] = field(default_factory=set)
     next_delivery_id: int = 1
     next_event_id: int = 1
@@ -52,6 +54,7 @@ class _State:
             library=list(self.library),
             travel=dict(self.travel),
             robots=dict(self.robots),
+            snapshots=dict(self.snapshots),
             closed_doors=set(self.closed_doors),
             next_delivery_id=self.next_delivery_id,
             next_event_id=self.next_event_id,
@@ -289,6 +292,14 @@ class InMemoryQueueUnit:
 
     async def robot_rooms(self) -> dict[str, str | None]:
         return dict(self._s.robots)
+
+    async def save_robot(
+        self, state: RobotState, now: datetime, snapshot: Mapping[str, Any] | None = None
+    ) -> None:
+        self._writable()
+        self._s.robots[state.id] = state.believed_room
+        if snapshot is not None:
+            self._s.snapshots[state.id] = dict(snapshot)
 
 
 def _conforms(store: InMemoryQueueStore) -> QueueStore:

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from datetime import datetime
 from typing import Any, Protocol
 
+from app.core.robot_state import RobotState
 from app.scheduler.model import (
     Delivery,
     DeliveryStatus,
@@ -168,6 +169,13 @@ class QueueUnit(Protocol):
 
     async def robot_rooms(self) -> dict[str, str | None]:
         """Every robot's believed room (as its worker last wrote it)."""
+        ...
+
+    async def save_robot(
+        self, state: RobotState, now: datetime, snapshot: Mapping[str, Any] | None = None
+    ) -> None:
+        """Write the robot's last state (and, when given, its world's snapshot) as part of
+        this unit: a worker's report and the world it reports from commit together."""
         ...
 
 

@@ -32,6 +32,7 @@ from app.core.clock import Clock
 from app.core.config import PlannerSettings
 from app.core.limits import MAX_NOTE_LENGTH
 from app.core.modules import ModuleName
+from app.core.robot_state import RobotState
 from app.scheduler import library as lib
 from app.scheduler.dispatch import Dispatch
 from app.scheduler.errors import (
@@ -507,7 +508,14 @@ class QueueService:
             return assignment
 
     async def report(
-        self, robot_id: str, delivery_id: int, lease_token: int, event: CheckEvent
+        self,
+        robot_id: str,
+        delivery_id: int,
+        lease_token: int,
+        event: CheckEvent,
+        *,
+        robot: RobotState | None = None,
+        snapshot: Mapping[str, Any] | None = None,
     ) -> Directive:
         """Record a check event for the robot's current task and say what to run next.
 
@@ -525,10 +533,17 @@ class QueueService:
         Then Eq (5) is evaluated (switch to a task found where the robot is), a task
         left earlier is resumed when the current one reaches a checkpoint, or the next
         task is claimed when the robot holds nothing.  Raises :class:`LeaseLost`.
+
+        ``robot`` (and its world's ``snapshot``) is the state the robot reports from:
+        written in the same transaction, so the world a restarted worker restores and
+        what the planner made of the report are never apart; a refused report writes
+        neither.
         """
         now = self.clock.now()
         lease = timedelta(seconds=self.settings.lease_s)
         async with self.store.transaction() as unit:
+            if robot is not None:
+                await unit.save_robot(robot, now, snapshot)
             events = await self._release_expired_holds(unit, now)
             held = await unit.held_by(robot_id)
             current = self._fenced(held, robot_id, delivery_id, lease_token, now)

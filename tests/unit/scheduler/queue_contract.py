@@ -16,6 +16,7 @@ import pytest
 
 from app.core.clock import ManualClock
 from app.core.config import PlannerMode, PlannerSettings
+from app.core.robot_state import RobotState, RobotStatus
 from app.scheduler.adjustment import SwitchReason
 from app.scheduler.errors import (
     InvalidTransition,
@@ -514,6 +515,30 @@ class QueueContract:
             await service.report("r1", b.delivery_id, b.lease_token, stale)
         again = await service.claim("r1", "corridor")
         assert again is not None and again.module_index == 1
+
+    async def test_a_report_writes_the_robots_state_with_it_and_a_refused_one_nothing(
+        self, service: QueueService, clock: ManualClock, store_factory: StoreFactory
+    ) -> None:
+        await service.submit(MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 600))
+        a = await service.claim("r1", "corridor")
+        assert a is not None
+        state = RobotState("r1", RobotStatus.WORKING, step=40, believed_room="corridor")
+        done = succeeded(a, steps=40, start="corridor", end="corridor")
+        directive = await service.report(
+            "r1", a.delivery_id, a.lease_token, done, robot=state, snapshot={"step": 40}
+        )
+        b = directive.assignment
+        assert b is not None and b.module_index == 1
+        async with store_factory().snapshot() as unit:
+            assert (await unit.robot_rooms())["r1"] == "corridor"
+        # the same report again is a duplicate: refused, and the robot's row is untouched
+        elsewhere = RobotState("r1", RobotStatus.WORKING, step=41, believed_room="room3")
+        with pytest.raises(ReportMismatch):
+            await service.report(
+                "r1", b.delivery_id, b.lease_token, done, robot=elsewhere, snapshot={"step": 41}
+            )
+        async with store_factory().snapshot() as unit:
+            assert (await unit.robot_rooms())["r1"] == "corridor"
 
     async def test_stuck_three_times_fails_with_the_reason(
         self, service: QueueService, clock: ManualClock
