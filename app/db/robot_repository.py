@@ -6,7 +6,7 @@ from collections.abc import Mapping
 from datetime import datetime
 from typing import Any, cast
 
-from sqlalchemy import Table, bindparam, exists, insert, select
+from sqlalchemy import Insert, Table, bindparam, exists, insert, select
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.ext.asyncio import AsyncSession
 
@@ -35,6 +35,53 @@ def _state(row: RobotRow) -> RobotState:
     )
 
 
+_STATE_COLUMNS = (
+    "status",
+    "step",
+    "believed_room",
+    "true_room",
+    "x",
+    "y",
+    "heading",
+    "module",
+    "behaviour",
+    "carrying",
+    "heartbeat_at",
+    "updated_at",
+)
+
+
+def _upsert(postgres: bool, columns: tuple[str, ...]) -> Insert:
+    dialect_insert = postgresql.insert if postgres else sqlite.insert
+    statement = dialect_insert(_ROBOTS).values({c: bindparam(c) for c in ("id", *columns)})
+    return statement.on_conflict_do_update(
+        index_elements=[_ROBOTS.c.id], set_={c: statement.excluded[c] for c in columns}
+    )
+
+
+# Built once (they are the same every time): (postgres, with a snapshot) → statement.
+_UPSERTS = {
+    (postgres, with_snapshot): _upsert(
+        postgres, (*_STATE_COLUMNS, "snapshot") if with_snapshot else _STATE_COLUMNS
+    )
+    for postgres in (False, True)
+    for with_snapshot in (False, True)
+}
+# A status-log row unless the robot's row already has this status (new robot: a row).
+_LOG_STATUS = insert(_STATUS_LOG).from_select(
+    ["robot_id", "status", "at"],
+    select(
+        bindparam("robot_id", type_=_STATUS_LOG.c.robot_id.type),
+        bindparam("status", type_=_STATUS_LOG.c.status.type),
+        bindparam("at", type_=_STATUS_LOG.c.at.type),
+    ).where(
+        ~exists().where(
+            _ROBOTS.c.id == bindparam("robot_id"), _ROBOTS.c.status == bindparam("status")
+        )
+    ),
+)
+
+
 async def write_robot(
     session: AsyncSession,
     state: RobotState,
@@ -46,22 +93,13 @@ async def write_robot(
     """Write the robot's row (and, when given, its simulator snapshot) in ``session``.
 
     Two statements, neither of which reads the row back (its snapshot is some 20 KB):
-    a status-log row when the status changed (or the robot is new), then an upsert.
+    a status-log row when the status changed (or the robot is new; the statistics' time
+    shares come from these rows), then an upsert of the row.
     """
     status = str(state.status)
-    # a change of status: the statistics' time shares come from these rows
-    unchanged = exists().where(_ROBOTS.c.id == state.id, _ROBOTS.c.status == status)
-    await session.execute(
-        insert(_STATUS_LOG).from_select(
-            ["robot_id", "status", "at"],
-            select(
-                bindparam("robot_id", state.id, type_=_STATUS_LOG.c.robot_id.type),
-                bindparam("status", status, type_=_STATUS_LOG.c.status.type),
-                bindparam("at", now, type_=_STATUS_LOG.c.at.type),
-            ).where(~unchanged),
-        )
-    )
+    await session.execute(_LOG_STATUS, {"robot_id": state.id, "status": status, "at": now})
     values: dict[str, Any] = {
+        "id": state.id,
         "status": status,
         "step": state.step,
         "believed_room": state.believed_room,
@@ -77,14 +115,7 @@ async def write_robot(
     }
     if snapshot is not None:
         values["snapshot"] = dict(snapshot)
-    dialect_insert = postgresql.insert if postgres else sqlite.insert
-    statement = dialect_insert(_ROBOTS).values(id=state.id, **values)
-    await session.execute(
-        statement.on_conflict_do_update(
-            index_elements=[_ROBOTS.c.id],
-            set_={name: statement.excluded[name] for name in values},
-        )
-    )
+    await session.execute(_UPSERTS[postgres, snapshot is not None], values)
 
 
 class SqlRobotStore:
