@@ -39,10 +39,16 @@ Incoming = tuple[tuple[tuple[int, float], ...], ...]
 """For each behaviour i, the (j, weight × link count) pairs of the links j → i, in j order."""
 
 _StepInputs = tuple[
-    tuple[tuple[float, float], ...], tuple[bool, ...], tuple[tuple[tuple[int, float], ...], ...]
+    tuple[tuple[float, float], ...],
+    tuple[bool, ...],
+    tuple[tuple[tuple[int, float], ...], ...],
+    tuple[str, ...],
+    tuple[int, ...],
+    tuple[str, ...],
 ]
-"""Eq (1)'s products, the executable flags and the inflow links of one set of true
-propositions (see :meth:`BehaviourNetwork._eq1_inputs`)."""
+"""Eq (1)'s products, the executable flags, the inflow links, the true propositions, the
+executable behaviours' indices and names of one set of true propositions (see
+:meth:`BehaviourNetwork._eq1_inputs`)."""
 
 _STATE_CACHE = 1024
 """How many sets of true propositions a network remembers the step inputs of."""
@@ -115,6 +121,8 @@ class BehaviourNetwork:
         """The true propositions (bits) of the last step, when that step left every
         activation exactly as it found it: the same state again gives the same values."""
         self._theta = c.theta
+        self._last: tuple[float, StepTrace] | None = None
+        """The θ the last list-path step started from, and its trace."""
 
     def _prepare_lists(self) -> None:
         """The list path's tables: proposition bit masks and each behaviour's incoming links."""
@@ -152,6 +160,7 @@ class BehaviourNetwork:
         self._activation = np.zeros(len(self._names))
         self._values = [0.0] * len(self._names)
         self._still = None
+        self._last = None
         self._theta = self.config.theta
 
     @property
@@ -172,9 +181,9 @@ class BehaviourNetwork:
         raises ``ValueError``).  Returns the step's trace; ``trace.chosen`` is the
         behaviour to run, or ``None`` when no behaviour is executable.
         """
-        true = self.definition.true_propositions(state)
         if not self.vectorised:
-            return self._step_lists(true)
+            return self._step_lists(self._holds(state))
+        true = self.definition.true_propositions(state)
         s = np.zeros(len(self._proposition_index))
         for p in true:
             s[self._proposition_index[p]] = 1.0
@@ -236,21 +245,35 @@ class BehaviourNetwork:
             activation = activation * (c.pi / mean)
         return activation
 
-    def _step_lists(self, true: tuple[str, ...]) -> StepTrace:
-        """One weighted step on plain floats, in the reference's order of operations."""
-        c = self.config
+    def _holds(self, state: Mapping[str, bool]) -> int:
+        """The propositions ``state`` marks true, as bits (an unknown name raises, as
+        :meth:`NetworkDefinition.true_propositions` does)."""
         bit = self._bits
         holds = 0
-        for p in true:
-            holds |= bit[p]
+        for name, value in state.items():
+            mask = bit.get(name)
+            if mask is None:
+                self.definition.true_propositions(state)  # raises ValueError naming it
+                continue
+            if value:
+                holds |= mask
+        return holds
+
+    def _step_lists(self, holds: int) -> StepTrace:
+        """One weighted step on plain floats, in the reference's order of operations."""
+        c = self.config
         inputs = self._inputs.get(holds)
         if inputs is None:
             inputs = self._remember(self._inputs, holds, self._eq1_inputs(holds))
-        executable, inflows = inputs[1], inputs[2]
+        inflows = inputs[2]
         if holds == self._still:
             # Eq (1)-(2) are a function of the kept activation and the true
             # propositions; both are those of the last step, which changed nothing.
-            return self._select_lists(self._values, executable, true)
+            last = self._last
+            if last is not None and last[0] == self._theta:
+                # ...and so is the selection, from the same θ: the last step's trace.
+                return last[1]
+            return self._select_lists(self._values, inputs)
         keep = 1.0 - c.decay
         top = c.activation_max
         # Eq (1) on top of what is kept from the last step.  Clipping is written out as
@@ -271,7 +294,7 @@ class BehaviourNetwork:
             activation = spread
         self._still = holds if activation == self._values else None
         self._values = activation
-        return self._select_lists(activation, executable, true)
+        return self._select_lists(activation, inputs)
 
     def _eq1_inputs(self, holds: int) -> _StepInputs:
         """What a step's arithmetic needs that depends on the true propositions only.
@@ -282,7 +305,9 @@ class BehaviourNetwork:
         * per behaviour, the links flowing into it this step, in the reference's order:
           executable successors, then non-executable predecessors, then conflictors
           with their weight negated (subtracting a product is adding its negation,
-          exactly).
+          exactly);
+        * the true propositions in definition order (the trace's), and the executable
+          behaviours' indices and names.
         """
         c = self.config
         products = tuple(
@@ -298,7 +323,11 @@ class BehaviourNetwork:
             )
             for successors, predecessors, conflictors in self._in_links
         )
-        return products, executable, inflows
+        bit = self._bits
+        true = tuple(p for p in self.definition.propositions if holds & bit[p])
+        candidates = tuple(i for i, ok in enumerate(executable) if ok)
+        names = tuple(self._names[i] for i in candidates)
+        return products, executable, inflows, true, candidates, names
 
     @staticmethod
     def _remember(cache: dict[int, _StepInputs], key: int, value: _StepInputs) -> _StepInputs:
@@ -308,13 +337,11 @@ class BehaviourNetwork:
         cache[key] = value
         return value
 
-    def _select_lists(
-        self, activation: list[float], executable: tuple[bool, ...], true: tuple[str, ...]
-    ) -> StepTrace:
+    def _select_lists(self, activation: list[float], inputs: _StepInputs) -> StepTrace:
         c = self.config
         names = self._names
-        candidates = [i for i, ok in enumerate(executable) if ok]
-        theta = self._theta
+        true, candidates, executable_names = inputs[3], inputs[4], inputs[5]
+        theta_in = theta = self._theta
         lowerings = 0
         chosen: str | None = None
         best = 0.0
@@ -334,8 +361,7 @@ class BehaviourNetwork:
                 )
                 chosen = names[first]
             self._theta = c.theta if chosen is not None else theta
-        executable_names = tuple(names[i] for i in candidates)
-        return StepTrace(
+        trace = StepTrace(
             network=self.definition.name,
             activations=dict(zip(names, activation, strict=True)),
             theta=theta,
@@ -345,6 +371,8 @@ class BehaviourNetwork:
             reason=selection_reason(chosen, best, theta, lowerings, executable_names),
             true_propositions=true,
         )
+        self._last = (theta_in, trace)
+        return trace
 
     def _select(self, executable: NDArray[np.bool_], true: tuple[str, ...]) -> StepTrace:
         c = self.config
