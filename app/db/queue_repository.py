@@ -17,7 +17,7 @@ from datetime import datetime
 from itertools import starmap
 from typing import Any, cast
 
-from sqlalchemy import Select, Table, and_, bindparam, func, insert, or_, select, update
+from sqlalchemy import Select, Table, and_, bindparam, case, func, insert, or_, select, update
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncSession
@@ -322,14 +322,36 @@ class SqlQueueUnit:
         )
         return [_to_delivery(r) for r in rows]
 
-    async def expired_holds(self, now: datetime) -> list[Delivery]:
+    async def held_and_expired(
+        self, robot_id: str, now: datetime
+    ) -> tuple[list[Delivery], list[Delivery]]:
         rows = await self._rows(
             select(DeliveryRow)
-            .where(DeliveryRow.status == DeliveryStatus.WAITING, DeliveryRow.hold_until <= now)
+            .where(
+                or_(
+                    and_(DeliveryRow.robot_id == robot_id, DeliveryRow.status.in_(_OPEN)),
+                    and_(
+                        DeliveryRow.status == DeliveryStatus.WAITING,
+                        DeliveryRow.hold_until <= now,
+                    ),
+                )
+            )
             .order_by(DeliveryRow.id),
             lock=True,
         )
-        return [_to_delivery(r) for r in rows]
+        held: list[Delivery] = []
+        expired: list[Delivery] = []
+        for row in rows:
+            d = _to_delivery(row)  # one object in both lists
+            if d.robot_id == robot_id and d.status in OPEN_STATUSES:
+                held.append(d)
+            if (
+                d.status is DeliveryStatus.WAITING
+                and d.hold_until is not None
+                and d.hold_until <= now
+            ):
+                expired.append(d)
+        return held, expired
 
     async def append_events(self, events: Sequence[NewEvent]) -> None:
         if not events:
@@ -465,27 +487,32 @@ class SqlQueueUnit:
     async def record_etas(
         self, etas: Mapping[int, tuple[datetime | None, datetime | None]]
     ) -> None:
+        # One statement: these deliveries get their estimates, every other open one that
+        # has any loses them.
         columns = _DELIVERIES.c
+        stale = columns.status.in_(_OPEN) & (
+            columns.eta_delivered_at.is_not(None) | columns.eta_pickup_at.is_not(None)
+        )
+        if not etas:
+            values: dict[str, Any] = {"eta_pickup_at": None, "eta_delivered_at": None}
+            await self.session.execute(update(_DELIVERIES).where(stale).values(values))
+            return
+
+        def estimate(column: Any, which: int) -> Any:
+            return case(
+                {i: bindparam(None, when[which], type_=column.type) for i, when in etas.items()},
+                value=columns.id,
+                else_=None,
+            )
+
         await self.session.execute(
             update(_DELIVERIES)
-            .where(
-                columns.status.in_(_OPEN),
-                columns.eta_delivered_at.is_not(None) | columns.eta_pickup_at.is_not(None),
-                columns.id.not_in(list(etas)),
+            .where(columns.id.in_(list(etas)) | stale)
+            .values(
+                eta_pickup_at=estimate(columns.eta_pickup_at, 0),
+                eta_delivered_at=estimate(columns.eta_delivered_at, 1),
             )
-            .values(eta_pickup_at=None, eta_delivered_at=None)
         )
-        if etas:
-            await self.session.execute(
-                update(_DELIVERIES)
-                .where(columns.id == bindparam("delivery_id"))
-                .values(eta_pickup_at=bindparam("pickup"), eta_delivered_at=bindparam("delivered"))
-                .execution_options(synchronize_session=False),
-                [
-                    {"delivery_id": i, "pickup": pickup, "delivered": delivered}
-                    for i, (pickup, delivered) in etas.items()
-                ],
-            )
 
     async def robot_rooms(self) -> dict[str, str | None]:
         result = await self.session.execute(select(RobotRow.id, RobotRow.believed_room))

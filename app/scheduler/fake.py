@@ -207,14 +207,25 @@ class InMemoryQueueUnit:
             if d.status is DeliveryStatus.QUEUED and d.robot_id is None and d.next_room == room
         ]
 
-    async def expired_holds(self, now: datetime) -> list[Delivery]:
-        return [
-            replace(d)
-            for d in sorted(self._s.deliveries.values(), key=lambda d: d.id)
-            if d.status is DeliveryStatus.WAITING
-            and d.hold_until is not None
-            and d.hold_until <= now
-        ]
+    async def held_and_expired(
+        self, robot_id: str, now: datetime
+    ) -> tuple[list[Delivery], list[Delivery]]:
+        held: list[Delivery] = []
+        expired: list[Delivery] = []
+        for stored in sorted(self._s.deliveries.values(), key=lambda d: d.id):
+            mine = stored.robot_id == robot_id and stored.status in OPEN_STATUSES
+            ended = (
+                stored.status is DeliveryStatus.WAITING
+                and stored.hold_until is not None
+                and stored.hold_until <= now
+            )
+            if mine or ended:
+                d = replace(stored)  # one copy in both lists
+                if mine:
+                    held.append(d)
+                if ended:
+                    expired.append(d)
+        return held, expired
 
     async def append_events(self, events: Sequence[NewEvent]) -> None:
         self._writable()

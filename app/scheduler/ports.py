@@ -8,7 +8,7 @@ opens a read-only one.  Two implementations pass the same contract suite:
 ``app.scheduler.fake.InMemoryQueueStore``.
 
 Locking contract (PostgreSQL; SQLite serialises writers with ``BEGIN IMMEDIATE``):
-``get_delivery(for_update=True)``, ``held_by`` and ``expired_holds`` lock the rows
+``get_delivery(for_update=True)``, ``held_by`` and ``held_and_expired`` lock the rows
 they return until the unit ends; ``claim_candidate`` locks its row only if no other
 transaction holds it (``SKIP LOCKED``) and returns None otherwise.
 
@@ -108,8 +108,13 @@ class QueueUnit(Protocol):
         """Queued deliveries without a robot whose ``next_room`` is ``room`` (not locked)."""
         ...
 
-    async def expired_holds(self, now: datetime) -> list[Delivery]:
-        """Waiting deliveries whose ``hold_until`` is at or before ``now``, locked."""
+    async def held_and_expired(
+        self, robot_id: str, now: datetime
+    ) -> tuple[list[Delivery], list[Delivery]]:
+        """In one read, both locked and in id order: the open deliveries whose
+        ``robot_id`` is this robot (:meth:`held_by`), and the waiting deliveries whose
+        ``hold_until`` is at or before ``now`` (anyone's).  A delivery in both lists is
+        one object in both, so ending its hold changes what the first list holds."""
         ...
 
     async def append_events(self, events: Sequence[NewEvent]) -> None:

@@ -491,9 +491,8 @@ class QueueService:
         lease = timedelta(seconds=lease_s or self.settings.lease_s)
         async with self.store.transaction() as unit:
             await unit.ensure_robot(robot_id, now)
-            events = await self._release_expired_holds(unit, now)
+            held, events = await self._held_after_holds(unit, robot_id, now)
             dispatch = self._dispatch(unit, robot_id, robot_room, now, lease, events)
-            held = await unit.held_by(robot_id)
             current = next((d for d in held if not d.suspended), None)
             if current is not None:
                 assignment = dispatch.take(current, "reclaimed")
@@ -544,8 +543,7 @@ class QueueService:
         async with self.store.transaction() as unit:
             if robot is not None:
                 await unit.save_robot(robot, now, snapshot)
-            events = await self._release_expired_holds(unit, now)
-            held = await unit.held_by(robot_id)
+            held, events = await self._held_after_holds(unit, robot_id, now)
             current = self._fenced(held, robot_id, delivery_id, lease_token, now)
             dispatch = self._dispatch(unit, robot_id, event.robot_room, now, lease, events)
             # A report is proof of life: it renews the robot's leases like a heartbeat.
@@ -594,8 +592,7 @@ class QueueService:
         now = self.clock.now()
         lease = timedelta(seconds=lease_s or self.settings.lease_s)
         async with self.store.transaction() as unit:
-            events = await self._release_expired_holds(unit, now)
-            held = await unit.held_by(robot_id)
+            held, events = await self._held_after_holds(unit, robot_id, now)
             current = self._fenced(held, robot_id, delivery_id, lease_token, now)
             events.extend(current.mark_late(now))
             for d in held:
@@ -747,13 +744,17 @@ class QueueService:
             )
 
     @staticmethod
-    async def _release_expired_holds(unit: QueueUnit, now: datetime) -> list[NewEvent]:
-        """Wait holds end at ``hold_until``: the task goes back to queued (or active)."""
+    async def _held_after_holds(
+        unit: QueueUnit, robot_id: str, now: datetime
+    ) -> tuple[list[Delivery], list[NewEvent]]:
+        """The robot's open tasks, after ending every Wait hold past its ``hold_until``
+        (the task goes back to queued, or active): one read for both."""
+        held, expired = await unit.held_and_expired(robot_id, now)
         events: list[NewEvent] = []
-        for d in await unit.expired_holds(now):
+        for d in expired:
             events.extend(d.end_hold(now))
             await unit.save_delivery(d)
-        return events
+        return held, events
 
     @staticmethod
     async def _save_all(unit: QueueUnit, deliveries: Sequence[Delivery]) -> None:
