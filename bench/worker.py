@@ -8,8 +8,9 @@ real QueueService, RobotWorker and behaviour modules, speed 0).  The baseline st
 fresh simulator the same number of times with a fixed wheel command (full sensing:
 IR, light, camera, vision, tracker).  A second baseline replays the loop's own wheel
 commands on a fresh simulator (the same motion, so the same physics and sensing work,
-without modules or database); the target compares against the first.  The last line
-of stdout is JSON with the figures.
+without modules or database); the target compares against the first.  The best loop
+round is also split into its simulator steps and the rest (modules, planner, database).
+The last line of stdout is JSON with the figures.
 """
 
 from __future__ import annotations
@@ -27,12 +28,17 @@ from app.robot import Simulator, load_world
 from app.robot.sim import StepResult
 
 _commands: list[MotorCommand] = []
+_in_simulator = [0.0]  # seconds the loop spent in Simulator.step this round
 _step = Simulator.step
 
 
 def _recording_step(self: Simulator, command: MotorCommand) -> StepResult:
     _commands.append(command)
-    return _step(self, command)
+    started = time.perf_counter()
+    try:
+        return _step(self, command)
+    finally:
+        _in_simulator[0] += time.perf_counter() - started
 
 
 def main() -> None:
@@ -44,9 +50,11 @@ def main() -> None:
     loop_rates: list[float] = []
     sim_rates: list[float] = []
     replay_rates: list[float] = []
+    in_simulator: list[float] = []
     steps = 0
     for _ in range(args.rounds):
         _commands.clear()
+        _in_simulator[0] = 0.0
         Simulator.step = _recording_step  # type: ignore[method-assign]
         try:
             result = asyncio.run(run_scenario(tasks_from_pairs([("room2", "room1")]), seed=1))
@@ -54,6 +62,7 @@ def main() -> None:
             Simulator.step = _step  # type: ignore[method-assign]
         steps = result.total_steps
         loop_rates.append(steps / result.wall_s)  # the robot loop only, not the set-up
+        in_simulator.append(_in_simulator[0])
         commands = list(_commands)
 
         sim = Simulator(world, seed=1, start="corridor")
@@ -70,12 +79,19 @@ def main() -> None:
             sim.step(command)
         sim_rates.append(steps / (time.perf_counter() - t0))
     loop, alone, replay = max(loop_rates), max(sim_rates), max(replay_rates)
+    # The best loop round, split: its simulator steps and everything else (modules,
+    # planner, database, bookkeeping), in microseconds per step.
+    best = loop_rates.index(loop)
+    loop_us = 1e6 / loop
+    sim_us = in_simulator[best] / steps * 1e6
     realtime = loop * 0.064
     print(f"delivery room2->room1: {steps} steps, {args.rounds} rounds (best reported)")
     print(f"whole loop      : {loop:8.0f} steps/s  (x{realtime:.0f} real time)")
     print(f"simulator alone : {alone:8.0f} steps/s")
     print(f"simulator replaying the loop's commands: {replay:8.0f} steps/s")
     print(f"loop / simulator: {loop / alone:.2f}  (loop / replay: {loop / replay:.2f})")
+    rest_us = loop_us - sim_us
+    print(f"best loop round : {loop_us:.0f} us/step = simulator {sim_us:.0f} + rest {rest_us:.0f}")
     print(
         json.dumps(
             {
@@ -87,6 +103,9 @@ def main() -> None:
                 "replay_steps_per_s": round(replay, 1),
                 "ratio_loop_to_replay": round(loop / replay, 3),
                 "loop_real_time_factor": round(realtime, 1),
+                "loop_us_per_step": round(loop_us, 1),
+                "loop_simulator_us_per_step": round(sim_us, 1),
+                "loop_rest_us_per_step": round(rest_us, 1),
                 "load_average_1min": round(os.getloadavg()[0], 2),
             }
         )
