@@ -2,14 +2,20 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from datetime import datetime
-from typing import Any
+from typing import Any, cast
 
-from sqlalchemy import select
+from sqlalchemy import Insert, Table, bindparam, exists, insert, select
+from sqlalchemy.dialects import postgresql, sqlite
+from sqlalchemy.ext.asyncio import AsyncSession
 
 from app.core.robot_state import RobotState
 from app.db.engine import Database
 from app.db.tables import RobotRow, RobotStatusRow
+
+_ROBOTS = cast(Table, RobotRow.__table__)
+_STATUS_LOG = cast(Table, RobotStatusRow.__table__)
 
 
 def _state(row: RobotRow) -> RobotState:
@@ -29,6 +35,89 @@ def _state(row: RobotRow) -> RobotState:
     )
 
 
+_STATE_COLUMNS = (
+    "status",
+    "step",
+    "believed_room",
+    "true_room",
+    "x",
+    "y",
+    "heading",
+    "module",
+    "behaviour",
+    "carrying",
+    "heartbeat_at",
+    "updated_at",
+)
+
+
+def _upsert(postgres: bool, columns: tuple[str, ...]) -> Insert:
+    dialect_insert = postgresql.insert if postgres else sqlite.insert
+    statement = dialect_insert(_ROBOTS).values({c: bindparam(c) for c in ("id", *columns)})
+    return statement.on_conflict_do_update(
+        index_elements=[_ROBOTS.c.id], set_={c: statement.excluded[c] for c in columns}
+    )
+
+
+# Built once (they are the same every time): (postgres, with a snapshot) → statement.
+_UPSERTS = {
+    (postgres, with_snapshot): _upsert(
+        postgres, (*_STATE_COLUMNS, "snapshot") if with_snapshot else _STATE_COLUMNS
+    )
+    for postgres in (False, True)
+    for with_snapshot in (False, True)
+}
+# A status-log row unless the robot's row already has this status (new robot: a row).
+_LOG_STATUS = insert(_STATUS_LOG).from_select(
+    ["robot_id", "status", "at"],
+    select(
+        bindparam("robot_id", type_=_STATUS_LOG.c.robot_id.type),
+        bindparam("status", type_=_STATUS_LOG.c.status.type),
+        bindparam("at", type_=_STATUS_LOG.c.at.type),
+    ).where(
+        ~exists().where(
+            _ROBOTS.c.id == bindparam("robot_id"), _ROBOTS.c.status == bindparam("status")
+        )
+    ),
+)
+
+
+async def write_robot(
+    session: AsyncSession,
+    state: RobotState,
+    now: datetime,
+    snapshot: Mapping[str, Any] | None = None,
+    *,
+    postgres: bool,
+) -> None:
+    """Write the robot's row (and, when given, its simulator snapshot) in ``session``.
+
+    Two statements, neither of which reads the row back (its snapshot is some 20 KB):
+    a status-log row when the status changed (or the robot is new; the statistics' time
+    shares come from these rows), then an upsert of the row.
+    """
+    status = str(state.status)
+    await session.execute(_LOG_STATUS, {"robot_id": state.id, "status": status, "at": now})
+    values: dict[str, Any] = {
+        "id": state.id,
+        "status": status,
+        "step": state.step,
+        "believed_room": state.believed_room,
+        "true_room": state.true_room,
+        "x": state.x,
+        "y": state.y,
+        "heading": state.heading,
+        "module": state.module,
+        "behaviour": state.behaviour,
+        "carrying": state.carrying,
+        "heartbeat_at": now,
+        "updated_at": now,
+    }
+    if snapshot is not None:
+        values["snapshot"] = dict(snapshot)
+    await session.execute(_UPSERTS[postgres, snapshot is not None], values)
+
+
 class SqlRobotStore:
     """Reads and writes ``robots`` rows; one short transaction per call."""
 
@@ -40,23 +129,7 @@ class SqlRobotStore:
     ) -> None:
         """Write the robot's state (and, when given, its simulator snapshot)."""
         async with self._db.session.begin() as session:
-            row = await session.get(RobotRow, state.id)
-            if row is None or row.status != state.status:
-                # a change of status: the statistics' time shares come from these rows
-                session.add(RobotStatusRow(robot_id=state.id, status=str(state.status), at=now))
-            if row is None:
-                row = RobotRow(id=state.id, updated_at=now, step=0, status=state.status)
-                session.add(row)
-            row.status = state.status
-            row.step = state.step
-            row.believed_room = state.believed_room
-            row.true_room = state.true_room
-            row.x, row.y, row.heading = state.x, state.y, state.heading
-            row.module, row.behaviour, row.carrying = state.module, state.behaviour, state.carrying
-            row.heartbeat_at = now
-            row.updated_at = now
-            if snapshot is not None:
-                row.snapshot = snapshot
+            await write_robot(session, state, now, snapshot, postgres=not self._db.is_sqlite)
 
     async def snapshot(self, robot_id: str) -> dict[str, Any] | None:
         """The last saved simulator snapshot of the robot, or None."""

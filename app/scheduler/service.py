@@ -32,6 +32,7 @@ from app.core.clock import Clock
 from app.core.config import PlannerSettings
 from app.core.limits import MAX_NOTE_LENGTH
 from app.core.modules import ModuleName
+from app.core.robot_state import RobotState
 from app.scheduler import library as lib
 from app.scheduler.dispatch import Dispatch
 from app.scheduler.errors import (
@@ -493,9 +494,8 @@ class QueueService:
         lease = timedelta(seconds=lease_s or self.settings.lease_s)
         async with self.store.transaction() as unit:
             await unit.ensure_robot(robot_id, now)
-            events = await self._release_expired_holds(unit, now)
+            held, events = await self._held_after_holds(unit, robot_id, now)
             dispatch = self._dispatch(unit, robot_id, robot_room, now, lease, events)
-            held = await unit.held_by(robot_id)
             current = next((d for d in held if not d.suspended), None)
             if current is not None:
                 assignment = dispatch.take(current, "reclaimed")
@@ -510,7 +510,14 @@ class QueueService:
             return assignment
 
     async def report(
-        self, robot_id: str, delivery_id: int, lease_token: int, event: CheckEvent
+        self,
+        robot_id: str,
+        delivery_id: int,
+        lease_token: int,
+        event: CheckEvent,
+        *,
+        robot: RobotState | None = None,
+        snapshot: Mapping[str, Any] | None = None,
     ) -> Directive:
         """Record a check event for the robot's current task and say what to run next.
 
@@ -528,12 +535,18 @@ class QueueService:
         Then Eq (5) is evaluated (switch to a task found where the robot is), a task
         left earlier is resumed when the current one reaches a checkpoint, or the next
         task is claimed when the robot holds nothing.  Raises :class:`LeaseLost`.
+
+        ``robot`` (and its world's ``snapshot``) is the state the robot reports from:
+        written in the same transaction, so the world a restarted worker restores and
+        what the planner made of the report are never apart; a refused report writes
+        neither.
         """
         now = self.clock.now()
         lease = timedelta(seconds=self.settings.lease_s)
         async with self.store.transaction() as unit:
-            events = await self._release_expired_holds(unit, now)
-            held = await unit.held_by(robot_id)
+            if robot is not None:
+                await unit.save_robot(robot, now, snapshot)
+            held, events = await self._held_after_holds(unit, robot_id, now)
             current = self._fenced(held, robot_id, delivery_id, lease_token, now)
             dispatch = self._dispatch(unit, robot_id, event.robot_room, now, lease, events)
             # A report is proof of life: it renews the robot's leases like a heartbeat.
@@ -582,8 +595,7 @@ class QueueService:
         now = self.clock.now()
         lease = timedelta(seconds=lease_s or self.settings.lease_s)
         async with self.store.transaction() as unit:
-            events = await self._release_expired_holds(unit, now)
-            held = await unit.held_by(robot_id)
+            held, events = await self._held_after_holds(unit, robot_id, now)
             current = self._fenced(held, robot_id, delivery_id, lease_token, now)
             events.extend(current.mark_late(now))
             for d in held:
@@ -735,13 +747,17 @@ class QueueService:
             )
 
     @staticmethod
-    async def _release_expired_holds(unit: QueueUnit, now: datetime) -> list[NewEvent]:
-        """Wait holds end at ``hold_until``: the task goes back to queued (or active)."""
+    async def _held_after_holds(
+        unit: QueueUnit, robot_id: str, now: datetime
+    ) -> tuple[list[Delivery], list[NewEvent]]:
+        """The robot's open tasks, after ending every Wait hold past its ``hold_until``
+        (the task goes back to queued, or active): one read for both."""
+        held, expired = await unit.held_and_expired(robot_id, now)
         events: list[NewEvent] = []
-        for d in await unit.expired_holds(now):
+        for d in expired:
             events.extend(d.end_hold(now))
             await unit.save_delivery(d)
-        return events
+        return held, events
 
     @staticmethod
     async def _save_all(unit: QueueUnit, deliveries: Sequence[Delivery]) -> None:
