@@ -20,6 +20,9 @@ class RobotStatus(StrEnum):
     """Holding still because its delivery's user sent Wait."""
     WAITING_AT_DOOR = "waiting_at_door"
     """In front of its target room's closed door, waiting for it to open."""
+    DOORWAY_WAIT = "doorway_wait"
+    """Waiting for another robot to clear a doorway (door reservations): the door is open,
+    nobody is told of a stall and the delivery is never set aside for it."""
     OFFLINE = "offline"
     """Its worker has not reported for a while (decided by readers, never written)."""
 

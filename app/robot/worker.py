@@ -368,16 +368,15 @@ class RobotWorker:
             await self._heartbeat()
             self._telemetry(sim, None)
             return
+        # Refused a doorway another robot holds (door reservations): a wait of its own.
+        refused = sim.percept().door_granted is False
         control = self.session.decide()
         drive = self.session.apply(control, await self._sim_step(sim, control.command))
-        self._module_steps += 0 if drive.status is ModuleStatus.BLOCKED else 1
+        blocked = drive.status is ModuleStatus.BLOCKED
+        self._module_steps += 0 if blocked else 1
         self._after_step(sim, drive)
-        self.status = (
-            RobotStatus.WAITING_AT_DOOR
-            if drive.status is ModuleStatus.BLOCKED
-            else RobotStatus.WORKING
-        )
-        blocked_since = await self._watch_door_wait(drive.status is ModuleStatus.BLOCKED)
+        self.status = _step_status(blocked, for_doorway=refused)
+        blocked_since = await self._watch_door_wait(blocked and not refused)
         self._telemetry(sim, drive)
         if blocked_since is not None:
             room = str(self.assignment.params.get("room") or self.assignment.to_room)
@@ -736,6 +735,14 @@ class RobotWorker:
                 doors=dict(truth.doors),
             )
         )
+
+
+def _step_status(blocked: bool, *, for_doorway: bool) -> RobotStatus:
+    """A working step's status: waiting (a module's WAIT behaviour acted) for a doorway
+    another robot holds, or at a closed door, or else working."""
+    if not blocked:
+        return RobotStatus.WORKING
+    return RobotStatus.DOORWAY_WAIT if for_doorway else RobotStatus.WAITING_AT_DOOR
 
 
 def _connection_lost(exc: BaseException) -> bool:

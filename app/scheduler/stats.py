@@ -15,7 +15,7 @@ from app.scheduler.errors import ValidationFailed
 
 MAX_WINDOW_DAYS = 366
 WORKING = ("working",)
-WAITING = ("waiting_at_door", "paused")
+WAITING = ("waiting_at_door", "doorway_wait", "paused")
 PARKED = ("parked", "starting")
 
 
