@@ -46,6 +46,7 @@ from app.scheduler.model import (
     TravelStat,
 )
 from app.scheduler.ports import DeliveryQuery, QueueStore
+from app.scheduler.sharing import RobotSeen
 from app.scheduler.stalls import SET_ASIDE_KINDS, set_aside_room
 
 _OPEN = sorted(OPEN_STATUSES)
@@ -483,6 +484,12 @@ class SqlQueueUnit:
     async def robot_rooms(self) -> dict[str, str | None]:
         result = await self.session.execute(select(RobotRow.id, RobotRow.believed_room))
         return {robot_id: room for robot_id, room in result}
+
+    async def robots_seen(self) -> list[RobotSeen]:
+        result = await self.session.execute(
+            select(RobotRow.id, RobotRow.status, RobotRow.believed_room, RobotRow.updated_at)
+        )
+        return list(starmap(RobotSeen, result))
 
 
 async def set_aside_at_closed_doors(session: AsyncSession, ids: Collection[int]) -> dict[int, str]:

@@ -671,6 +671,10 @@ class RobotWorker:
             self._telemetry(sim, None, force=True)
 
     async def _idle(self, stop: asyncio.Event) -> None:
+        if self.sim is not None and time.monotonic() - self._last_state > self.config.state_every_s:
+            # A parked robot's row stays fresh: other robots leave it work it is nearer to
+            # only while it looks ready to take it (app/scheduler/sharing.py).
+            await self._save(self.sim, with_snapshot=False)
         with contextlib.suppress(TimeoutError):
             await asyncio.wait_for(self.wake.wait(), timeout=self.config.idle_poll_s)
         if not self.wake.is_set():

@@ -38,7 +38,7 @@ from app.scheduler.adjustment import (
 )
 from app.scheduler.at_risk import needs_history, risk_events, was_at_risk
 from app.scheduler.errors import BrokenInvariant
-from app.scheduler.estimates import CORRIDOR, MapPrior, TravelCosts
+from app.scheduler.estimates import CORRIDOR, LegKind, MapPrior, TravelCosts
 from app.scheduler.model import (
     Delivery,
     DeliveryStatus,
@@ -61,6 +61,7 @@ from app.scheduler.sequencing import (
     plan_of_order,
     plan_sequence,
 )
+from app.scheduler.sharing import idle_rooms, left_to_others
 from app.scheduler.views import Assignment
 
 LOOKAHEAD = max(EXACT_LIMIT, HORIZON) + 1
@@ -142,6 +143,8 @@ class Dispatch:
     _ranking: Ranking | None = None
     _positions: Positions | None = None
     _ranked: dict[int, QueueEntry] | None = None
+    _shared: bool | None = None
+    _left: dict[int, str] | None = None
 
     # -----------------------------------------------------------------------------------
     # The ranking, computed once
@@ -205,7 +208,7 @@ class Dispatch:
                 target = await self.unit.claim_candidate(decision.to_task, self.now)
                 if target is not None:
                     why = decision.to_json()
-                    current.suspend(self.now)
+                    await self.leave(current)
                     self.events.append(
                         decision_event(
                             EventKind.SWITCHED_OUT, current.id, why, self.now, self.robot_id
@@ -249,7 +252,7 @@ class Dispatch:
             if choice is not None:
                 resumed = next(d for d in suspended if d.id == choice.id)
                 if current is not None:
-                    current.suspend(self.now)
+                    await self.leave(current)
                 self.events.extend(
                     resumed.resume(self.now, self.robot_id, None if current is None else current.id)
                 )
@@ -257,7 +260,7 @@ class Dispatch:
                 self.renew(held)
                 await self.save(held)
                 if assignment is None:
-                    rest = [d for d in held if not d.status.is_terminal]
+                    rest = _still_held(held, self.robot_id)
                     current_rest = next((d for d in rest if not d.suspended), None)
                     return await self.next_work(rest, current_rest)
                 return decision, assignment
@@ -285,6 +288,52 @@ class Dispatch:
             return None
         return assignment_of(d, reason)
 
+    async def shared(self) -> bool:
+        """Whether other robots work from this queue (the office has several robots)."""
+        if self._shared is None:
+            self._shared = len(await self.unit.robot_rooms()) > 1
+        return self._shared
+
+    async def leave(self, d: Delivery) -> None:
+        """The robot leaves its current task ``d`` for another one.
+
+        Alone, it keeps ``d`` suspended and resumes it later.  With other robots, a task
+        whose parcel is not aboard goes back to the queue (``released``): kept suspended,
+        it would wait for this robot while another one stands idle.
+        """
+        if await self.shared() and not d.carrying():
+            self.events.extend(d.release(self.now, self.robot_id))
+        else:
+            d.suspend(self.now)
+
+    async def left_to_others(self) -> Mapping[int, str]:
+        """The ready tasks this robot leaves to an idle robot clearly nearer their pick-up,
+        id → that robot (:mod:`app.scheduler.sharing`); none when it works alone."""
+        if self._left is None:
+            self._left = {}
+            if await self.shared():
+                ranking = await self.ranking()
+                busy = [
+                    e.robot_id
+                    for e in ranking.entries
+                    if e.robot_id is not None
+                    and e.lease_expires_at is not None
+                    and e.lease_expires_at > self.now
+                ]
+                idle = idle_rooms(await self.unit.robots_seen(), self.robot_id, busy, self.now)
+                if idle:
+                    costs = TravelCosts(await self.unit.travel_costs(), self.prior)
+                    pickups = {e.id: e.from_room for e in ranking.entries}
+                    self._left = left_to_others(
+                        [(i, pickups[i]) for i in ranking.ready()],
+                        self.robot_room,
+                        idle,
+                        lambda room, pickup: (
+                            0.0 if room == pickup else costs.leg(LegKind.EMPTY, room, pickup)
+                        ),
+                    )
+        return self._left
+
     def renew(self, held: Sequence[Delivery]) -> None:
         """Renew the lease of every open task the robot holds."""
         for d in held:
@@ -307,8 +356,9 @@ class Dispatch:
         ranking = await self.ranking()
         positions = await self.positions()
         load = robot_load([held_task(d, current=False) for d in held])
+        left = await self.left_to_others()
         for delivery_id in ranking.ready():
-            if only is not None and delivery_id not in only:
+            if (only is not None and delivery_id not in only) or delivery_id in left:
                 continue
             candidate = await self.unit.claim_candidate(delivery_id, self.now)
             if candidate is None or candidate.sequence is None:
@@ -494,10 +544,11 @@ class Dispatch:
         if current is not None:
             mine.insert(0, current)
         known = {d.id: d for d in mine}
+        others = await self.left_to_others()
         for delivery_id in ranking.ready():
             if len(known) >= LOOKAHEAD:
                 break
-            if delivery_id in known:
+            if delivery_id in known or delivery_id in others:
                 continue
             d = await self.unit.get_delivery(delivery_id)
             if d is not None and d.sequence is not None:
@@ -624,7 +675,7 @@ class Dispatch:
         # (its lease ran out) is claimed like any other, so the claim is stored.
         if first.suspended and any(d is first for d in held):
             if current is not None:
-                current.suspend(self.now)
+                await self.leave(current)
                 self.events.append(
                     decision_event(EventKind.SWITCHED_OUT, current.id, why, self.now, self.robot_id)
                 )
@@ -635,7 +686,7 @@ class Dispatch:
             self.renew(held)
             await self.save(held)
             if assignment is None:
-                rest = [d for d in held if not d.status.is_terminal]
+                rest = _still_held(held, self.robot_id)
                 return await self.next_work(rest, next((d for d in rest if not d.suspended), None))
             return decision if current is not None else None, assignment
         switched_in = decision_event(EventKind.SWITCHED_IN, first.id, why, self.now, self.robot_id)
@@ -653,7 +704,7 @@ class Dispatch:
                 return None, assignment
             return None, await self.claim_fresh(held)
         if current is not None:
-            current.suspend(self.now)
+            await self.leave(current)
             self.events.append(
                 decision_event(EventKind.SWITCHED_OUT, current.id, why, self.now, self.robot_id)
             )
@@ -680,6 +731,11 @@ class Dispatch:
         }
         self.events.extend(risk_events(known, arrivals, self.now, self.robot_id, history))
         await self.unit.record_etas(etas)
+
+
+def _still_held(held: Sequence[Delivery], robot_id: str) -> list[Delivery]:
+    """The open tasks of ``held`` the robot still holds (none it gave back)."""
+    return [d for d in held if not d.status.is_terminal and d.robot_id == robot_id]
 
 
 __all__ = ["Dispatch", "assignment_of", "candidates", "held_task"]

@@ -29,6 +29,7 @@ from app.scheduler.model import (
 )
 from app.scheduler.ports import DeliveryQuery, QueueStore
 from app.scheduler.ranking import entry_of
+from app.scheduler.sharing import RobotSeen
 from app.scheduler.stalls import set_aside_room
 
 
@@ -289,6 +290,10 @@ class InMemoryQueueUnit:
 
     async def robot_rooms(self) -> dict[str, str | None]:
         return dict(self._s.robots)
+
+    async def robots_seen(self) -> list[RobotSeen]:
+        # No worker writes robot states here: every robot is as its first claim left it.
+        return [RobotSeen(r, "parked", room, None) for r, room in self._s.robots.items()]
 
 
 def _conforms(store: InMemoryQueueStore) -> QueueStore:

@@ -655,8 +655,8 @@ class Delivery:
         return events
 
     def renew(self, now: datetime, lease: timedelta) -> None:
-        """Extend the lease of an open task."""
-        if not self.status.is_terminal:
+        """Extend the lease of an open task a robot holds."""
+        if not self.status.is_terminal and self.robot_id is not None:
             self.lease_expires_at = now + lease
 
     def take(self, robot_id: str, now: datetime, lease: timedelta) -> list[NewEvent]:

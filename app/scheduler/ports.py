@@ -33,6 +33,7 @@ from app.scheduler.model import (
     QueueEntry,
     TravelStat,
 )
+from app.scheduler.sharing import RobotSeen
 
 
 @dataclass(frozen=True, slots=True)
@@ -168,6 +169,10 @@ class QueueUnit(Protocol):
 
     async def robot_rooms(self) -> dict[str, str | None]:
         """Every robot's believed room (as its worker last wrote it)."""
+        ...
+
+    async def robots_seen(self) -> list[RobotSeen]:
+        """Every robot's status, believed room and when its worker last wrote them."""
         ...
 
 

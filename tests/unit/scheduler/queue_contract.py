@@ -686,12 +686,20 @@ class QueueContract:
         assert "at_risk" not in await kinds(service, ample.id)
 
     async def _optimise_passing_room3(
-        self, store_factory: StoreFactory, clock: ManualClock, margin: float
+        self,
+        store_factory: StoreFactory,
+        clock: ManualClock,
+        margin: float,
+        others: tuple[str, ...] = (),
     ) -> tuple[QueueService, int, int, Assignment]:
-        """r1 goes room2→room1 for A; B (room3→room4) arrives; r1 recognises room3."""
+        """r1 goes room2→room1 for A; B (room3→room4) arrives; r1 recognises room3.
+
+        ``others``: robots that asked for work (and got none) before A was submitted."""
         service = make_service(
             store_factory(), clock, mode=PlannerMode.OPTIMISE, switch_margin_steps=margin
         )
+        for robot in others:
+            assert await service.claim(robot, "room4") is None
         a_view = await service.submit(
             MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 3600)
         )
@@ -720,6 +728,24 @@ class QueueContract:
         assert left.status is DeliveryStatus.ACTIVE and left.delivery.checkpoint == -1
         history = await kinds(service, first)
         assert "switched_out" in history
+
+    async def test_with_another_robot_a_task_left_before_its_pickup_goes_back_to_the_queue(
+        self, store_factory: StoreFactory, clock: ManualClock
+    ) -> None:
+        service, first, second, a = await self._optimise_passing_room3(
+            store_factory, clock, 60, others=("r2",)
+        )
+        directive = await service.report(
+            "r1", a.delivery_id, a.lease_token, RoomRecognised("room3")
+        )
+        b = directive.assignment
+        assert b is not None and b.delivery_id == second and b.reason == "planned"
+        left = await service.get(OPERATOR, first)
+        # Not kept suspended for r1: back in the queue, where the idle r2 claims it.
+        assert left.status is DeliveryStatus.QUEUED and left.delivery.robot_id is None
+        assert (await kinds(service, first))[-2:] == ["released", "switched_out"]
+        c = await service.claim("r2", "room4")
+        assert c is not None and c.delivery_id == first
 
     async def test_optimise_goes_on_when_the_gain_is_within_the_margin(
         self, store_factory: StoreFactory, clock: ManualClock
