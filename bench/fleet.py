@@ -1,7 +1,7 @@
 """Benchmark: deliveries per simulated hour with 1, 2 and 4 robots sharing one office.
 
 Run: ``.venv/bin/python bench/fleet.py [--seed S] [--random N] [--repeat K] [--no-doors]
-[--robots 1,2,4] [--workloads seven,random]``
+[--park] [--robots 1,2,4] [--workloads seven,random]``
 
 Each run goes through the real planner (a temporary SQLite queue, Eq 3–5 on), one
 RobotWorker per robot and one shared simulated office (robots see and avoid each
@@ -62,6 +62,11 @@ def main() -> None:
         action="store_false",
         help="several robots do not reserve doorways (they do by default)",
     )
+    parser.add_argument(
+        "--park",
+        action="store_true",
+        help="robots out of work park (WorkerConfig.park) before they stop (off by default)",
+    )
     parser.add_argument("--robots", default="1,2,4", help="robot counts to run, e.g. 1,4")
     parser.add_argument("--workloads", default="seven,random", help="seven, random or both")
     args = parser.parse_args()
@@ -93,6 +98,7 @@ def main() -> None:
                     robots,
                     seed=args.seed,
                     door_reservations=None if args.doors else False,
+                    park=args.park,
                 )
             )
             wall = time.perf_counter() - t0
@@ -125,7 +131,11 @@ def main() -> None:
     repeats = [
         asyncio.run(
             run_fleet_scenario(
-                seven, 4, seed=args.seed, door_reservations=None if args.doors else False
+                seven,
+                4,
+                seed=args.seed,
+                door_reservations=None if args.doors else False,
+                park=args.park,
             )
         ).delivered
         for _ in range(args.repeat)
@@ -138,6 +148,7 @@ def main() -> None:
                 "bench": "fleet",
                 "seed": args.seed,
                 "doors": args.doors,
+                "park": args.park,
                 **figures,
                 "seven_4_repeats_delivered": repeats,
             }

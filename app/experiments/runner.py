@@ -400,9 +400,11 @@ def _manual_clock(office: Container) -> ManualClock:
     return clock
 
 
-def _worker_config(robot_id: str) -> WorkerConfig:
+def _worker_config(robot_id: str, *, park: bool = False) -> WorkerConfig:
     # doors at every step (the scenario's schedule is in steps); snapshots rarely
-    return WorkerConfig(robot_id=robot_id, step_s=STEP_S, doors_poll_s=None, save_every=1000)
+    return WorkerConfig(
+        robot_id=robot_id, step_s=STEP_S, doors_poll_s=None, save_every=1000, park=park
+    )
 
 
 async def _run(
@@ -560,10 +562,12 @@ async def run_fleet_scenario(
     world: World | None = None,
     step_limit: int = 30_000,
     door_reservations: bool | None = None,
+    park: bool = False,
 ) -> FleetResult:
     """Run ``scenario`` with ``robots`` robots sharing one office (starts: FLEET_STARTS);
     ``door_reservations``: whether the robots reserve doorways (default: with several
-    robots; see :class:`~app.robot.fleet.Fleet`)."""
+    robots; see :class:`~app.robot.fleet.Fleet`); ``park``: robots out of work park
+    (``WorkerConfig.park``) before they stop."""
     if not 1 <= robots <= len(FLEET_STARTS):
         raise ValueError(f"robots must be 1..{len(FLEET_STARTS)}")
     world = world or load_world()
@@ -596,7 +600,7 @@ async def run_fleet_scenario(
             workers = [
                 bootstrap.build_worker(
                     office,
-                    config=_worker_config(rid),
+                    config=_worker_config(rid, park=park),
                     sim=fleet.robot(rid),
                     speed=0.0,
                     door_wishes=None,

@@ -17,6 +17,7 @@ from app.db.queue_repository import SqlQueueStore
 from app.db.robot_repository import SqlRobotStore
 from app.robot import Simulator, World, load_world
 from app.robot.driver import deliver, run_module
+from app.robot.fleet import Fleet
 from app.robot.types import Pose
 from app.robot.worker import RobotWorker, WorkerConfig
 from app.scheduler.model import Actor, DeliveryStatus
@@ -90,3 +91,41 @@ async def test_a_worker_out_of_work_parks_its_robot_out_of_the_doorway(db: Datab
     pose = worker.sim.pose()
     assert worker.sim.ground_truth().region == "room1"
     assert in_doorway(world, pose) is None
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("backend", ["sqlite"], indirect=True)
+async def test_robots_of_a_fleet_out_of_work_park_out_of_every_doorway(db: Database) -> None:
+    world = load_world()
+    clock = ManualClock()
+    queue = QueueService(SqlQueueStore(db), clock, rooms=world.rooms)
+    user = await AccountService(db, clock).create_user("pat", "pat-pass-phrase-77", Role.MEMBER)
+    actor = Actor(user.id, user.role)
+    fleet = Fleet(
+        world, seed=3, robots={"r1": "corridor_west", "r2": "corridor_east", "r3": "corridor"}
+    )
+    due = clock.now() + timedelta(hours=1)
+    views = [
+        await queue.submit(actor, from_room=a, to_room=b, deadline=due)
+        for a, b in (("room3", "room1"), ("room2", "room4"), ("room4", "room3"))
+    ]
+    workers = [
+        RobotWorker(
+            world,
+            queue,
+            SqlRobotStore(db),
+            clock,
+            config=WorkerConfig(robot_id=rid, doors_poll_s=None, park=True),
+            speed=0.0,
+            advance_time=clock.advance if rid == "r1" else None,
+            sim=fleet.robot(rid),
+        )
+        for rid in fleet.robot_ids
+    ]
+    await asyncio.wait_for(
+        asyncio.gather(*(w.run(asyncio.Event(), until_idle=True) for w in workers)), timeout=600
+    )
+    assert [(await queue.get(actor, v.id)).status for v in views] == [DeliveryStatus.DONE] * 3
+    for w in workers:
+        assert w.status is RobotStatus.PARKED
+        assert in_doorway(world, fleet.pose(w.robot_id)) is None, w.robot_id
