@@ -10,8 +10,8 @@ Behaviours (preconditions → add list):
 
 * ``leave_lamp``: lamp near → lamp clear.  Drives on, turning away from the brighter
   half of the light sensors;
-* ``turn_from_doorway``: doorway near (a door seen at least ``door_width`` wide in the
-  last ``spin_steps`` steps) → doorway clear.  Turns on the spot, on past the moment the
+* ``turn_from_doorway``: doorway near (a door seen at least ``door_width`` wide or
+  ``door_height`` tall in the last ``spin_steps`` steps) → doorway clear.  Turns on the spot, on past the moment the
   door left the view, so the robot faces away from it;
 * ``drive_to_wall``: lamp clear, doorway clear, no wall near → at a wall.  Drives
   straight on until an IR sensor reads ``wall_level``.
@@ -44,6 +44,10 @@ class ParkConfig:
     in the default office's rooms only the strip along the walls reads less."""
     door_width: float = 0.3
     """A door at least this wide in view: too near a doorway."""
+    door_height: float = 0.9
+    """A door at least this tall in view, however narrow: too near a doorway too (beside a
+    doorway, by the wall it is in, the door is seen edge-on: narrow, but filling the image's
+    height)."""
     wall_level: float = 150.0
     """An IR reading this high (~40 mm) means the robot stands by a wall."""
     speed: float = 0.6
@@ -117,7 +121,7 @@ class ParkModule(ConfiguredModule[ParkConfig]):
         c = self.config
         self._t += 1
         lamp = max(percept.light) > c.lamp_level
-        if any(d.width >= c.door_width for d in percept.doors):
+        if any(d.width >= c.door_width or d.height >= c.door_height for d in percept.doors):
             self._door_step = self._t
         doorway = self._door_step is not None and self._t - self._door_step <= c.spin_steps
         wall = max(percept.ir[i] for i in _WALL_SENSORS) >= c.wall_level

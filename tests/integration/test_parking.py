@@ -16,7 +16,7 @@ from app.db.engine import Database
 from app.db.queue_repository import SqlQueueStore
 from app.db.robot_repository import SqlRobotStore
 from app.robot import Simulator, World, load_world
-from app.robot.driver import deliver, run_module
+from app.robot.driver import deliver, deliver_fleet, run_fleet, run_module
 from app.robot.fleet import Fleet
 from app.robot.types import Pose
 from app.robot.worker import RobotWorker, WorkerConfig
@@ -94,38 +94,36 @@ async def test_a_worker_out_of_work_parks_its_robot_out_of_the_doorway(db: Datab
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("backend", ["sqlite"], indirect=True)
-async def test_robots_of_a_fleet_out_of_work_park_out_of_every_doorway(db: Database) -> None:
-    world = load_world()
-    clock = ManualClock()
-    queue = QueueService(SqlQueueStore(db), clock, rooms=world.rooms)
-    user = await AccountService(db, clock).create_user("pat", "pat-pass-phrase-77", Role.MEMBER)
-    actor = Actor(user.id, user.role)
-    fleet = Fleet(
-        world, seed=3, robots={"r1": "corridor_west", "r2": "corridor_east", "r3": "corridor"}
+@pytest.mark.parametrize(
+    ("seed", "starts", "tasks"),
+    [
+        # Seed 3: r3 once parked by room3's wall beside its doorway, the door edge-on.
+        (
+            3,
+            {"r1": "corridor_west", "r2": "corridor_east", "r3": "corridor"},
+            {"r1": ("room3", "room1"), "r2": ("room2", "room4"), "r3": ("room4", "room3")},
+        ),
+        (
+            1,
+            {"r1": "corridor_west", "r2": "corridor_east", "r3": "room3", "r4": "room4"},
+            {
+                "r1": ("room1", "room3"),
+                "r2": ("room2", "room4"),
+                "r3": ("room3", "room2"),
+                "r4": ("room4", "room1"),
+            },
+        ),
+    ],
+)
+def test_robots_of_a_fleet_out_of_work_park_out_of_every_doorway(
+    office: World, seed: int, starts: dict[str, str], tasks: dict[str, tuple[str, str]]
+) -> None:
+    fleet = Fleet(office, seed=seed, robots=starts)
+    outcomes = deliver_fleet(fleet, tasks, budget=1500, record=False)
+    assert all(o.delivered for o in outcomes.values())
+    parked = run_fleet(
+        fleet, {r: [("park", {})] for r in fleet.robot_ids}, budget=400, record=False
     )
-    due = clock.now() + timedelta(hours=1)
-    views = [
-        await queue.submit(actor, from_room=a, to_room=b, deadline=due)
-        for a, b in (("room3", "room1"), ("room2", "room4"), ("room4", "room3"))
-    ]
-    workers = [
-        RobotWorker(
-            world,
-            queue,
-            SqlRobotStore(db),
-            clock,
-            config=WorkerConfig(robot_id=rid, doors_poll_s=None, park=True),
-            speed=0.0,
-            advance_time=clock.advance if rid == "r1" else None,
-            sim=fleet.robot(rid),
-        )
-        for rid in fleet.robot_ids
-    ]
-    await asyncio.wait_for(
-        asyncio.gather(*(w.run(asyncio.Event(), until_idle=True) for w in workers)), timeout=600
-    )
-    assert [(await queue.get(actor, v.id)).status for v in views] == [DeliveryStatus.DONE] * 3
-    for w in workers:
-        assert w.status is RobotStatus.PARKED
-        assert in_doorway(world, fleet.pose(w.robot_id)) is None, w.robot_id
+    for robot_id in fleet.robot_ids:
+        assert parked.runs[robot_id].succeeded, robot_id
+        assert in_doorway(office, fleet.pose(robot_id)) is None, robot_id
