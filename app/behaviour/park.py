@@ -11,8 +11,8 @@ Behaviours (preconditions → add list):
 * ``leave_lamp``: lamp near → lamp clear.  Drives on, turning away from the brighter
   half of the light sensors;
 * ``turn_from_doorway``: doorway near (a door seen at least ``door_width`` wide or
-  ``door_height`` tall in the last ``spin_steps`` steps) → doorway clear.  Turns on the spot, on past the moment the
-  door left the view, so the robot faces away from it;
+  ``door_height`` tall in the last ``spin_steps`` steps) → doorway clear.  Turns on the
+  spot, on past the moment the door left the view, so the robot faces away from it;
 * ``drive_to_wall``: lamp clear, doorway clear, no wall near → at a wall.  Drives
   straight on until an IR sensor reads ``wall_level``.
 
