@@ -14,6 +14,7 @@ from collections.abc import AsyncIterator, Collection, Mapping, Sequence
 from contextlib import asynccontextmanager
 from dataclasses import fields, replace
 from datetime import datetime
+from itertools import starmap
 from typing import Any, cast
 
 from sqlalchemy import Select, Table, and_, bindparam, case, func, insert, or_, select, update
@@ -48,6 +49,7 @@ from app.scheduler.model import (
     TravelStat,
 )
 from app.scheduler.ports import DeliveryQuery, QueueStore
+from app.scheduler.sharing import RobotSeen
 from app.scheduler.stalls import SET_ASIDE_KINDS, set_aside_room
 
 _OPEN = sorted(OPEN_STATUSES)
@@ -530,6 +532,12 @@ class SqlQueueUnit:
         self, state: RobotState, now: datetime, snapshot: Mapping[str, Any] | None = None
     ) -> None:
         await write_robot(self.session, state, now, snapshot, postgres=self._postgres)
+
+    async def robots_seen(self) -> list[RobotSeen]:
+        result = await self.session.execute(
+            select(RobotRow.id, RobotRow.status, RobotRow.believed_room, RobotRow.updated_at)
+        )
+        return list(starmap(RobotSeen, result))
 
 
 async def set_aside_at_closed_doors(session: AsyncSession, ids: Collection[int]) -> dict[int, str]:

@@ -30,6 +30,7 @@ from app.scheduler.model import (
 )
 from app.scheduler.ports import DeliveryQuery, QueueStore
 from app.scheduler.ranking import entry_of
+from app.scheduler.sharing import RobotSeen
 from app.scheduler.stalls import set_aside_room
 
 
@@ -311,6 +312,10 @@ class InMemoryQueueUnit:
         self._s.robots[state.id] = state.believed_room
         if snapshot is not None:
             self._s.snapshots[state.id] = dict(snapshot)
+
+    async def robots_seen(self) -> list[RobotSeen]:
+        # The fake keeps each robot's room only (save_robot, claims): every robot reads as parked.
+        return [RobotSeen(r, "parked", room, None) for r, room in self._s.robots.items()]
 
 
 def _conforms(store: InMemoryQueueStore) -> QueueStore:

@@ -34,6 +34,7 @@ from app.scheduler.model import (
     QueueEntry,
     TravelStat,
 )
+from app.scheduler.sharing import RobotSeen
 
 
 @dataclass(frozen=True, slots=True)
@@ -181,6 +182,10 @@ class QueueUnit(Protocol):
     ) -> None:
         """Write the robot's last state (and, when given, its world's snapshot) as part of
         this unit: a worker's report and the world it reports from commit together."""
+        ...
+
+    async def robots_seen(self) -> list[RobotSeen]:
+        """Every robot's status, believed room and when its worker last wrote them."""
         ...
 
 

@@ -16,7 +16,8 @@ from app.db.engine import Database
 from app.db.queue_repository import SqlQueueStore
 from app.db.robot_repository import SqlRobotStore
 from app.robot import Simulator, World, load_world
-from app.robot.driver import deliver, run_module
+from app.robot.driver import deliver, deliver_fleet, run_fleet, run_module
+from app.robot.fleet import Fleet
 from app.robot.types import Pose
 from app.robot.worker import RobotWorker, WorkerConfig
 from app.scheduler.model import Actor, DeliveryStatus
@@ -90,3 +91,39 @@ async def test_a_worker_out_of_work_parks_its_robot_out_of_the_doorway(db: Datab
     pose = worker.sim.pose()
     assert worker.sim.ground_truth().region == "room1"
     assert in_doorway(world, pose) is None
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("seed", "starts", "tasks"),
+    [
+        # Seed 3: r3 once parked by room3's wall beside its doorway, the door edge-on.
+        (
+            3,
+            {"r1": "corridor_west", "r2": "corridor_east", "r3": "corridor"},
+            {"r1": ("room3", "room1"), "r2": ("room2", "room4"), "r3": ("room4", "room3")},
+        ),
+        (
+            1,
+            {"r1": "corridor_west", "r2": "corridor_east", "r3": "room3", "r4": "room4"},
+            {
+                "r1": ("room1", "room3"),
+                "r2": ("room2", "room4"),
+                "r3": ("room3", "room2"),
+                "r4": ("room4", "room1"),
+            },
+        ),
+    ],
+)
+def test_robots_of_a_fleet_out_of_work_park_out_of_every_doorway(
+    office: World, seed: int, starts: dict[str, str], tasks: dict[str, tuple[str, str]]
+) -> None:
+    fleet = Fleet(office, seed=seed, robots=starts)
+    outcomes = deliver_fleet(fleet, tasks, budget=1500, record=False)
+    assert all(o.delivered for o in outcomes.values())
+    parked = run_fleet(
+        fleet, {r: [("park", {})] for r in fleet.robot_ids}, budget=400, record=False
+    )
+    for robot_id in fleet.robot_ids:
+        assert parked.runs[robot_id].succeeded, robot_id
+        assert in_doorway(office, fleet.pose(robot_id)) is None, robot_id
