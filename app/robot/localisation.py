@@ -18,6 +18,13 @@ Two observations move the belief:
 * **Seeing two colours.**  From inside a room only that room's doorway is visible,
   so seeing two different door colours since the last door passed (the passed
   door's colour included) means the robot is in the corridor.
+* **Seeing one colour only.**  The converse: from the corridor a full turn shows two
+  door colours, so a robot that believes it is in the corridor but has turned
+  ``lone_turn`` radians round (net, one way: steering to and fro does not add up)
+  seeing no door colour but C is in room(C).  This mends a
+  passage the passage rule could not see: backing into a room through its doorway
+  (a robot backs off from another), or a door's colour hidden by another robot in the
+  doorway as the robot drove at it.
 
 A closed (black) door ends an approach: nothing is passed through a closed door.
 """
@@ -47,6 +54,10 @@ class TrackerConfig:
     """Turning more than this (radians) while crossing means the robot turned away."""
     blocked_ir: float = 600.0
     """Front IR above this: pressing against something, so commanded travel is not real."""
+    lone_turn: float = 4.0 * math.pi
+    """Net turning (radians, one way round) with one door colour C the only one seen
+    that shows a robot believing the corridor it is in room(C) (two full turns: from
+    the corridor one turn shows two colours)."""
 
 
 _IDLE = "idle"
@@ -94,6 +105,8 @@ class RoomTracker:
         self._from: str | None = None
         self._last_passed: str | None = self.room_colour.get(belief) if belief is not None else None
         self._seen: set[str] = set()
+        self._lone: str | None = None
+        self._lone_turn = 0.0
 
     @property
     def belief(self) -> str | None:
@@ -124,6 +137,7 @@ class RoomTracker:
             self._y += v * self.dt * math.sin(mid_heading)
 
         self._note_colours(doors)
+        self._note_lone_colour(doors, w * self.dt)
         large = [
             s
             for s in doors
@@ -166,6 +180,24 @@ class RoomTracker:
         if len(known) >= 2:
             self._belief = self.corridor
 
+    def _note_lone_colour(self, doors: Sequence[DoorSighting], turned: float) -> None:
+        """The one-colour rule (module docstring); ``turned``: this step's heading change."""
+        colours = {s.colour for s in doors if s.colour in self.colour_to_room}
+        if colours and colours != {self._lone}:
+            self._lone = colours.pop() if len(colours) == 1 else None
+            self._lone_turn = 0.0
+            return
+        self._lone_turn += turned
+        if (
+            self._belief == self.corridor
+            and self._lone is not None
+            and abs(self._lone_turn) >= self.config.lone_turn
+        ):
+            self._belief = self.colour_to_room.get(self._lone)
+            self._last_passed = self._lone
+            self._seen = set()
+            self._lone_turn = 0.0
+
     def _passed(self) -> None:
         colour = self._colour
         assert colour is not None
@@ -198,6 +230,8 @@ class RoomTracker:
             "from": self._from,
             "last_passed": self._last_passed,
             "seen": sorted(self._seen),
+            "lone": self._lone,
+            "lone_turn": self._lone_turn,
         }
 
     def load_state(self, state: Mapping[str, Any]) -> None:
@@ -214,3 +248,6 @@ class RoomTracker:
         self._from = state["from"]
         self._last_passed = state["last_passed"]
         self._seen = set(state["seen"])
+        # States saved before the one-colour rule start it afresh.
+        self._lone = state.get("lone")
+        self._lone_turn = float(state.get("lone_turn", 0.0))

@@ -266,8 +266,9 @@ def test_a_fleet_robot_is_saved_and_restored_with_its_fleet(office: World) -> No
 
 _RECORDED_POSE = Pose(1248.0029932437624, 902.4509984835313, -1.7963541147024262)
 # The snapshot's digest moved when the tracker's odometry joined the snapshot (the pose,
-# energy and collisions above did not).
-_RECORDED_SNAPSHOT = "7742252e4419e21f5a847f5d69e018ac19e13b20440b69b9ce0b82a7068454a7"
+# energy and collisions above did not), and again when the tracker's one-colour rule
+# added its two fields (without them the digest is the one before, 7742252e…).
+_RECORDED_SNAPSHOT = "db8f8039cdf910617a4f0ea6da7e109638668b3d4a32caa2a629800da8ba39ab"
 
 
 def test_the_single_robot_simulator_gives_the_results_recorded_before_fleets(

@@ -72,3 +72,57 @@ def test_tracker_state_round_trips(office: World) -> None:
     copy.load_state(tracker.state())
     assert copy.state() == tracker.state()
     assert copy.belief == "room3"
+
+
+def _false_exit(tracker: RoomTracker) -> None:
+    """A passage out of room1 as the tracker sees it: its red door large ahead, then gone
+    while the robot drives on (another robot in the doorway can hide it so)."""
+    ir = (0.0,) * 8
+    tracker.update((DoorSighting("red", 0.0, 0.9, 1.0),), ir, MotorCommand(1, 1))
+    for _ in range(12):
+        tracker.update((), ir, MotorCommand(1, 1))
+
+
+def _spin(
+    tracker: RoomTracker, doors: tuple[DoorSighting, ...], steps: int, turn: float = 1.0
+) -> str | None:
+    for _ in range(steps):
+        tracker.update(doors, (0.0,) * 8, MotorCommand(-turn, turn))  # 0.24 rad a step
+    return tracker.belief
+
+
+def test_turning_twice_seeing_only_the_exited_door_undoes_the_exit(office: World) -> None:
+    tracker = RoomTracker(office.colour_to_room(), belief="room1")
+    _false_exit(tracker)
+    assert tracker.belief == "corridor"
+    red = (DoorSighting("red", 0.2, 0.3, 0.4),)
+    assert _spin(tracker, red, 30) == "corridor"  # one full turn and a bit: not yet
+    assert _spin(tracker, red, 25) == "room1"  # two full turns, only red: still in room1
+    # The state round-trips mid-check too.
+    again = RoomTracker(office.colour_to_room(), belief="room1")
+    _false_exit(again)
+    _spin(again, red, 30)
+    copy = RoomTracker(office.colour_to_room())
+    copy.load_state(again.state())
+    assert _spin(copy, red, 25) == "room1"
+
+
+def test_a_second_colour_in_view_restarts_the_count(office: World) -> None:
+    tracker = RoomTracker(office.colour_to_room(), belief="room1")
+    _false_exit(tracker)
+    red = (DoorSighting("red", 0.2, 0.3, 0.4),)
+    _spin(tracker, red, 40)
+    _spin(tracker, (DoorSighting("blue", 0.2, 0.3, 0.4),), 1)
+    assert _spin(tracker, red, 40) == "corridor"  # 40 + 40 steps, but not in one go
+    assert _spin(tracker, red, 15) == "room1"
+
+
+def test_steering_to_and_fro_is_no_turn_round(office: World) -> None:
+    """Steering at a door swings the heading both ways: that is not looking around."""
+    tracker = RoomTracker(office.colour_to_room(), belief="room1")
+    _false_exit(tracker)
+    red = (DoorSighting("red", 0.2, 0.3, 0.4),)
+    for _ in range(20):
+        _spin(tracker, red, 5)
+        _spin(tracker, red, 5, turn=-1.0)
+    assert tracker.belief == "corridor"  # 200 steps, 48 rad of |turning|, net none
