@@ -231,12 +231,20 @@ async def test_fifty_deliveries_through_two_apis_and_two_robots(
         )
     done = Counter(e.delivery_id for e in events if e.kind == "done")
     assert set(done.values()) == {1} and len(done) == 50
+    # Each delivery is carried by one robot: a robot may give a task back to the queue
+    # before its pick-up (several robots share the queue), and another one takes it over
+    # from there; from its last hand-back on, one robot does all of its work.
     robots: dict[int, set[str]] = defaultdict(set)
-    for e in events:
-        if e.kind == "module_done" and e.robot_id:
+    handed_back = Counter[int]()
+    for e in sorted(events, key=lambda e: e.id):
+        if e.kind == "released":
+            robots[e.delivery_id].clear()
+            handed_back[e.delivery_id] += 1
+        elif e.kind == "module_done" and e.robot_id:
             robots[e.delivery_id].add(e.robot_id)
-    assert all(len(r) == 1 for r in robots.values())  # each delivered by exactly one robot
+    assert all(len(robots[i]) == 1 for i in ids), {i: robots[i] for i in ids}
     assert {r for rs in robots.values() for r in rs} == {"r1", "r2"}  # both worked
+    print(f"\n{sum(handed_back.values())} hand-backs over {len(handed_back)} deliveries")
 
 
 async def submit_direct(base: str, headers: dict[str, str], n: int) -> list[int]:
