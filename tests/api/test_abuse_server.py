@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import os
+import secrets
 import socket
 import sqlite3
 import subprocess
@@ -38,43 +39,56 @@ class Serve:
     db: Path
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+START_TIMEOUT_S = 60
+"""How long the first request may wait in the listening socket's backlog for start-up."""
+
+
+def _listener() -> socket.socket:
+    """A listening socket on a free port of 127.0.0.1, for a server to take over: a
+    request made before the server is up waits in its backlog instead of failing."""
+    listener = socket.socket()
+    listener.bind(("127.0.0.1", 0))
+    listener.listen(64)
+    return listener
 
 
 @pytest.fixture(scope="module")
 def serve(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Serve]:
+    """``errand serve`` on a socket the test binds and hands over (``--fd``): the first
+    request simply waits in the socket's backlog until the service is up, no polling."""
     folder = tmp_path_factory.mktemp("abuse")
     db = folder / "errand.db"
-    port = _free_port()
+    listener = _listener()
+    port = int(listener.getsockname()[1])
     env = {
         **os.environ,
         "ERRAND_DATABASE_URL": f"sqlite+aiosqlite:///{db}",
         "ERRAND_ADMIN_PASSWORD": ADMIN_PASSWORD,
         "ERRAND_SIM_SPEED": "1",
-        "ERRAND_PORT": str(port),
     }
     cli = [sys.executable, "-m", "app.cli"]
     subprocess.run([*cli, "db", "upgrade"], env=env, cwd=ROOT, check=True, capture_output=True)
     log = folder / "serve.log"
-    with log.open("wb") as out:
+    with listener, log.open("wb") as out:
         process = subprocess.Popen(
-            [*cli, "serve"], env=env, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT
+            [*cli, "serve", "--fd", str(listener.fileno())],
+            env=env,
+            cwd=ROOT,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            pass_fds=(listener.fileno(),),
         )
+    # Our copy of the socket is closed: if the server dies, the waiting request fails.
     base = f"http://127.0.0.1:{port}"
     try:
-        deadline = time.monotonic() + 60
-        while True:  # bounded: 60 s
-            assert process.poll() is None, log.read_text()
-            try:
-                if httpx.get(f"{base}/healthz", timeout=2).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            assert time.monotonic() < deadline, log.read_text()
-            time.sleep(0.1)
+        try:
+            health = httpx.get(f"{base}/healthz", timeout=START_TIMEOUT_S)
+        except httpx.HTTPError as exc:
+            pytest.fail(
+                f"errand serve did not come up ({exc!r}, exit {process.poll()}):\n"
+                f"{log.read_text(errors='replace')}"
+            )
+        assert health.status_code == 200, log.read_text(errors="replace")
         yield Serve(base, log, db)
     finally:
         process.terminate()
@@ -83,6 +97,23 @@ def serve(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Serve]:
         except subprocess.TimeoutExpired:
             process.kill()
             process.wait(timeout=15)
+
+
+async def logged_so_far(serve: Serve) -> str:
+    """The server's log once every request answered so far is in it.
+
+    The access log line is written after the answer, so a marked request goes last and
+    the log is read once its line is there (the log keeps the order of the requests).
+    """
+    mark = secrets.token_hex(8)
+    async with client(serve.base_url) as c:
+        assert (await c.get(f"/healthz?mark={mark}")).status_code == 200
+    for _ in range(200):  # bounded: 10 s
+        text = serve.log.read_text(errors="replace")
+        if f"mark={mark}" in text:
+            return text
+        await asyncio.sleep(0.05)
+    raise AssertionError(f"the marked request never reached the log:\n{text[-2000:]}")
 
 
 def client(base: str, source: str = "127.0.0.1", timeout: float = 30) -> httpx.AsyncClient:
@@ -183,8 +214,7 @@ async def test_neither_tokens_nor_tickets_nor_passwords_reach_the_log(serve: Ser
         assert refused.status_code == 401
         again = await c.get(f"/api/events?ticket={ticket}")
         assert again.status_code == 401  # a ticket works once
-    await asyncio.sleep(0.5)  # the access log is written after the answer
-    text = serve.log.read_text(errors="replace")
+    text = await logged_so_far(serve)
     assert "/api/events?ticket=[redacted]" in text
     assert "access_token=[redacted]" in text
     for secret in (token, ticket, ADMIN_PASSWORD):
@@ -235,16 +265,13 @@ async def test_the_feed_ends_when_its_token_expires(database_url: str) -> None:
     settings = Settings(
         database_url=database_url, admin_password=ADMIN_PASSWORD, run_worker=False, token_ttl_s=3
     )
-    port = _free_port()
+    listener = _listener()
+    port = int(listener.getsockname()[1])
     options = {k: v for k, v in uvicorn_options(settings).items() if k != "log_config"}
-    server = uvicorn.Server(uvicorn.Config(create_app(settings), port=port, **options))
-    task = asyncio.create_task(server.serve())
+    server = uvicorn.Server(uvicorn.Config(create_app(settings), **options))
+    # the first request waits in the socket's backlog until start-up is done
+    task = asyncio.create_task(server.serve(sockets=[listener]))
     try:
-        for _ in range(2400):  # bounded: 120 s (start-up hashes a password; a busy machine)
-            if server.started:
-                break
-            await asyncio.sleep(0.05)
-        assert server.started
         base = f"http://127.0.0.1:{port}"
         async with client(base) as c:
             headers = await bearer(c, "admin", ADMIN_PASSWORD)
@@ -256,6 +283,7 @@ async def test_the_feed_ends_when_its_token_expires(database_url: str) -> None:
     finally:
         server.should_exit = True
         await asyncio.wait_for(task, 20)
+        listener.close()
 
 
 # ---------------------------------------------- row 10: live feeds per user, capped
@@ -312,8 +340,7 @@ async def test_forwarded_for_is_not_trusted_by_default(serve: Serve) -> None:
             codes.append(r.status_code)
     # counted against the real peer: the per-address delay starts after 20 failures
     assert codes[:20] == [401] * 20 and codes[21] == 429
-    await asyncio.sleep(0.5)
-    assert "6.6.6." not in serve.log.read_text(errors="replace")
+    assert "6.6.6." not in await logged_so_far(serve)
 
 
 @pytest.mark.parametrize("backend", ["sqlite"], indirect=True)
@@ -324,16 +351,13 @@ async def test_forwarded_for_is_used_from_a_trusted_proxy(database_url: str) -> 
         run_worker=False,
         forwarded_allow_ips="127.0.0.1",
     )
-    port = _free_port()
+    listener = _listener()
+    port = int(listener.getsockname()[1])
     options = {k: v for k, v in uvicorn_options(settings).items() if k != "log_config"}
-    server = uvicorn.Server(uvicorn.Config(create_app(settings), port=port, **options))
-    task = asyncio.create_task(server.serve())
+    server = uvicorn.Server(uvicorn.Config(create_app(settings), **options))
+    # the first request waits in the socket's backlog until start-up is done
+    task = asyncio.create_task(server.serve(sockets=[listener]))
     try:
-        for _ in range(2400):  # bounded: 120 s (start-up hashes a password; a busy machine)
-            if server.started:
-                break
-            await asyncio.sleep(0.05)
-        assert server.started
         async with client(f"http://127.0.0.1:{port}") as c:
             for _ in range(6):
                 r = await c.post(
@@ -351,3 +375,4 @@ async def test_forwarded_for_is_used_from_a_trusted_proxy(database_url: str) -> 
     finally:
         server.should_exit = True
         await asyncio.wait_for(task, 20)
+        listener.close()
