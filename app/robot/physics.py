@@ -187,6 +187,8 @@ class OfficePhysics:
         """Put a new object disc (mm) on the floor."""
         mass = self.config.object_mass
         body = pymunk.Body(mass, pymunk.moment_for_circle(mass, 0.0, radius))
+        # Where the new parcel's own body starts (set-up of an object, never a robot:
+        # robots move by wheel speeds only, and an object moves only when pushed).
         body.position = at
         shape = pymunk.Circle(body, radius)
         shape.filter = _OBJECT_FILTER
