@@ -20,18 +20,28 @@
   where the next pick-up in this room starts), something is in reach, or
   ``max_settle_steps`` have passed;
 * ``put_down_object``: holding and settled → released.  Stops and opens the gripper.
+
+Where the office reserves doorways (a fleet: :attr:`~app.core.percept.Percept.door_granted`
+is not ``None`` on its first percept), *release object* remembers the room it started in
+(the drop room, the one the robot believes it is in).  Pushed or turned back out of it
+before the parcel is down — another robot in the doorway, avoid obstacles turning it
+away — it puts nothing down outside: while holding and believing another place (the
+corridor), it drives back in the way *go to a room* does (an inner go-to-room for the drop
+room, whose doorway request and wait carry over), then settles afresh.  A solo robot's
+module is exactly the one above.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from app.behaviour.config import EngineConfig
-from app.behaviour.definition import Behaviour, NetworkDefinition
-from app.behaviour.module import BehaviourModule
+from app.behaviour.definition import Behaviour, BehaviourRole, NetworkDefinition
+from app.behaviour.go_to_room import DEFAULT_DOOR_COLOURS, GoToRoomModule
+from app.behaviour.module import BehaviourModule, Proposal
 from app.behaviour.sensing import FRONT, clip_unit, wheels
-from app.core.modules import ModuleName
+from app.core.modules import CORRIDOR, ModuleName
 from app.core.percept import IR_MAX, GripperAction, MotorCommand, Percept
 
 LIGHT_LEFT = (0, 1, 2, 7)
@@ -268,10 +278,13 @@ class ReleaseObjectModule(BehaviourModule):
     def __init__(
         self,
         *,
+        door_colours: Mapping[str, str] | None = None,
         config: ReleaseObjectConfig | None = None,
         engine_config: EngineConfig | None = None,
     ) -> None:
         self.config = config if config is not None else ReleaseObjectConfig()
+        self.door_colours = dict(DEFAULT_DOOR_COLOURS if door_colours is None else door_colours)
+        self._engine_config = engine_config
         self._forget()
         super().__init__(
             self._definition(), engine_config=engine_config, stuck_after=self.config.stuck_after
@@ -315,6 +328,51 @@ class ReleaseObjectModule(BehaviourModule):
     def _forget(self) -> None:
         self._t = 0
         self._settled = False
+        self._started = False
+        self._drop_room: str | None = None
+        self._return: GoToRoomModule | None = None
+
+    @property
+    def returning(self) -> bool:
+        """Whether the robot is driving back into the drop room (see the module docstring)."""
+        return self._return is not None
+
+    def propose(self, percept: Percept) -> Proposal:
+        room = percept.believed_room
+        if not self._started:
+            self._started = True
+            if (
+                percept.door_granted is not None
+                and room is not None
+                and room != CORRIDOR
+                and room in self.door_colours
+            ):
+                self._drop_room = room
+        drop = self._drop_room
+        if drop is None or not percept.holding or room is None or room == drop:
+            self._return = None
+            return super().propose(percept)
+        if self._return is None:
+            colour = self.door_colours[drop]
+            self._return = GoToRoomModule(
+                drop,
+                colour,
+                other_colours=[c for c in self.door_colours.values() if c != colour],
+                engine_config=self._engine_config,
+            )
+        inner = self._return
+        back = inner.propose(percept)
+        inner.conclude(back, blocked=back.role is BehaviourRole.WAIT)
+        # Back in, it settles afresh (clear of the door, toward the lamp).
+        self._t = 0
+        self._settled = False
+        # The way back makes progress until the inner go-to-room would report STUCK.
+        return replace(
+            back,
+            module=self.name,
+            goal_reached=False,
+            progressed=inner.steps_without_progress < inner.stuck_after,
+        )
 
     def _observe(self, percept: Percept) -> Mapping[str, bool]:
         c = self.config

@@ -80,10 +80,18 @@ def find_object(
 
 
 def release_object(
-    *, config: ReleaseObjectConfig | None = None, engine_config: EngineConfig | None = None
+    *,
+    door_colours: Mapping[str, str] | None = None,
+    config: ReleaseObjectConfig | None = None,
+    engine_config: EngineConfig | None = None,
 ) -> ReleaseObjectModule:
-    """*Release object*: put the held object down (goal ``object_released``)."""
-    return ReleaseObjectModule(config=config, engine_config=engine_config)
+    """*Release object*: put the held object down (goal ``object_released``).
+
+    ``door_colours`` (room → colour, default: the office's) lets it drive back into the
+    drop room where doorways are reserved (see :class:`ReleaseObjectModule`)."""
+    return ReleaseObjectModule(
+        door_colours=door_colours, config=config, engine_config=engine_config
+    )
 
 
 def avoid_obstacles(
@@ -156,7 +164,8 @@ def create_controller(
     """A controller running module ``name`` (built with ``params``) with its common helpers.
 
     ``door_colours`` (room → colour) is what the robot knows of its office; the modules
-    that find doors by colour (go_to_room) get it, the others do not need it.
+    that find doors by colour (go_to_room, and release_object for its way back into the
+    drop room) get it, the others do not need it.
 
     Every module gets ``recover`` (watching it: back off and turn aside when it makes
     no progress) and ``avoid_obstacles`` as its safety helpers, in that order (except
@@ -169,7 +178,7 @@ def create_controller(
     """
     if engine_config is not None:
         params["engine_config"] = engine_config
-    if door_colours is not None and name == ModuleName.GO_TO_ROOM:
+    if door_colours is not None and name in (ModuleName.GO_TO_ROOM, ModuleName.RELEASE_OBJECT):
         params["door_colours"] = door_colours
     specific = create_module(name, **params)
     avoid_config = GRIPPING_AVOID if name == ModuleName.FIND_OBJECT else None

@@ -311,6 +311,37 @@ def test_release_is_stuck_when_the_object_will_not_let_go() -> None:
     assert statuses == [ModuleStatus.RUNNING, ModuleStatus.RUNNING, ModuleStatus.STUCK]
 
 
+def test_release_pushed_out_of_its_room_drives_back_in_before_it_lets_go() -> None:
+    config = ReleaseObjectConfig(settle_steps=1, max_settle_steps=2)
+    module = ReleaseObjectModule(config=config)
+    inside = _granted(percept(holding=True, room="room3"), True)
+    outside = _granted(percept(holding=True, doors=(door("blue", 0.0, 0.5),)), True)
+    assert module.step(inside).behaviour == "move_clear_of_door"
+    # Out in the corridor with the parcel (another robot turned it away): it heads back
+    # for room3's blue door and asks for that doorway, it does not put anything down.
+    back = [module.step(outside) for _ in range(5)]
+    assert {s.behaviour for s in back} == {"approach_target_door"}
+    assert {s.command.door_request for s in back} == {"room3"}
+    assert all(s.command.gripper is GripperAction.NONE for s in back)
+    assert all(s.status is ModuleStatus.RUNNING for s in back)
+    assert module.returning
+    # Held at the doorway by another robot: it waits (blocked, not stuck).
+    held = module.step(_granted(percept(holding=True, doors=(door("blue", 0.0, 0.3),)), False))
+    assert (held.behaviour, held.status) == ("wait_for_door", ModuleStatus.BLOCKED)
+    # Back in room3: it settles afresh, then lets go there.
+    again = [module.step(inside).behaviour for _ in range(3)]
+    assert not module.returning
+    assert again == ["move_clear_of_door"] * 2 + ["put_down_object"]
+
+
+def test_a_solo_release_lets_go_wherever_it_settles() -> None:
+    # Without door reservations (a solo robot) the module is the plain one.
+    module = ReleaseObjectModule(config=ReleaseObjectConfig(settle_steps=1, max_settle_steps=2))
+    steps = [module.step(percept(holding=True, room=r)) for r in ("room3", "corridor", "corridor")]
+    assert [s.behaviour for s in steps] == ["move_clear_of_door"] * 2 + ["put_down_object"]
+    assert not module.returning
+
+
 # --- navigate --------------------------------------------------------------------------
 
 
