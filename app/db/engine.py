@@ -5,7 +5,9 @@ transactions that take the database lock up front (``BEGIN IMMEDIATE``) so that
 concurrent writers queue behind the lock instead of failing half-way with
 "database is locked".  Reads go through a second engine whose transactions begin
 deferred, so the dashboard's reads never wait for the robot's writes (WAL lets
-them run side by side).  On PostgreSQL both are the same engine.
+them run side by side).  On PostgreSQL both are the same engine.  A SQLite file's
+connections hand each statement to the driver's thread once, not four times
+(:mod:`app.db.sqlite_driver`).
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ from sqlalchemy.ext.asyncio import (
     async_sessionmaker,
     create_async_engine,
 )
+
+from app.db import sqlite_driver
 
 SQLITE_BUSY_TIMEOUT_MS = 30_000
 
@@ -61,6 +65,14 @@ def _make_engine(url: str, *, immediate: bool, echo: bool = False) -> AsyncEngin
         if database and database != ":memory:":
             # Many concurrent requests read at once (WAL lets them); the writer is one.
             kwargs.update(pool_size=32 if not immediate else 4, max_overflow=32)
+            if not parsed.query:
+                # One hand-off to the driver's thread a statement (app/db/sqlite_driver.py).
+                path = str(Path(database).absolute())
+
+                async def _connect() -> Any:
+                    return await sqlite_driver.connect(path)
+
+                kwargs["async_creator"] = _connect
         engine = create_async_engine(url, **kwargs)
         _install_sqlite_pragmas(engine, immediate=immediate)
         return engine
