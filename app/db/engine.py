@@ -52,7 +52,12 @@ def _install_sqlite_pragmas(engine: AsyncEngine, *, immediate: bool) -> None:
 
     @event.listens_for(engine.sync_engine, "begin")
     def _on_begin(conn: Any) -> None:
-        conn.exec_driver_sql("BEGIN IMMEDIATE" if immediate else "BEGIN")
+        begin = "BEGIN IMMEDIATE" if immediate else "BEGIN"
+        driver = conn.connection.driver_connection
+        if isinstance(driver, sqlite_driver.FusedConnection):
+            driver.begin_with_next(begin)  # sent with the transaction's first statement
+        else:
+            conn.exec_driver_sql(begin)
 
 
 def _make_engine(url: str, *, immediate: bool, echo: bool = False) -> AsyncEngine:

@@ -11,8 +11,12 @@ more than the statement itself (about 1 µs), and far more again on a loaded one
 
 :class:`FusedConnection` is an ``aiosqlite.Connection`` whose cursors run a statement
 and fetch all its rows in one hand-off, and whose ``rollback`` does not hand off when
-no transaction is open.  The statements, their order, the transactions and the errors
-are those of ``aiosqlite``: only the number of trips to the thread changes.  Results
+no transaction is open.  A transaction's ``BEGIN IMMEDIATE`` goes with its first
+statement (:meth:`FusedConnection.begin_with_next`, called by the engine's ``begin``
+hook; SQLAlchemy begins a transaction just before its first statement anyway, so an
+error taking the lock still comes from that statement's ``execute``).  The statements,
+their order, the transactions and the errors are those of ``aiosqlite``: only the
+number of trips to the thread changes.  Results
 are fetched whole as the statement runs, as SQLAlchemy's adapter already did for
 every cursor but a server-side one (which the application does not use; it still
 works, from the fetched rows).
@@ -29,8 +33,11 @@ import aiosqlite
 _Outcome = tuple[Any, int, int | None, list[Any]]
 
 
-def _run(db: sqlite3.Connection, sql: str, parameters: Any) -> _Outcome:
-    """In the driver's thread: the statement, its rows, and its cursor closed."""
+def _run(db: sqlite3.Connection, begin: str | None, sql: str, parameters: Any) -> _Outcome:
+    """In the driver's thread: the transaction's ``begin`` if it is the first statement,
+    the statement, its rows, and its cursor closed."""
+    if begin is not None:
+        db.execute(begin).close()
     cursor = db.cursor()
     try:
         cursor.execute(sql, parameters)
@@ -40,7 +47,11 @@ def _run(db: sqlite3.Connection, sql: str, parameters: Any) -> _Outcome:
         cursor.close()
 
 
-def _run_many(db: sqlite3.Connection, sql: str, parameters: Iterable[Any]) -> _Outcome:
+def _run_many(
+    db: sqlite3.Connection, begin: str | None, sql: str, parameters: Iterable[Any]
+) -> _Outcome:
+    if begin is not None:
+        db.execute(begin).close()
     cursor = db.cursor()
     try:
         cursor.executemany(sql, parameters)
@@ -102,14 +113,29 @@ class FusedCursor:
 class FusedConnection(aiosqlite.Connection):
     """An ``aiosqlite`` connection with :class:`FusedCursor` cursors."""
 
+    _begin: str | None = None
+
     def cursor(self) -> FusedCursor:  # type: ignore[override]
         return FusedCursor(self)
 
+    def begin_with_next(self, sql: str) -> None:
+        """Begin a transaction with ``sql`` (``BEGIN IMMEDIATE``) in the hand-off of its
+        first statement; a transaction that runs none begins and commits nothing."""
+        self._begin = sql
+
     async def run(self, fn: Any, sql: str, parameters: Any) -> _Outcome:
-        """``fn(sqlite_connection, sql, parameters)`` in the driver's thread."""
-        return await self._execute(fn, self._conn, sql, parameters)  # type: ignore[no-untyped-call,no-any-return]
+        """``fn(sqlite_connection, begin, sql, parameters)`` in the driver's thread."""
+        begin, self._begin = self._begin, None
+        return await self._execute(fn, self._conn, begin, sql, parameters)  # type: ignore[no-untyped-call,no-any-return]
+
+    async def commit(self) -> None:
+        if self._begin is not None:  # begun but nothing run: nothing to commit
+            self._begin = None
+            return
+        await super().commit()
 
     async def rollback(self) -> None:
+        self._begin = None
         # The pool rolls back every connection it takes back, most of them just after
         # their commit.  ``in_transaction`` is SQLite's own flag (no I/O), and between
         # two hand-offs the thread does nothing with this connection.

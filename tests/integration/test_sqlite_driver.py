@@ -3,6 +3,7 @@ none for the pool's rollback after a commit, and SQLite's own answers and errors
 
 from __future__ import annotations
 
+import sqlite3
 from collections.abc import AsyncIterator, Iterator
 from pathlib import Path
 from typing import Any
@@ -46,7 +47,7 @@ async def test_engines_use_the_fused_connection(database: Database) -> None:
             assert isinstance(raw.driver_connection, FusedConnection)
 
 
-async def test_a_write_transaction_is_four_hand_offs(
+async def test_a_write_transaction_is_three_hand_offs(
     database: Database, hand_offs: list[str]
 ) -> None:
     async with database.engine.connect():  # the pool's first connection, made now
@@ -56,11 +57,39 @@ async def test_a_write_transaction_is_four_hand_offs(
         await session.execute(text("INSERT INTO t (name) VALUES ('a'), ('b')"))
         rows = (await session.execute(text("SELECT name FROM t ORDER BY name"))).all()
     assert [r.name for r in rows] == ["a", "b"]
-    # BEGIN IMMEDIATE, the INSERT, the SELECT with its rows, the COMMIT; no ROLLBACK
+    # BEGIN IMMEDIATE with the INSERT, the SELECT with its rows, the COMMIT; no ROLLBACK
     # when the connection goes back to the pool (aiosqlite's own cursors: 12).
-    assert len(hand_offs) == 4
+    assert len(hand_offs) == 3
     assert hand_offs.count("commit") == 1
     assert "rollback" not in hand_offs
+
+
+async def test_a_transaction_that_runs_nothing_hands_off_nothing(
+    database: Database, hand_offs: list[str]
+) -> None:
+    async with database.engine.connect():
+        pass
+    hand_offs.clear()
+    async with database.session() as session, session.begin():
+        await session.connection()  # begun, no statement
+    assert hand_offs == []
+
+
+async def test_a_write_transaction_holds_the_lock_from_its_first_read(
+    database: Database, tmp_path: Path
+) -> None:
+    other = sqlite3.connect(tmp_path / "driver.db", timeout=0, isolation_level=None)
+    try:
+        async with database.session() as session, session.begin():
+            await session.execute(text("SELECT count(*) FROM t"))
+            with pytest.raises(sqlite3.OperationalError, match="locked"):
+                other.execute("BEGIN IMMEDIATE")
+        async with database.read_session() as session, session.begin():
+            await session.execute(text("SELECT count(*) FROM t"))
+            other.execute("BEGIN IMMEDIATE")  # a read transaction takes no write lock
+            other.execute("ROLLBACK")
+    finally:
+        other.close()
 
 
 async def test_an_open_transaction_is_still_rolled_back(database: Database) -> None:
