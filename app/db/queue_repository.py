@@ -17,7 +17,20 @@ from datetime import datetime
 from itertools import starmap
 from typing import Any, cast
 
-from sqlalchemy import Select, Table, and_, bindparam, case, func, insert, or_, select, update
+from sqlalchemy import (
+    Insert,
+    Select,
+    Table,
+    Update,
+    and_,
+    bindparam,
+    case,
+    func,
+    insert,
+    or_,
+    select,
+    update,
+)
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncSession
@@ -89,7 +102,63 @@ class SqlQueueStore:
             yield SqlQueueUnit(session, postgres=not self.db.is_sqlite)
 
 
-def _order_of(row: DeliveryRow) -> Order:
+_D = _DELIVERIES.c
+_SELECT_DELIVERIES = select(*_DELIVERIES.c)
+"""Whole delivery rows, as plain rows of the table (no ORM entities: a unit's reads and
+writes of deliveries are its own statements, :meth:`SqlQueueUnit.save_delivery`)."""
+
+
+_TRAVEL = cast(Table, TravelCostRow.__table__)
+_ROBOTS = cast(Table, RobotRow.__table__)
+_SELECT_EVENTS = select(*_EVENTS.c)
+_TRAVEL_COSTS = select(*_TRAVEL.c)
+_ROBOT_ROOMS = select(_ROBOTS.c.id, _ROBOTS.c.believed_room)
+_ROBOT_EXISTS = select(_ROBOTS.c.id).where(_ROBOTS.c.id == bindparam("robot_id"))
+_SAVES: dict[tuple[str, ...], Update] = {}
+"""``UPDATE deliveries`` of these management columns, one statement per set of columns
+(built once: a statement reused is not analysed again)."""
+
+
+def _save_statement(columns: tuple[str, ...]) -> Update:
+    statement = _SAVES.get(columns)
+    if statement is None:
+        statement = _SAVES[columns] = (
+            update(_DELIVERIES)
+            .where(_D.id == bindparam("key_id"))
+            .values({c: bindparam(f"new_{c}", type_=_D[c].type) for c in columns})
+        )
+    return statement
+
+
+def _travel_upsert(postgres: bool) -> Insert:
+    statement = (postgresql.insert if postgres else sqlite.insert)(_TRAVEL).values(
+        origin=bindparam("origin"),
+        target=bindparam("target"),
+        mean_steps=bindparam("steps"),
+        samples=1,
+    )
+    c = _TRAVEL.c
+    return statement.on_conflict_do_update(
+        index_elements=[c.origin, c.target],
+        set_={
+            "mean_steps": c.mean_steps
+            + (statement.excluded.mean_steps - c.mean_steps) / (c.samples + 1),
+            "samples": c.samples + 1,
+        },
+    )
+
+
+_TRAVEL_UPSERTS = {postgres: _travel_upsert(postgres) for postgres in (False, True)}
+"""An upsert, so two robots learning the same pair at once both count."""
+_ADD_ROBOTS = {
+    postgres: (postgresql.insert if postgres else sqlite.insert)(_ROBOTS)
+    .values(id=bindparam("robot_id"), status="parked", step=0, updated_at=bindparam("now"))
+    .on_conflict_do_nothing(index_elements=[_ROBOTS.c.id])
+    for postgres in (False, True)
+}
+
+
+def _order_of(row: Any) -> Order:
     return Order(**{name: getattr(row, name) for name in ORDER_COLUMNS})
 
 
@@ -97,7 +166,7 @@ def _order_columns(order: Order) -> dict[str, Any]:
     return {name: getattr(order, name) for name in ORDER_COLUMNS}
 
 
-def _to_delivery(row: DeliveryRow) -> Delivery:
+def _to_delivery(row: Any) -> Delivery:
     return Delivery(
         id=row.id,
         order=_order_of(row),
@@ -128,6 +197,30 @@ def _to_delivery(row: DeliveryRow) -> Delivery:
     )
 
 
+_MANAGEMENT_COLUMNS = (
+    "status",
+    "priority",
+    "feedback",
+    "feedback_at",
+    "hold_until",
+    "hold_started_at",
+    "checkpoint",
+    "module_index",
+    "sequence",
+    "library_version",
+    "next_room",
+    "late",
+    "attempts",
+    "failure_reason",
+    "finished_at",
+    "robot_id",
+    "lease_token",
+    "lease_expires_at",
+    "suspended",
+    "updated_at",
+)
+
+
 def _management_fields(d: Delivery) -> dict[str, Any]:
     """The columns a save writes (the user's fields never change after submission)."""
     return {
@@ -154,7 +247,7 @@ def _management_fields(d: Delivery) -> dict[str, Any]:
     }
 
 
-def _to_event(row: DeliveryEventRow) -> EventRecord:
+def _to_event(row: Any) -> EventRecord:
     return EventRecord(
         id=row.id,
         delivery_id=row.delivery_id,
@@ -183,20 +276,22 @@ class SqlQueueUnit:
     def __init__(self, session: AsyncSession, *, postgres: bool) -> None:
         self.session = session
         self._postgres = postgres
-        # The rows this unit loaded, held for its lifetime: the session's identity map
-        # holds rows weakly, and a save of a delivery read earlier would read it again.
-        self._loaded: dict[int, DeliveryRow] = {}
+        # What the database holds of each delivery this unit read or wrote (its
+        # management columns): a save writes only the columns that differ, and a save of
+        # a delivery read earlier needs no read of its own.
+        self._loaded: dict[int, dict[str, Any]] = {}
 
     async def _rows(
-        self, statement: Select[DeliveryRow], *, lock: bool = False, skip: bool = False
-    ) -> list[DeliveryRow]:
+        self, statement: Select[Any], *, lock: bool = False, skip: bool = False
+    ) -> list[Delivery]:
         if lock and self._postgres:
             statement = statement.with_for_update(skip_locked=skip)
-        # populate_existing: a row read earlier in this unit is refreshed by a locking read.
-        result = await self.session.scalars(statement.execution_options(populate_existing=True))
-        rows = list(result)
-        self._loaded.update((row.id, row) for row in rows)
-        return rows
+        result = await self.session.execute(statement)
+        deliveries = []
+        for row in result:
+            self._loaded[row.id] = {name: getattr(row, name) for name in _MANAGEMENT_COLUMNS}
+            deliveries.append(_to_delivery(row))
+        return deliveries
 
     async def add_delivery(self, delivery: Delivery) -> Delivery:
         return (await self.add_deliveries([delivery]))[0]
@@ -222,45 +317,49 @@ class SqlQueueUnit:
         return [replace(d, id=i) for d, i in zip(deliveries, ids, strict=True)]
 
     async def get_delivery(self, delivery_id: int, *, for_update: bool = False) -> Delivery | None:
-        rows = await self._rows(
-            select(DeliveryRow).where(DeliveryRow.id == delivery_id), lock=for_update
-        )
-        return _to_delivery(rows[0]) if rows else None
+        rows = await self._rows(_SELECT_DELIVERIES.where(_D.id == delivery_id), lock=for_update)
+        return rows[0] if rows else None
 
     async def save_delivery(self, delivery: Delivery) -> None:
-        row = self._loaded.get(delivery.id) or await self.session.get(DeliveryRow, delivery.id)
-        if row is None:
+        values = _management_fields(delivery)
+        loaded = self._loaded.get(delivery.id)
+        changed = values if loaded is None else {k: v for k, v in values.items() if loaded[k] != v}
+        if not changed:
+            return
+        result = await self.session.execute(
+            _save_statement(tuple(changed)),
+            {"key_id": delivery.id, **{f"new_{c}": v for c, v in changed.items()}},
+        )
+        if cast(Any, result).rowcount != 1:
             raise KeyError(f"delivery {delivery.id} was never added")
-        for name, value in _management_fields(delivery).items():
-            setattr(row, name, value)
-        # no flush: the unit of work writes changed rows at the next query or the commit
+        self._loaded[delivery.id] = values
 
     async def list_deliveries(self, query: DeliveryQuery) -> list[Delivery]:
         q = query
-        statement = select(DeliveryRow)
+        statement = _SELECT_DELIVERIES
         if q.user_id is not None:
-            statement = statement.where(DeliveryRow.user_id == q.user_id)
+            statement = statement.where(_D.user_id == q.user_id)
         if q.status is not None:
-            statement = statement.where(DeliveryRow.status == q.status)
+            statement = statement.where(_D.status == q.status)
         if q.command is not None:
-            statement = statement.where(DeliveryRow.command == q.command)
+            statement = statement.where(_D.command == q.command)
         if q.from_room is not None:
-            statement = statement.where(DeliveryRow.from_room == q.from_room)
+            statement = statement.where(_D.from_room == q.from_room)
         if q.to_room is not None:
-            statement = statement.where(DeliveryRow.to_room == q.to_room)
+            statement = statement.where(_D.to_room == q.to_room)
         if q.since is not None:
-            statement = statement.where(DeliveryRow.created_at >= q.since)
+            statement = statement.where(_D.created_at >= q.since)
         if q.until is not None:
-            statement = statement.where(DeliveryRow.created_at < q.until)
+            statement = statement.where(_D.created_at < q.until)
         if q.note_contains is not None:
             # lower() folds ASCII letters on both databases (PostgreSQL also others)
             statement = statement.where(
-                func.lower(DeliveryRow.note).contains(ascii_lower(q.note_contains), autoescape=True)
+                func.lower(_D.note).contains(ascii_lower(q.note_contains), autoescape=True)
             )
         if q.before_id is not None:
-            statement = statement.where(DeliveryRow.id < q.before_id)
-        statement = statement.order_by(DeliveryRow.id.desc()).limit(q.limit).offset(q.offset)
-        return [_to_delivery(r) for r in await self._rows(statement)]
+            statement = statement.where(_D.id < q.before_id)
+        statement = statement.order_by(_D.id.desc()).limit(q.limit).offset(q.offset)
+        return await self._rows(statement)
 
     async def pickup_times(self, delivery_ids: Collection[int]) -> dict[int, datetime]:
         ids = sorted(set(delivery_ids))
@@ -284,29 +383,20 @@ class SqlQueueUnit:
         return [QueueEntry(row[0], Order(*row[1:end]), *row[end:]) for row in result]
 
     async def held_by(self, robot_id: str) -> list[Delivery]:
-        rows = await self._rows(
-            select(DeliveryRow)
-            .where(DeliveryRow.robot_id == robot_id, DeliveryRow.status.in_(_OPEN))
-            .order_by(DeliveryRow.id),
+        return await self._rows(
+            _SELECT_DELIVERIES.where(_D.robot_id == robot_id, _D.status.in_(_OPEN)).order_by(_D.id),
             lock=True,
         )
-        return [_to_delivery(r) for r in rows]
 
     async def claim_candidate(self, delivery_id: int, now: datetime) -> Delivery | None:
         # The claimability test is repeated under the lock: another robot may have taken
         # the row between the ranking read and this statement.
         rows = await self._rows(
-            select(DeliveryRow).where(
-                DeliveryRow.id == delivery_id,
+            _SELECT_DELIVERIES.where(
+                _D.id == delivery_id,
                 or_(
-                    and_(
-                        DeliveryRow.status == DeliveryStatus.QUEUED,
-                        DeliveryRow.robot_id.is_(None),
-                    ),
-                    and_(
-                        DeliveryRow.status == DeliveryStatus.ACTIVE,
-                        DeliveryRow.lease_expires_at <= now,
-                    ),
+                    and_(_D.status == DeliveryStatus.QUEUED, _D.robot_id.is_(None)),
+                    and_(_D.status == DeliveryStatus.ACTIVE, _D.lease_expires_at <= now),
                 ),
             ),
             lock=True,
@@ -318,41 +408,32 @@ class SqlQueueUnit:
             self.session, [delivery_id]
         ):
             return None  # set aside at a door that is still closed
-        return _to_delivery(rows[0])
+        return rows[0]
 
     async def queued_at(self, room: str) -> list[Delivery]:
-        rows = await self._rows(
-            select(DeliveryRow)
-            .where(
-                DeliveryRow.next_room == room,
-                DeliveryRow.status == DeliveryStatus.QUEUED,
-                DeliveryRow.robot_id.is_(None),
-            )
-            .order_by(DeliveryRow.id)
+        return await self._rows(
+            _SELECT_DELIVERIES.where(
+                _D.next_room == room,
+                _D.status == DeliveryStatus.QUEUED,
+                _D.robot_id.is_(None),
+            ).order_by(_D.id)
         )
-        return [_to_delivery(r) for r in rows]
 
     async def held_and_expired(
         self, robot_id: str, now: datetime
     ) -> tuple[list[Delivery], list[Delivery]]:
         rows = await self._rows(
-            select(DeliveryRow)
-            .where(
+            _SELECT_DELIVERIES.where(
                 or_(
-                    and_(DeliveryRow.robot_id == robot_id, DeliveryRow.status.in_(_OPEN)),
-                    and_(
-                        DeliveryRow.status == DeliveryStatus.WAITING,
-                        DeliveryRow.hold_until <= now,
-                    ),
+                    and_(_D.robot_id == robot_id, _D.status.in_(_OPEN)),
+                    and_(_D.status == DeliveryStatus.WAITING, _D.hold_until <= now),
                 )
-            )
-            .order_by(DeliveryRow.id),
+            ).order_by(_D.id),
             lock=True,
         )
         held: list[Delivery] = []
         expired: list[Delivery] = []
-        for row in rows:
-            d = _to_delivery(row)  # one object in both lists
+        for d in rows:  # one object in both lists
             if d.robot_id == robot_id and d.status in OPEN_STATUSES:
                 held.append(d)
             if (
@@ -386,12 +467,11 @@ class SqlQueueUnit:
     async def events_for(
         self, delivery_id: int, *, limit: int = 1000, before: int | None = None
     ) -> list[EventRecord]:
-        query = select(DeliveryEventRow).where(DeliveryEventRow.delivery_id == delivery_id)
+        c = _EVENTS.c
+        query = _SELECT_EVENTS.where(c.delivery_id == delivery_id)
         if before is not None:
-            query = query.where(DeliveryEventRow.id < before)
-        rows = await self.session.scalars(
-            query.order_by(DeliveryEventRow.id.desc()).limit(max(0, limit))
-        )
+            query = query.where(c.id < before)
+        rows = await self.session.execute(query.order_by(c.id.desc()).limit(max(0, limit)))
         return [_to_event(r) for r in reversed(rows.all())]
 
     async def events_since(self, after_id: int, *, limit: int = 1000) -> list[EventRecord]:
@@ -463,36 +543,19 @@ class SqlQueueUnit:
         return _to_library(row)
 
     async def travel_costs(self) -> dict[tuple[str, str], TravelStat]:
-        rows = await self.session.scalars(select(TravelCostRow))
+        rows = await self.session.execute(_TRAVEL_COSTS)
         return {(r.origin, r.target): TravelStat(r.mean_steps, r.samples) for r in rows}
 
     async def record_travel(self, origin: str, target: str, steps: float) -> None:
-        # An upsert, so two robots learning the same pair at once both count.
-        dialect_insert = postgresql.insert if self._postgres else sqlite.insert
-        statement = dialect_insert(TravelCostRow).values(
-            origin=origin, target=target, mean_steps=steps, samples=1
+        await self.session.execute(
+            _TRAVEL_UPSERTS[self._postgres], {"origin": origin, "target": target, "steps": steps}
         )
-        statement = statement.on_conflict_do_update(
-            index_elements=[TravelCostRow.origin, TravelCostRow.target],
-            set_={
-                "mean_steps": TravelCostRow.mean_steps
-                + (statement.excluded.mean_steps - TravelCostRow.mean_steps)
-                / (TravelCostRow.samples + 1),
-                "samples": TravelCostRow.samples + 1,
-            },
-        )
-        await self.session.execute(statement)
 
     async def ensure_robot(self, robot_id: str, now: datetime) -> None:
-        exists = await self.session.scalar(select(RobotRow.id).where(RobotRow.id == robot_id))
+        exists = await self.session.scalar(_ROBOT_EXISTS, {"robot_id": robot_id})
         if exists is not None:
             return
-        dialect_insert = postgresql.insert if self._postgres else sqlite.insert
-        await self.session.execute(
-            dialect_insert(RobotRow)
-            .values(id=robot_id, status="parked", step=0, updated_at=now)
-            .on_conflict_do_nothing(index_elements=[RobotRow.id])
-        )
+        await self.session.execute(_ADD_ROBOTS[self._postgres], {"robot_id": robot_id, "now": now})
 
     async def record_etas(
         self, etas: Mapping[int, tuple[datetime | None, datetime | None]]
@@ -525,7 +588,7 @@ class SqlQueueUnit:
         )
 
     async def robot_rooms(self) -> dict[str, str | None]:
-        result = await self.session.execute(select(RobotRow.id, RobotRow.believed_room))
+        result = await self.session.execute(_ROBOT_ROOMS)
         return {robot_id: room for robot_id, room in result}
 
     async def save_robot(
