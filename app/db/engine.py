@@ -25,7 +25,7 @@ from sqlalchemy.ext.asyncio import (
     create_async_engine,
 )
 
-from app.db import sqlite_driver
+from app.db import json_text, sqlite_driver
 
 SQLITE_BUSY_TIMEOUT_MS = 30_000
 
@@ -78,6 +78,7 @@ def _make_engine(url: str, *, immediate: bool, echo: bool = False) -> AsyncEngin
                     return await sqlite_driver.connect(path)
 
                 kwargs["async_creator"] = _connect
+        kwargs["json_serializer"] = json_text.dumps  # a snapshot's trail, faster
         engine = create_async_engine(url, **kwargs)
         _install_sqlite_pragmas(engine, immediate=immediate)
         return engine
