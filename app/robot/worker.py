@@ -578,11 +578,12 @@ class RobotWorker:
     async def _apply_doors(self, *, force: bool = False) -> None:
         if self._door_wishes is None or self.sim is None:
             return
-        now = self._now_s()
         poll = self.config.doors_poll_s
-        if not force and poll is not None and now - self._last_doors < poll:
-            return
-        self._last_doors = now
+        if poll is not None:  # else every step: no clock read
+            now = self._now_s()
+            if not force and now - self._last_doors < poll:
+                return
+            self._last_doors = now
         wishes = await self._door_wishes()
         for room, open_ in wishes.items():
             if self._doors.get(room) != open_:
@@ -644,7 +645,10 @@ class RobotWorker:
         self.session = None
 
     def _task(self, delivery_id: int) -> TaskStats:
-        return self.stats.tasks.setdefault(delivery_id, TaskStats())
+        stats = self.stats.tasks.get(delivery_id)  # every step: no new record unless needed
+        if stats is None:
+            stats = self.stats.tasks[delivery_id] = TaskStats()
+        return stats
 
     # ----------------------------------------------------------------------------------
     # parking, saving, telemetry
