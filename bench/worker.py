@@ -13,16 +13,25 @@ round is also split into its simulator steps and the rest (modules, planner, dat
 the loop's CPU time (best round; it moves far less with the machine's load than wall
 time) and its SQL statements and transactions are counted too.  The last line of stdout
 is JSON with the figures.
+
+``--parts`` prints instead where the loop's CPU time goes: each part's process CPU time
+(the simulator's steps, the behaviour networks, the queue's reports, claims and
+heartbeats, the robot's row and snapshot saves, the worker's own bookkeeping), best
+round of ``--rounds``, in microseconds per step of the delivery.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import functools
+import inspect
 import json
 import logging
 import os
 import time
+from collections import defaultdict
+from collections.abc import Callable
 from typing import Any
 
 from sqlalchemy import event
@@ -31,8 +40,10 @@ from sqlalchemy.engine import Engine
 from app.core.percept import MotorCommand
 from app.experiments.runner import run_scenario, tasks_from_pairs
 from app.robot import Simulator, load_world
+from app.robot.driver import ModuleSession
 from app.robot.sim import StepResult
 from app.robot.worker import RobotWorker, WorkerStats
+from app.scheduler.service import QueueService
 
 _commands: list[MotorCommand] = []
 _in_simulator = [0.0]  # seconds the loop spent in Simulator.step this round
@@ -76,11 +87,102 @@ def _recording_step(self: Simulator, command: MotorCommand) -> StepResult:
         _in_simulator[0] += time.perf_counter() - started
 
 
+_PARTS: list[tuple[type, str, str]] = [
+    (Simulator, "step", "simulator step"),
+    (ModuleSession, "decide", "behaviour networks (ModuleSession.decide)"),
+    (ModuleSession, "__init__", "a module's new controller (ModuleSession)"),
+    (QueueService, "report", "reports (QueueService.report, with the snapshot)"),
+    (QueueService, "claim", "claims (QueueService.claim)"),
+    (QueueService, "heartbeat", "lease renewals (QueueService.heartbeat)"),
+    (RobotWorker, "_save", "robot row saves of their own"),
+    (Simulator, "snapshot", "snapshots (Simulator.snapshot)"),
+]
+
+
+def _parts(rounds: int) -> None:
+    """Each part's CPU time (own: a part inside another counts for itself only)."""
+    spent: dict[str, float] = defaultdict(float)
+    calls: dict[str, int] = defaultdict(int)
+    inner: list[float] = []
+
+    def timed(label: str, f: Callable[..., Any]) -> Callable[..., Any]:
+        def account(started: float) -> None:
+            took = time.process_time() - started
+            nested = inner.pop()
+            spent[label] += took - nested
+            calls[label] += 1
+            if inner:
+                inner[-1] += took
+
+        if inspect.iscoroutinefunction(f):
+
+            @functools.wraps(f)
+            async def coroutine(*args: Any, **kwargs: Any) -> Any:
+                started = time.process_time()
+                inner.append(0.0)
+                try:
+                    return await f(*args, **kwargs)
+                finally:
+                    account(started)
+
+            return coroutine
+
+        @functools.wraps(f)
+        def function(*args: Any, **kwargs: Any) -> Any:
+            started = time.process_time()
+            inner.append(0.0)
+            try:
+                return f(*args, **kwargs)
+            finally:
+                account(started)
+
+        return function
+
+    for cls, name, label in _PARTS:
+        setattr(cls, name, timed(label, getattr(cls, name)))
+    best: tuple[float, dict[str, float], dict[str, int], int] | None = None
+    for _ in range(rounds):
+        spent.clear()
+        calls.clear()
+        RobotWorker.run = _counted_run  # type: ignore[method-assign]
+        try:
+            result = asyncio.run(run_scenario(tasks_from_pairs([("room2", "room1")]), seed=1))
+        finally:
+            RobotWorker.run = _run  # type: ignore[method-assign]
+        if best is None or _loop["cpu_s"] < best[0]:
+            best = (_loop["cpu_s"], dict(spent), dict(calls), result.total_steps)
+    assert best is not None
+    cpu, parts, counts, steps = best
+    rest = cpu - sum(parts.values())
+    print(f"delivery room2->room1: {steps} steps; loop CPU, best of {rounds} rounds, us/step")
+    for label, seconds in sorted(parts.items(), key=lambda kv: -kv[1]):
+        print(f"{label:52s} {counts[label]:5d} calls {seconds / steps * 1e6:7.1f}")
+    rest_label = "the rest (worker, runner, event loop, driver thread)"
+    print(f"{rest_label:52s} {'':11s} {rest / steps * 1e6:7.1f}")
+    print(f"{'whole loop':52s} {'':11s} {cpu / steps * 1e6:7.1f}")
+    print(
+        json.dumps(
+            {
+                "bench": "worker_parts",
+                "steps": steps,
+                "loop_cpu_us_per_step": round(cpu / steps * 1e6, 1),
+                "parts_us_per_step": {k: round(v / steps * 1e6, 1) for k, v in parts.items()},
+                "rest_us_per_step": round(rest / steps * 1e6, 1),
+                "load_average_1min": round(os.getloadavg()[0], 2),
+            }
+        )
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--parts", action="store_true", help="where the loop's CPU time goes")
     args = parser.parse_args()
     logging.disable(logging.INFO)
+    if args.parts:
+        _parts(args.rounds)
+        return
     world = load_world()
     loop_rates: list[float] = []
     sim_rates: list[float] = []
