@@ -123,10 +123,17 @@ class FusedConnection(aiosqlite.Connection):
         first statement; a transaction that runs none begins and commits nothing."""
         self._begin = sql
 
+    _in_flight = 0
+    """Hand-offs sent and not yet answered (one, unless a caller was cancelled)."""
+
     async def run(self, fn: Any, sql: str, parameters: Any) -> _Outcome:
         """``fn(sqlite_connection, begin, sql, parameters)`` in the driver's thread."""
         begin, self._begin = self._begin, None
-        return await self._execute(fn, self._conn, begin, sql, parameters)  # type: ignore[no-untyped-call,no-any-return]
+        self._in_flight += 1
+        try:
+            return await self._execute(fn, self._conn, begin, sql, parameters)  # type: ignore[no-untyped-call,no-any-return]
+        finally:
+            self._in_flight -= 1
 
     async def commit(self) -> None:
         if self._begin is not None:  # begun but nothing run: nothing to commit
@@ -138,9 +145,10 @@ class FusedConnection(aiosqlite.Connection):
         self._begin = None
         # The pool rolls back every connection it takes back, most of them just after
         # their commit.  ``in_transaction`` is SQLite's own flag (no I/O), and between
-        # two hand-offs the thread does nothing with this connection.
+        # two hand-offs the thread does nothing with this connection; with one still
+        # under way (its caller cancelled), the rollback queues behind it as before.
         db = self._connection
-        if db is not None and not db.in_transaction:
+        if db is not None and self._in_flight == 0 and not db.in_transaction:
             return
         await super().rollback()
 
