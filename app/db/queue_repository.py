@@ -114,6 +114,7 @@ _SELECT_EVENTS = select(*_EVENTS.c)
 _TRAVEL_COSTS = select(*_TRAVEL.c)
 _ROBOT_ROOMS = select(_ROBOTS.c.id, _ROBOTS.c.believed_room)
 _ROBOT_EXISTS = select(_ROBOTS.c.id).where(_ROBOTS.c.id == bindparam("robot_id"))
+_SAVES_KEPT = 512
 _SAVES: dict[tuple[str, ...], Update] = {}
 """``UPDATE deliveries`` of these management columns, one statement per set of columns
 (built once: a statement reused is not analysed again)."""
@@ -122,11 +123,13 @@ _SAVES: dict[tuple[str, ...], Update] = {}
 def _save_statement(columns: tuple[str, ...]) -> Update:
     statement = _SAVES.get(columns)
     if statement is None:
-        statement = _SAVES[columns] = (
+        statement = (
             update(_DELIVERIES)
             .where(_D.id == bindparam("key_id"))
             .values({c: bindparam(f"new_{c}", type_=_D[c].type) for c in columns})
         )
+        if len(_SAVES) < _SAVES_KEPT:  # a handful of sets in practice; never unbounded
+            _SAVES[columns] = statement
     return statement
 
 
