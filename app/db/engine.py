@@ -5,7 +5,9 @@ transactions that take the database lock up front (``BEGIN IMMEDIATE``) so that
 concurrent writers queue behind the lock instead of failing half-way with
 "database is locked".  Reads go through a second engine whose transactions begin
 deferred, so the dashboard's reads never wait for the robot's writes (WAL lets
-them run side by side).  On PostgreSQL both are the same engine.
+them run side by side).  On PostgreSQL both are the same engine.  A SQLite file's
+connections hand each statement to the driver's thread once, not four times
+(:mod:`app.db.sqlite_driver`).
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ from sqlalchemy.ext.asyncio import (
     async_sessionmaker,
     create_async_engine,
 )
+
+from app.db import json_text, sqlite_driver
 
 SQLITE_BUSY_TIMEOUT_MS = 30_000
 
@@ -48,7 +52,12 @@ def _install_sqlite_pragmas(engine: AsyncEngine, *, immediate: bool) -> None:
 
     @event.listens_for(engine.sync_engine, "begin")
     def _on_begin(conn: Any) -> None:
-        conn.exec_driver_sql("BEGIN IMMEDIATE" if immediate else "BEGIN")
+        begin = "BEGIN IMMEDIATE" if immediate else "BEGIN"
+        driver = conn.connection.driver_connection
+        if isinstance(driver, sqlite_driver.FusedConnection):
+            driver.begin_with_next(begin)  # sent with the transaction's first statement
+        else:
+            conn.exec_driver_sql(begin)
 
 
 def _make_engine(url: str, *, immediate: bool, echo: bool = False) -> AsyncEngine:
@@ -61,6 +70,15 @@ def _make_engine(url: str, *, immediate: bool, echo: bool = False) -> AsyncEngin
         if database and database != ":memory:":
             # Many concurrent requests read at once (WAL lets them); the writer is one.
             kwargs.update(pool_size=32 if not immediate else 4, max_overflow=32)
+            if not parsed.query:
+                # One hand-off to the driver's thread a statement (app/db/sqlite_driver.py).
+                path = str(Path(database).absolute())
+
+                async def _connect() -> Any:
+                    return await sqlite_driver.connect(path)
+
+                kwargs["async_creator"] = _connect
+        kwargs["json_serializer"] = json_text.dumps  # a snapshot's trail, faster
         engine = create_async_engine(url, **kwargs)
         _install_sqlite_pragmas(engine, immediate=immediate)
         return engine
