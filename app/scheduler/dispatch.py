@@ -38,7 +38,7 @@ from app.scheduler.adjustment import (
 )
 from app.scheduler.at_risk import needs_history, risk_events, was_at_risk
 from app.scheduler.errors import BrokenInvariant
-from app.scheduler.estimates import CORRIDOR, LegKind, MapPrior, TravelCosts
+from app.scheduler.estimates import CORRIDOR, LegKind, MapPrior, TravelCosts, way_in_after
 from app.scheduler.model import (
     Delivery,
     DeliveryStatus,
@@ -55,9 +55,11 @@ from app.scheduler.ranking import Positions, Ranking, entry_of
 from app.scheduler.sequencing import (
     EXACT_LIMIT,
     HORIZON,
+    Eq34,
     OpenTask,
     SequencePlan,
     gains_over,
+    greedy_order,
     plan_of_order,
     plan_sequence,
 )
@@ -67,6 +69,10 @@ from app.scheduler.views import Assignment
 LOOKAHEAD = max(EXACT_LIMIT, HORIZON) + 1
 """Optimise mode: at most this many tasks (the robot's and the top ready ones) are planned;
 one more than the exact limit, so a longer queue is planned with the horizon."""
+
+WAY_IN_EVENTS = 32
+"""How many of a task's latest events are read for the way the robot came into a room
+(a delivery's claim and its modules fit; the way in is unknown if its claim is older)."""
 
 
 def held_task(d: Delivery, *, current: bool) -> HeldTask:
@@ -145,6 +151,7 @@ class Dispatch:
     _ranked: dict[int, QueueEntry] | None = None
     _shared: bool | None = None
     _left: dict[int, str] | None = None
+    _way_in: tuple[str | None] | None = None
 
     # -----------------------------------------------------------------------------------
     # The ranking, computed once
@@ -334,6 +341,39 @@ class Dispatch:
                     )
         return self._left
 
+    async def way_in(self, current: Delivery | None = None) -> str | None:
+        """The way the robot came into the room it is in (the room its last leg left, or
+        the corridor), from the events of the task it last worked on; None when unknown.
+
+        That task is the one of the robot's latest ``module_done`` in this decision's
+        events (the report being decided on), else ``current``.
+        """
+        if self._way_in is None:
+            self._way_in = (await self._find_way_in(current),)
+        return self._way_in[0]
+
+    async def _find_way_in(self, current: Delivery | None) -> str | None:
+        room = self.robot_room
+        if room is None or room == CORRIDOR:
+            return None
+        delivery_id = None if current is None else current.id
+        for e in reversed(self.events):
+            if e.kind is EventKind.MODULE_DONE and e.robot_id == self.robot_id:
+                delivery_id = e.delivery_id
+                break
+        if delivery_id is None:
+            return None
+        stored = await self.unit.events_for(delivery_id, limit=WAY_IN_EVENTS)
+        history: list[tuple[str, Mapping[str, Any]]] = [(r.kind, r.data) for r in stored]
+        history += [(e.kind.value, e.data) for e in self.events if e.delivery_id == delivery_id]
+        last_room = None
+        for kind, data in history:
+            if kind in (EventKind.MODULE_DONE.value, EventKind.CLAIMED.value):
+                last_room = data.get("robot_room")
+        if last_room != room:
+            return None  # the robot has moved since: where from is not known here
+        return way_in_after(history)
+
     def renew(self, held: Sequence[Delivery]) -> None:
         """Renew the lease of every open task the robot holds."""
         for d in held:
@@ -378,11 +418,14 @@ class Dispatch:
             candidate.suspended = False
             if before is not None:
                 self.events.append(before)
-            self.events.append(
-                candidate.claimed(
-                    self.robot_id, self.robot_room, position, components.to_json(), self.now
-                )
+            claimed = candidate.claimed(
+                self.robot_id, self.robot_room, position, components.to_json(), self.now
             )
+            # the way the robot came into its room: a chained task's first costs depend on it
+            way_in = await self.way_in()
+            if way_in is not None:
+                claimed = replace(claimed, data={**claimed.data, "way_in": way_in})
+            self.events.append(claimed)
             why = "taken_over" if taken_over else reason
             assignment = self.take(candidate, why)
             await self.save([candidate])
@@ -519,6 +562,7 @@ class Dispatch:
         rank: int,
         *,
         current: bool,
+        submitted: int = 0,
     ) -> OpenTask:
         if d.sequence is None:
             raise unplanned(d)
@@ -532,6 +576,8 @@ class Dispatch:
             critical=d.feedback is FeedbackKind.CRITICAL,
             minor=d.feedback is FeedbackKind.MINOR,
             current=current,
+            from_room=d.order.from_room,
+            submitted=submitted,
         )
 
     async def _plans(
@@ -556,24 +602,27 @@ class Dispatch:
         if not known:
             return None
         last = len(positions) + 1
-        tasks = [
-            self._open_task(d, positions.get(d.id, (last, None, None))[0], current=d is current)
-            for d in known.values()
-        ]
+        tasks = []
+        for d in known.values():
+            placed = positions.get(d.id)
+            rank, submitted = (last, last) if placed is None else (placed[0], placed[1].order_rank)
+            tasks.append(self._open_task(d, rank, current=d is current, submitted=submitted))
         place = self.robot_room
+        way_in = await self.way_in(current)
         left = None if current is None else await self._left_room(current)
         if left is not None and current is not None:
             # On a leg in the corridor: every task is estimated from the room the robot
             # left, the current one as if its leg had not begun (the way out is spent
             # whatever comes next), not from "the corridor" as if from the start.
             place, navigated = left
+            way_in = None  # the way into the room it left is not looked up
             if navigated:
                 tasks = [
                     replace(t, module_index=t.module_index - 1) if t.id == current.id else t
                     for t in tasks
                 ]
         costs = TravelCosts(await self.unit.travel_costs(), self.prior)
-        plan = plan_sequence(tasks, place, costs)
+        plan = plan_sequence(tasks, place, costs, way_in=way_in)
         # Going on: the current task first, then the order of the robot's last plan (its
         # estimates say when each is delivered), new tasks after in Eq (3)-(4) order —
         # with the hard rules (parcel aboard, Critical, Minor) applied.
@@ -587,7 +636,16 @@ class Dispatch:
                 t.rank,
             ),
         )
-        going_on = plan_of_order(tasks, [t.id for t in going], place, costs)
+        going_on = plan_of_order(tasks, [t.id for t in going], place, costs, way_in)
+        if current is None:
+            # A fresh claim: nothing is begun, so going on is also what no adjustment
+            # would do from here (its greedy re-rank by Eq 3-4, the robot where each task
+            # ends) when the estimates say that is better.
+            w = self.weights
+            greedy = greedy_order(tasks, place, costs, Eq34(w.alpha, w.beta, w.lam), way_in)
+            off = plan_of_order(tasks, greedy, place, costs, way_in)
+            if off.objective.key() < going_on.objective.key():
+                going_on = off
         return plan, going_on, known
 
     async def _left_room(self, current: Delivery) -> tuple[str, bool] | None:

@@ -12,9 +12,10 @@ Pure: no I/O, no clock.  Steps convert to seconds with the planner's ``step_s``.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from enum import StrEnum
+from typing import Any
 
 from app.core.modules import CORRIDOR as CORRIDOR
 from app.core.modules import ModuleName
@@ -37,6 +38,10 @@ PRIOR_WEIGHT = 1.0
 
 UNKNOWN_PLACE = "unknown"
 
+WAY_IN_WEIGHT = 1.0
+"""How many observations the room-only estimate counts as against the mean of the same
+leg (or search) after one way into the room (see :meth:`TravelCosts.leg`)."""
+
 LEG_PRIOR_STEPS = PRIOR_STEPS[ModuleName.NAVIGATE] + PRIOR_STEPS[ModuleName.GO_TO_ROOM]
 """A leg (leave a room, go to another) when the map says nothing about it."""
 
@@ -54,15 +59,54 @@ class LegKind(StrEnum):
     """A pick-up after a leg into the room (the robot starts at the door)."""
 
 
-def leg_key(kind: LegKind, came_from: str, room: str) -> tuple[str, str]:
-    """The learned-cost key of a leg from ``came_from`` to ``room``."""
-    return (f"{kind.value}:{came_from}", room)
+def leg_key(kind: LegKind, came_from: str, room: str, way_in: str | None = None) -> tuple[str, str]:
+    """The learned-cost key of a leg from ``came_from`` to ``room``; with ``way_in``, of
+    the same leg when the robot had come into ``came_from`` from there (``kind:A<W``)."""
+    origin = f"{kind.value}:{came_from}"
+    return (origin if way_in is None else f"{origin}<{way_in}", room)
 
 
-def find_key(room: str, *, chained: bool) -> tuple[str, str]:
-    """The learned-cost key of finding a parcel in ``room`` (chained or after a leg)."""
+def find_key(room: str, *, chained: bool, way_in: str | None = None) -> tuple[str, str]:
+    """The learned-cost key of finding a parcel in ``room`` (chained or after a leg);
+    with ``way_in``, after coming into ``room`` from there."""
     kind = LegKind.CHAINED if chained else LegKind.FOUND
-    return (f"{kind.value}:{room}", ModuleName.FIND_OBJECT.value)
+    origin = f"{kind.value}:{room}"
+    return (origin if way_in is None else f"{origin}<{way_in}", ModuleName.FIND_OBJECT.value)
+
+
+KEY_CHARS = 32
+"""The longest place a learned cost is stored under (``travel_costs.origin``): a way-in
+key longer than this (rooms with long names) is not learned, its room-only key is."""
+
+
+def way_in_after(history: Iterable[tuple[str, Mapping[str, Any]]]) -> str | None:
+    """The way the robot came into the room it is in after one task's events.
+
+    ``history`` is the task's events in order, as (kind, data).  The way in is the room
+    a ``navigate`` left before the ``go_to_room`` that brought the robot in (the
+    corridor when that ``go_to_room`` began without one, e.g. from the corridor's
+    start); a claim says the way in the robot had then (``way_in``, when known).  None
+    when unknown (a resume, a take-over, or a claim that did not say).
+    """
+    way: str | None = None
+    left: str | None = None
+    for kind, data in history:
+        if kind in ("claimed", "resumed", "taken_over"):
+            value = data.get("way_in")
+            way = value if isinstance(value, str) else None
+            left = None
+        elif kind == "module_done":
+            module = data.get("module")
+            started = data.get("started_in")
+            if module == ModuleName.NAVIGATE.value:
+                left = started if isinstance(started, str) else None
+            elif module == ModuleName.GO_TO_ROOM.value:
+                came = left if left is not None else started
+                way = came if isinstance(came, str) else None
+                left = None
+            else:
+                left = None
+    return way
 
 
 @dataclass(frozen=True, slots=True)
@@ -125,24 +169,46 @@ class TravelCosts:
                 )
         return prior
 
-    def leg(self, kind: LegKind, came_from: str, room: str) -> float:
+    def _by_way_in(self, base: float, *keys: tuple[str, str]) -> float:
+        """``base`` (a room-only estimate) blended with the first learned way-in key."""
+        for key in keys:
+            stat = self.stats.get(key)
+            if stat is not None and stat.samples > 0:
+                return (WAY_IN_WEIGHT * base + stat.samples * stat.mean_steps) / (
+                    WAY_IN_WEIGHT + stat.samples
+                )
+        return base
+
+    def leg(self, kind: LegKind, came_from: str, room: str, way_in: str | None = None) -> float:
         """Expected steps of leaving ``came_from`` (a room, or the corridor) for ``room``.
 
         Learned per kind (empty, loaded); the other kind's runs count when this one has
         none (the wheels do not know what the gripper holds); the map's prior first.
+        With ``way_in`` (the robot came into ``came_from`` from there: where it stands in
+        the room depends on it), the mean of the leg after that way in, blended with the
+        room-only estimate as if that were :data:`WAY_IN_WEIGHT` observations.
         """
         prior = self.prior.legs.get((came_from, room))
         if prior is None:
             prior = PRIOR_STEPS[ModuleName.GO_TO_ROOM] if came_from == CORRIDOR else LEG_PRIOR_STEPS
         other = LegKind.LOADED if kind is LegKind.EMPTY else LegKind.EMPTY
-        return self._blend(prior, leg_key(kind, came_from, room), leg_key(other, came_from, room))
+        base = self._blend(prior, leg_key(kind, came_from, room), leg_key(other, came_from, room))
+        if way_in is None:
+            return base
+        return self._by_way_in(
+            base, leg_key(kind, came_from, room, way_in), leg_key(other, came_from, room, way_in)
+        )
 
-    def find(self, room: str, *, chained: bool) -> float:
-        """Expected steps of finding a parcel in ``room`` (chained: already inside)."""
+    def find(self, room: str, *, chained: bool, way_in: str | None = None) -> float:
+        """Expected steps of finding a parcel in ``room`` (chained: already inside);
+        with ``way_in``, blended like :meth:`leg`."""
         prior = PRIOR_STEPS[ModuleName.FIND_OBJECT]
-        return self._blend(
+        base = self._blend(
             prior, find_key(room, chained=chained), (room, ModuleName.FIND_OBJECT.value)
         )
+        if way_in is None:
+            return base
+        return self._by_way_in(base, find_key(room, chained=chained, way_in=way_in))
 
     def estimate(self, call: ModuleCall, origin: str | None) -> float:
         """Expected steps of ``call`` started at ``origin`` (prior blended with the mean)."""

@@ -87,7 +87,9 @@ class OpenTask:
     its 0-based place in the Eq (3)-(4) order; ``current`` marks the task the robot
     works on now (its progress in the current subtask counts only if it goes first:
     a task left for another resumes from its checkpoint); ``carried`` that its parcel is
-    in the robot's gripper (derived from the plan position when not given).
+    in the robot's gripper (derived from the plan position when not given);
+    ``from_room`` its pick-up room and ``submitted`` its place in submission order (what
+    :func:`greedy_order` replays Eq (3)-(4) with).
     """
 
     id: int
@@ -100,6 +102,8 @@ class OpenTask:
     minor: bool = False
     held: bool = False
     current: bool = False
+    from_room: str | None = None
+    submitted: int = 0
 
     @property
     def carried(self) -> bool:
@@ -179,24 +183,34 @@ class SequencePlan:
 
 @dataclass(frozen=True, slots=True)
 class Leg:
-    """A task done from a place: its steps, when its pick-up is done, where it ends."""
+    """A task done from a place: its steps, when its pick-up is done, where it ends (and
+    the way it came into that room: the room its last leg left, when known)."""
 
     steps: float
     pickup: float | None
     end: str | None
+    way_in: str | None = None
 
 
 def estimate_task(
-    task: OpenTask, origin: str | None, costs: TravelCosts, *, keep_progress: bool
+    task: OpenTask,
+    origin: str | None,
+    costs: TravelCosts,
+    *,
+    keep_progress: bool,
+    way_in: str | None = None,
 ) -> Leg:
     """The task's remaining work started at ``origin`` (modules the robot skips skipped).
 
-    A ``navigate`` followed by a ``go_to_room`` is one leg, estimated by where it starts
-    and whether a parcel is aboard (:meth:`TravelCosts.leg`); a ``find_object`` by
-    whether the robot came into the room for it or already was there (chained).
+    A ``navigate`` followed by a ``go_to_room`` is one leg, estimated by where it starts,
+    whether a parcel is aboard and the way the robot came into the room it leaves
+    (:meth:`TravelCosts.leg`); a ``find_object`` by whether the robot came into the room
+    for it or already was there (chained), and by its way in.  ``way_in`` is the way the
+    robot came into ``origin`` (None: unknown).
     """
     plan = task.plan
     place = origin
+    came_in = way_in
     total = 0.0
     pickup: float | None = None
     load = load_after(plan, task.checkpoint, task.module_index if keep_progress else 0)
@@ -224,7 +238,8 @@ def estimate_task(
             ):
                 kind = LegKind.LOADED if load > 0 else LegKind.EMPTY
                 room = follows.params["room"]
-                total += costs.leg(kind, place, room)
+                total += costs.leg(kind, place, room, came_in)
+                came_in = place
                 place = room
                 ran_leg = True
                 i += 2
@@ -232,15 +247,21 @@ def estimate_task(
             if in_progress and _arrived(call, place):
                 pass  # the robot is already where this module leads
             elif call.module == _FIND_OBJECT and place is not None:
-                total += costs.find(place, chained=skipped or not (ran_leg or i > 0))
+                total += costs.find(
+                    place, chained=skipped or not (ran_leg or i > 0), way_in=came_in
+                )
             else:
                 total += costs.estimate(call, place)
+            if call.module == _GO_TO_ROOM and call.params.get("room") != place:
+                came_in = place if place == CORRIDOR else None
+            elif call.module == _NAVIGATE:
+                came_in = None
             place = place_after(call, place)
             load += GRIP_DELTA.get(call.module, 0)
             if pickup is None and call.module == _FIND_OBJECT:
                 pickup = total
             i += 1
-    return Leg(total, pickup, place)
+    return Leg(total, pickup, place, came_in)
 
 
 def _arrived(call: ModuleCall, place: str | None) -> bool:
@@ -252,49 +273,62 @@ def _arrived(call: ModuleCall, place: str | None) -> bool:
     return call.module == _NAVIGATE and place == CORRIDOR
 
 
+_Place = tuple[str | None, str | None]
+"""Where a task can start: a room, and the way the robot came into it (None: unknown)."""
+
+
 class _Table:
     """Every task's leg from every place it can start at, by index (the search's data)."""
 
     def __init__(
-        self, tasks: Sequence[OpenTask], robot_room: str | None, costs: TravelCosts
+        self,
+        tasks: Sequence[OpenTask],
+        robot_room: str | None,
+        costs: TravelCosts,
+        way_in: str | None = None,
     ) -> None:
         self.tasks = list(tasks)
         n = len(self.tasks)
         self.first: list[Leg | None] = [
-            estimate_task(t, robot_room, costs, keep_progress=True)
+            estimate_task(t, robot_room, costs, keep_progress=True, way_in=way_in)
             if t.current and t.module_index > 0
             else None
             for t in self.tasks
         ]
-        # Every place a task can start at: the robot's room and where tasks end.
-        places: list[str | None] = [robot_room]
-        legs: dict[str | None, list[Leg]] = {}
-        pending: list[str | None] = [robot_room]
+        # Every place a task can start at: the robot's room (with the way it came in)
+        # and where tasks end (with theirs).
+        here: _Place = (robot_room, way_in)
+        places: list[_Place] = [here]
+        legs: dict[_Place, list[Leg]] = {}
+        pending: list[_Place] = [here]
         for first in self.first:
-            if first is not None and first.end not in places:
-                places.append(first.end)
-                pending.append(first.end)
+            if first is not None and (first.end, first.way_in) not in places:
+                places.append((first.end, first.way_in))
+                pending.append((first.end, first.way_in))
         while pending:
             place = pending.pop()
-            legs[place] = [estimate_task(t, place, costs, keep_progress=False) for t in self.tasks]
+            legs[place] = [
+                estimate_task(t, place[0], costs, keep_progress=False, way_in=place[1])
+                for t in self.tasks
+            ]
             for leg in legs[place]:
-                if leg.end not in places:
-                    places.append(leg.end)
-                    pending.append(leg.end)
+                if (leg.end, leg.way_in) not in places:
+                    places.append((leg.end, leg.way_in))
+                    pending.append((leg.end, leg.way_in))
         # Progress never costs more than starting the task over from where the robot is:
         # the robot could always redo the subtask.  Without this, a learned cost of the
         # module in progress (e.g. go_to_room from the corridor, a mean over every door
         # the robot came out of) could price the current task above the same task
         # claimed afresh, and every re-plan would swap two tasks back and forth.
         self.first = [
-            None if f is None or legs[robot_room][j].steps < f.steps - _EPSILON else f
+            None if f is None or legs[here][j].steps < f.steps - _EPSILON else f
             for j, f in enumerate(self.first)
         ]
         self.places = places
         self.place_index = {p: i for i, p in enumerate(places)}
         self.legs = [[legs[p][j] for p in places] for j in range(n)]
         self.steps = [[leg.steps for leg in row] for row in self.legs]
-        self.ends = [[self.place_index[leg.end] for leg in row] for row in self.legs]
+        self.ends = [[self.place_index[(leg.end, leg.way_in)] for leg in row] for row in self.legs]
         self.least = [
             min(row if f is None else [*row, f.steps])
             for row, f in zip(self.steps, self.first, strict=True)
@@ -309,7 +343,7 @@ class _Table:
             self.steps[j][0] if f is None else f.steps for j, f in enumerate(self.first)
         ]
         self.first_end = [
-            self.ends[j][0] if f is None else self.place_index[f.end]
+            self.ends[j][0] if f is None else self.place_index[(f.end, f.way_in)]
             for j, f in enumerate(self.first)
         ]
 
@@ -317,7 +351,7 @@ class _Table:
         """Steps, end place index and leg of task ``j`` at ``position`` from ``place``."""
         first = self.first[j]
         if position == 0 and place == 0 and first is not None:
-            return first.steps, self.place_index[first.end], first
+            return first.steps, self.place_index[(first.end, first.way_in)], first
         leg = self.legs[j][place]
         return leg.steps, self.ends[j][place], leg
 
@@ -585,13 +619,15 @@ def plan_sequence(
     *,
     exact_limit: int = EXACT_LIMIT,
     horizon: int = HORIZON,
+    way_in: str | None = None,
 ) -> SequencePlan:
-    """The best order of ``tasks`` by its estimates (see the module docstring)."""
+    """The best order of ``tasks`` by its estimates (see the module docstring);
+    ``way_in``: the way the robot came into ``robot_room``, when known."""
     ordered = rank_order(tasks)
     if not ordered:
         return SequencePlan((), Objective(0, 0.0, 0.0), SequenceReason.NOTHING)
     if len(ordered) <= exact_limit:
-        table = _Table(ordered, robot_room, costs)
+        table = _Table(ordered, robot_room, costs, way_in)
         start = list(range(len(ordered)))
         search = _Exact(table, start)
         search.run()
@@ -599,7 +635,7 @@ def plan_sequence(
         reason = SequenceReason.BUDGET if search.exhausted else SequenceReason.EXACT
         return SequencePlan(tuple(planned), Objective(*key), reason, search.nodes)
     head, tail = ordered[:horizon], ordered[horizon:]
-    table = _Table(head, robot_room, costs)
+    table = _Table(head, robot_room, costs, way_in)
     best = _improve(table, list(range(len(head))), MOVE_BUDGET)
     key, planned = table.evaluate(best)
     rest = tuple(PlannedTask(t.id, None, None, None, None) for t in tail)
@@ -607,22 +643,92 @@ def plan_sequence(
 
 
 def plan_of_order(
-    tasks: Sequence[OpenTask], order: Sequence[int], robot_room: str | None, costs: TravelCosts
+    tasks: Sequence[OpenTask],
+    order: Sequence[int],
+    robot_room: str | None,
+    costs: TravelCosts,
+    way_in: str | None = None,
 ) -> SequencePlan:
     """The estimates of doing ``tasks`` in the order of the ids ``order`` (for callers
     comparing an order of their own, e.g. going on with the robot's current plan)."""
     by_id = {t.id: t for t in tasks}
     chosen = [by_id[i] for i in order]
-    table = _Table(chosen, robot_room, costs)
+    table = _Table(chosen, robot_room, costs, way_in)
     key, planned = table.evaluate(list(range(len(chosen))))
     return SequencePlan(tuple(planned), Objective(*key), SequenceReason.GIVEN)
 
 
 def evaluate_order(
-    tasks: Sequence[OpenTask], order: Sequence[int], robot_room: str | None, costs: TravelCosts
+    tasks: Sequence[OpenTask],
+    order: Sequence[int],
+    robot_room: str | None,
+    costs: TravelCosts,
+    way_in: str | None = None,
 ) -> Objective:
     """The objective of doing ``tasks`` in the order of the ids ``order``."""
-    return plan_of_order(tasks, order, robot_room, costs).objective
+    return plan_of_order(tasks, order, robot_room, costs, way_in).objective
+
+
+@dataclass(frozen=True, slots=True)
+class Eq34:
+    """What no adjustment ranks by (Eq 3-4's weights), to replay its greedy choices."""
+
+    alpha: float = 1.0
+    beta: float = 0.5
+    lam: float = 0.3
+
+
+def greedy_order(
+    tasks: Sequence[OpenTask],
+    robot_room: str | None,
+    costs: TravelCosts,
+    weights: Eq34,
+    way_in: str | None = None,
+) -> list[int]:
+    """The order no adjustment would take, by the estimates: task ids.
+
+    Without adjustment the robot finishes what it has begun, then at each boundary
+    claims the task Eq (3)-(4) ranks first with the robot where the last one ended (the
+    location term λ favours tasks from that room).  Replayed here over ``tasks`` only:
+    each choice recomputes Eq (3) over the tasks still open at the time the estimates
+    say it is made (seconds to the deadline clipped at 0 over their largest, the rank in
+    submission order — ``submitted`` — over the largest); the hard rules' tiers first
+    (a carried task, Critical, normal, Minor: the feedback term).
+    """
+    left = rank_order(tasks)
+    order: list[int] = []
+    current = [t for t in left if t.current]
+    elapsed = 0.0
+    place, came_in = robot_room, way_in
+    if current:
+        leg = estimate_task(current[0], place, costs, keep_progress=True, way_in=came_in)
+        elapsed, place, came_in = leg.steps, leg.end, leg.way_in
+        order.append(current[0].id)
+        left = [t for t in left if t is not current[0]]
+    while left:
+        remaining = [max(0.0, t.deadline_steps - elapsed) for t in left]
+        t_max = max(remaining)
+        by_submission = sorted(range(len(left)), key=lambda i: left[i].submitted)
+        o_rank = {i: r for r, i in enumerate(by_submission)}
+        o_max = len(left) - 1
+        tier = min(t.tier for t in left)
+        best: tuple[float, int] | None = None
+        pick = 0
+        for i, t in enumerate(left):
+            if t.tier != tier:
+                continue
+            deadline = weights.alpha * (1.0 - remaining[i] / t_max) if t_max > 0 else weights.alpha
+            rank = weights.beta * (1.0 - o_rank[i] / o_max) if o_max > 0 else weights.beta
+            location = weights.lam if t.from_room is not None and t.from_room == place else 0.0
+            key = (-(deadline + rank + location), t.submitted)
+            if best is None or key < best:
+                best, pick = key, i
+        chosen = left.pop(pick)
+        leg = estimate_task(chosen, place, costs, keep_progress=False, way_in=came_in)
+        elapsed += leg.steps
+        place, came_in = leg.end, leg.way_in
+        order.append(chosen.id)
+    return order
 
 
 def gains_over(plan: Objective, going_on: Objective, margin_steps: float) -> bool:
@@ -646,6 +752,7 @@ __all__ = [
     "EXACT_LIMIT",
     "HORIZON",
     "MOVE_BUDGET",
+    "Eq34",
     "Leg",
     "Objective",
     "OpenTask",
@@ -655,6 +762,7 @@ __all__ = [
     "estimate_task",
     "evaluate_order",
     "gains_over",
+    "greedy_order",
     "plan_of_order",
     "plan_sequence",
     "rank_order",

@@ -47,7 +47,15 @@ from app.scheduler.errors import (
     ReportMismatch,
     ValidationFailed,
 )
-from app.scheduler.estimates import LegKind, MapPrior, cost_key, find_key, leg_key
+from app.scheduler.estimates import (
+    KEY_CHARS,
+    LegKind,
+    MapPrior,
+    cost_key,
+    find_key,
+    leg_key,
+    way_in_after,
+)
 from app.scheduler.history import HistoryFilter
 from app.scheduler.model import (
     Actor,
@@ -682,15 +690,20 @@ class QueueService:
 
         A ``go_to_room`` right after a ``navigate`` of the same subtask completes a leg
         from the room that ``navigate`` left (empty or loaded); a ``find_object`` is
-        chained when no module of its subtask ran before it.
+        chained when no module of its subtask ran before it.  Each is learned by room
+        and, when the task's events say it, also by the way the robot came into the room
+        the leg leaves or the search is in (``kind:A<W``).
         """
         if call.module not in (ModuleName.GO_TO_ROOM, ModuleName.FIND_OBJECT) or d.sequence is None:
             return []
         subtask = d.checkpoint + 1
         before = None
-        for record in reversed(await unit.events_for(d.id, limit=8)):
-            if record.kind == EventKind.MODULE_DONE.value:
-                before = record.data
+        records = await unit.events_for(d.id, limit=32)
+        history = [(r.kind, r.data) for r in records]
+        last_done = None
+        for index in range(len(records) - 1, -1, -1):
+            if records[index].kind == EventKind.MODULE_DONE.value:
+                before, last_done = records[index].data, index
                 break
         ran_before = (
             before is not None
@@ -701,7 +714,12 @@ class QueueService:
             room = event.started_in
             if room is None:
                 raise BrokenInvariant(f"delivery {d.id}: find_object done in no known room")
-            return [(find_key(room, chained=not ran_before), float(event.steps))]
+            found = [(find_key(room, chained=not ran_before), float(event.steps))]
+            way_in = way_in_after(history)
+            by_way = find_key(room, chained=not ran_before, way_in=way_in)
+            if way_in is not None and len(by_way[0]) <= KEY_CHARS:
+                found.append((by_way, float(event.steps)))
+            return found
         came_from = None if before is None else before.get("started_in")
         if not ran_before or before is None or before.get("module") != ModuleName.NAVIGATE:
             return []
@@ -710,7 +728,12 @@ class QueueService:
         carrying = lib.load_after(d.sequence, d.checkpoint, d.module_index) > 0
         kind = LegKind.LOADED if carrying else LegKind.EMPTY
         steps = float(before.get("steps", 0)) + float(event.steps)
-        return [(leg_key(kind, came_from, call.params["room"]), steps)]
+        legs = [(leg_key(kind, came_from, call.params["room"]), steps)]
+        way_in = None if last_done is None else way_in_after(history[:last_done])
+        by_way = leg_key(kind, came_from, call.params["room"], way_in)
+        if way_in is not None and len(by_way[0]) <= KEY_CHARS:
+            legs.append((by_way, steps))
+        return legs
 
     def _fenced(
         self, held: list[Delivery], robot_id: str, delivery_id: int, token: int, now: datetime

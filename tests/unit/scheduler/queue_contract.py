@@ -787,6 +787,74 @@ class QueueContract:
         assert directive.decision is not None and not directive.decision.switch
         assert directive.decision.reason is SwitchReason.GOING_ON
 
+    async def test_optimise_learns_a_chained_task_by_the_way_into_its_room(
+        self, store_factory: StoreFactory, clock: ManualClock
+    ) -> None:
+        # r1 comes into room4 from room2 (first), then takes second there, chained: its
+        # search and its loaded leg out of room4 are learned under that way in as well.
+        service = make_service(store_factory(), clock, mode=PlannerMode.OPTIMISE)
+        first = await service.submit(
+            MEMBER_A, from_room="room2", to_room="room4", deadline=in_(clock, 600)
+        )
+        second = await service.submit(
+            MEMBER_B, from_room="room4", to_room="room1", deadline=in_(clock, 3600)
+        )
+        a = await service.claim("r1", "corridor")
+        room: str | None = "corridor"
+        steps = {"find_object": 70, "navigate": 50, "go_to_room": 150, "release_object": 15}
+        while a is not None:
+            clock.advance(1.0)
+            a, room = await run_module(service, a, room, steps=steps[a.module])
+        assert room == "room1"
+        events = (await service.get(OPERATOR, second.id)).events
+        claimed = next(e for e in events if e.kind == "claimed")
+        assert claimed.data["robot_room"] == "room4" and claimed.data["way_in"] == "room2"
+        first_events = (await service.get(OPERATOR, first.id)).events
+        first_claim = next(e for e in first_events if e.kind == "claimed")
+        assert "way_in" not in first_claim.data  # from the corridor's start: none
+        async with store_factory().snapshot() as unit:
+            costs = await unit.travel_costs()
+        assert costs[("chained:room4<room2", "find_object")].mean_steps == 70.0
+        assert costs[("chained:room4", "find_object")].samples == 1
+        assert costs[("loaded:room4<room2", "room1")].mean_steps == 200.0
+        assert costs[("loaded:room2<corridor", "room4")].mean_steps == 200.0
+        assert costs[("found:room2<corridor", "find_object")].samples == 1
+        # the way into the corridor is not a room's: the leg from it is learned by room only
+        assert ("empty:corridor", "room2") in costs
+        assert not any(origin.startswith("empty:corridor<") for origin, _ in costs)
+
+    async def test_optimise_with_no_gain_over_the_margin_does_what_no_adjustment_does(
+        self, store_factory: StoreFactory, clock: ManualClock
+    ) -> None:
+        # Submitted A, C, B.  From the corridor Eq (3)-(4) ranks A, B, C; once A is
+        # delivered in room1, C (from room1: the location term) ranks above B, and that
+        # is what no adjustment claims.  With a margin no plan passes, optimise mode's
+        # fresh claims follow that greedy re-rank, not the corridor's order.
+        orders = {}
+        for mode in (PlannerMode.OFF, PlannerMode.OPTIMISE):
+            service = make_service(store_factory(), clock, mode=mode, switch_margin_steps=1_000_000)
+            a = await service.submit(
+                MEMBER_A, from_room="room2", to_room="room1", deadline=in_(clock, 600)
+            )
+            c = await service.submit(
+                MEMBER_B, from_room="room1", to_room="room3", deadline=in_(clock, 3600)
+            )
+            b = await service.submit(
+                MEMBER_B, from_room="room3", to_room="room4", deadline=in_(clock, 2400)
+            )
+            names = {a.id: "A", b.id: "B", c.id: "C"}
+            claimed = []
+            got = await service.claim("r1", "corridor")
+            room: str | None = "corridor"
+            while got is not None:
+                if not claimed or claimed[-1] != names[got.delivery_id]:
+                    claimed.append(names[got.delivery_id])
+                clock.advance(1.0)
+                got, room = await run_module(service, got, room)
+            orders[mode] = claimed
+        assert orders[PlannerMode.OFF] == ["A", "C", "B"]
+        assert orders[PlannerMode.OPTIMISE] == ["A", "C", "B"]
+
     async def test_optimise_on_a_leg_plans_from_the_room_it_left_not_the_corridor_start(
         self, store_factory: StoreFactory, clock: ManualClock
     ) -> None:

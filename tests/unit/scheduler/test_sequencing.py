@@ -4,23 +4,30 @@ from __future__ import annotations
 
 import random
 from dataclasses import replace
+from datetime import timedelta
 from itertools import pairwise, permutations
 
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from app.scheduler import library as lib
-from app.scheduler.estimates import MapPrior, TravelCosts
-from app.scheduler.model import Plan, TravelStat
+from app.scheduler.estimates import LegKind, MapPrior, TravelCosts, way_in_after
+from app.scheduler.model import DeliveryStatus, Order, Plan, QueueEntry, TravelStat
+from app.scheduler.ranking import Ranking
 from app.scheduler.sequencing import (
+    Eq34,
     OpenTask,
     SequenceReason,
     _Table,
+    estimate_task,
     evaluate_order,
+    greedy_order,
     plan_sequence,
     rank_order,
 )
 from tests.unit.scheduler.support import default_library
+from tests.unit.scheduler.test_priority import NOW, W
 
 ROOMS = ("room1", "room2", "room3", "room4")
 PLACES = (*ROOMS, "corridor")
@@ -264,3 +271,215 @@ def test_the_search_key_equals_the_full_evaluation(
         assert table.key(order) == table.evaluate(order)[0]
         tiers = [table.tier[j] for j in order]
         assert table.feasible(order) == all(a <= b for a, b in pairwise(tiers))
+
+
+# ---------------------------------------------------------------------------------------
+# The way into a room
+
+
+def test_way_in_after_is_the_room_the_last_leg_left() -> None:
+    def done(module: str, started_in: str, **params: str) -> tuple[str, dict[str, object]]:
+        return ("module_done", {"module": module, "started_in": started_in, "params": params})
+
+    assert way_in_after([("claimed", {"robot_room": "room4", "way_in": "room2"})]) == "room2"
+    assert way_in_after([("claimed", {"robot_room": "room4"})]) is None
+    history = [
+        ("claimed", {"robot_room": "corridor"}),
+        done("go_to_room", "corridor", room="room3"),
+    ]
+    assert way_in_after(history) == "corridor"  # from the corridor's start
+    history += [
+        done("find_object", "room3"),
+        ("checkpoint", {}),
+        done("navigate", "room3"),
+        done("go_to_room", "corridor", room="room1"),
+        done("release_object", "room1"),
+    ]
+    assert way_in_after(history) == "room3"
+    assert way_in_after([*history, ("resumed", {})]) is None
+
+
+def test_a_leg_and_a_search_are_priced_by_the_way_in_blended_with_the_room_only_mean() -> None:
+    stats = {
+        ("chained:room4", "find_object"): TravelStat(60.0, 9),
+        ("chained:room4<room2", "find_object"): TravelStat(160.0, 3),
+        ("loaded:room4", "room1"): TravelStat(420.0, 9),
+        ("empty:room4<room2", "room1"): TravelStat(620.0, 1),  # the other kind's runs count
+    }
+    costs = TravelCosts(stats)
+    chained = (90.0 + 9 * 60.0) / 10  # the module prior blended with the room's mean
+    assert costs.find("room4", chained=True) == chained
+    assert costs.find("room4", chained=True, way_in="room3") == chained  # not seen: the room's
+    assert costs.find("room4", chained=True, way_in="room2") == (chained + 3 * 160.0) / 4
+    leg = (240.0 + 9 * 420.0) / 10
+    assert costs.leg(LegKind.LOADED, "room4", "room1") == leg
+    assert costs.leg(LegKind.LOADED, "room4", "room1", "room2") == (leg + 620.0) / 2
+    # a chained task from room4 costs what its way in says
+    after_room2 = estimate_task(
+        task(1, "room4", "room1", 9000), "room4", costs, keep_progress=False, way_in="room2"
+    )
+    after_room3 = estimate_task(
+        task(1, "room4", "room1", 9000), "room4", costs, keep_progress=False, way_in="room3"
+    )
+    assert (
+        after_room2.steps - after_room3.steps
+        == (chained + 3 * 160.0) / 4 - chained + (leg + 620.0) / 2 - leg
+    )
+    assert after_room2.end == "room1" and after_room2.way_in == "room4"
+
+
+def test_the_order_takes_the_chained_task_after_the_cheaper_way_in() -> None:
+    # Both room2→room4 and room3→room4 end in room4, where room4→room1 can be chained.
+    # After coming in from room2 the robot stands where leaving for room1 takes 400
+    # steps more: the plan chains it after room3→room4, though by room alone either
+    # way in is the same.
+    stats = {
+        ("loaded:room4<room2", "room1"): TravelStat(640.0, 50),
+        ("loaded:room4<room3", "room1"): TravelStat(240.0, 50),
+    }
+    tasks = [
+        task(1, "room3", "room4", 20_000),
+        task(2, "room2", "room4", 20_000),
+        task(3, "room4", "room1", 20_000),
+    ]
+    plan = plan_sequence(tasks, "corridor", TravelCosts(stats))
+    assert plan.order.index(3) == plan.order.index(1) + 1
+    # by room alone, every order costs the same: Eq (3)-(4)'s breaks the tie
+    assert plan_sequence(tasks, "corridor", TravelCosts()).order == (1, 2, 3)
+
+
+WAY_KINDS = ("empty", "loaded", "chained", "found")
+
+
+@st.composite
+def way_costs(draw: st.DrawFn) -> TravelCosts:
+    """Learned legs and searches by room and by way in (integer means: exact sums)."""
+    stats = {}
+    ways = (*ROOMS, "corridor")
+    for kind in WAY_KINDS:
+        for room in ROOMS:
+            for target in ROOMS if kind in ("empty", "loaded") else ("find_object",):
+                if target == room:
+                    continue
+                if draw(st.booleans()):
+                    mean = draw(st.integers(40, 600)) * 1.0
+                    stats[(f"{kind}:{room}", target)] = TravelStat(mean, 1_000_000)
+                way = draw(st.sampled_from(ways))
+                if way != room and draw(st.booleans()):
+                    mean = draw(st.integers(40, 600)) * 1.0
+                    stats[(f"{kind}:{room}<{way}", target)] = TravelStat(mean, 1_000_000)
+    return TravelCosts(stats)
+
+
+def chain_value(
+    tasks: list[OpenTask], order: tuple[int, ...], room: str, way: str | None, travel: TravelCosts
+) -> tuple[int, float, float]:
+    """An order's value priced task after task with :func:`estimate_task` (no table)."""
+    t, missed, late = 0.0, 0, 0.0
+    place: str | None = room
+    came_in = way
+    for position, task_ in enumerate(tasks[j] for j in order):
+        leg = estimate_task(task_, place, travel, keep_progress=False, way_in=came_in)
+        if position == 0 and task_.current and task_.module_index > 0:
+            going = estimate_task(task_, place, travel, keep_progress=True, way_in=came_in)
+            if going.steps <= leg.steps + 1e-6:
+                leg = going
+        t += leg.steps
+        place, came_in = leg.end, leg.way_in
+        if t > task_.deadline_steps:
+            missed, late = missed + 1, late + t - task_.deadline_steps
+    return (missed, late, t)
+
+
+@settings(max_examples=150, deadline=None)
+@given(instances((1, 6)), way_costs(), st.sampled_from((*PLACES, None)))
+def test_exact_order_with_ways_in_equals_brute_force_priced_task_by_task(
+    instance: tuple[list[OpenTask], str], travel: TravelCosts, way: str | None
+) -> None:
+    tasks, room = instance
+    plan = plan_sequence(tasks, room, travel, way_in=way)
+    ordered = rank_order(tasks)
+    best = min(
+        (chain_value(ordered, order, room, way, travel), [ordered[j].rank for j in order], order)
+        for order in permutations(range(len(ordered)))
+        if [ordered[j].tier for j in order] == sorted(ordered[j].tier for j in order)
+    )
+    assert plan.order == tuple(ordered[j].id for j in best[2])
+    assert plan.objective.key() == pytest.approx(best[0])
+
+
+@settings(max_examples=100, deadline=None)
+@given(instances((4, 9)), way_costs(), st.integers(2, 6), st.sampled_from((*ROOMS, None)))
+def test_horizon_with_ways_in_is_never_worse_than_the_eq34_order(
+    instance: tuple[list[OpenTask], str], travel: TravelCosts, horizon: int, way: str | None
+) -> None:
+    tasks, room = instance
+    plan = plan_sequence(tasks, room, travel, exact_limit=1, horizon=horizon, way_in=way)
+    ordered = rank_order(tasks)
+    if len(ordered) <= 1:
+        return
+    head = [t.id for t in ordered[:horizon]]
+    assert plan.objective.key() <= evaluate_order(tasks, head, room, travel, way).key()
+
+
+# ---------------------------------------------------------------------------------------
+# What no adjustment would do
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    st.lists(st.tuples(st.integers(30, 3000), st.permutations(ROOMS)), min_size=1, max_size=7),
+    st.sampled_from(PLACES),
+)
+def test_the_greedy_order_replays_eq34_claim_by_claim(
+    drawn: list[tuple[int, list[str]]], room: str
+) -> None:
+    # No adjustment claims the top ready task of Ranking with the robot where the last
+    # one ended, the clock moved on by the steps it took; greedy_order replays that from
+    # the estimates.  Step 0.5 s and integer estimates: exact sums.
+    step_s = 0.5
+    entries = [
+        QueueEntry(
+            id=i + 1,
+            order=Order(
+                user_id=1,
+                command="deliver",
+                from_room=rooms[0],
+                to_room=rooms[1],
+                deadline=NOW + timedelta(seconds=due),
+            ),
+            status=DeliveryStatus.QUEUED,
+            feedback=None,
+            hold_until=None,
+            robot_id=None,
+            lease_expires_at=None,
+            checkpoint=-1,
+            late=False,
+        )
+        for i, (due, rooms) in enumerate(drawn)
+    ]
+    costs = TravelCosts()
+    tasks = [
+        OpenTask(
+            id=e.id,
+            plan=deliver(e.order.from_room or "", e.order.to_room),
+            checkpoint=-1,
+            deadline_steps=due / step_s,
+            rank=e.id,
+            from_room=e.order.from_room,
+            submitted=e.id,
+        )
+        for e, (due, _) in zip(entries, drawn, strict=True)
+    ]
+    by_id = {t.id: t for t in tasks}
+    expected = []
+    now, here = NOW, room
+    left = list(entries)
+    while left:
+        top = Ranking.compute(left, now, {here}, W).ready()[0]
+        expected.append(top)
+        leg = estimate_task(by_id[top], here, costs, keep_progress=False)
+        now += timedelta(seconds=leg.steps * step_s)
+        here = next(e.order.to_room for e in left if e.id == top)
+        left = [e for e in left if e.id != top]
+    assert greedy_order(tasks, room, costs, Eq34(W.alpha, W.beta, W.lam)) == expected
