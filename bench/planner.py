@@ -5,7 +5,9 @@ The vectorised (numpy) path against the plain per-task loop, in the same run, on
 same queue.  A decision of the optimiser is what a robot's decision does
 (``app/scheduler/dispatch.py``): the Eq (3)-(4) ``Ranking`` of the whole queue from its
 entries, its ready tasks best first, and ``plan_sequence`` over the top ones (exact up
-to 10, the horizon beyond); timed against the ranking alone in the same run.
+to 10, the horizon beyond, the robot's way into its room known) with, as at a fresh
+claim, the greedy order no adjustment would take priced beside it; timed against the
+ranking alone in the same run.
 Prints tables, then one line of JSON with the figures (last stdout line).
 
     .venv/bin/python bench/planner.py [--tasks 10000] [--repeat 30]
@@ -36,7 +38,7 @@ from app.scheduler.priority import (
     priority_components,
 )
 from app.scheduler.ranking import Ranking
-from app.scheduler.sequencing import OpenTask, plan_sequence
+from app.scheduler.sequencing import Eq34, OpenTask, greedy_order, plan_of_order, plan_sequence
 
 DELIVER = {
     "subtasks": [
@@ -146,9 +148,17 @@ def decision_bench(n: int, now: datetime, repeat: int) -> dict[str, float | int 
                     rank=positions[e.id][0],
                     critical=e.feedback is FeedbackKind.CRITICAL,
                     minor=e.feedback is FeedbackKind.MINOR,
+                    from_room=e.order.from_room,
+                    submitted=positions[e.id][1].order_rank,
                 )
             )
-        return plan_sequence(tasks, "room2", costs)
+        # a fresh claim: the plan, and what no adjustment would do, priced the same way
+        # (the robot came into room2 from room1)
+        plan = plan_sequence(tasks, "room2", costs, way_in="room1")
+        eq34 = Eq34(weights.alpha, weights.beta, weights.lam)
+        greedy = greedy_order(tasks, "room2", costs, eq34, "room1")
+        plan_of_order(tasks, greedy, "room2", costs, "room1")
+        return plan
 
     ranking = statistics.median(timed(rank, repeat))
     samples = timed(decide, repeat)

@@ -158,6 +158,11 @@ class TravelCosts:
 
     stats: Mapping[tuple[str, str], TravelStat] = field(default_factory=dict)
     prior: MapPrior = field(default_factory=MapPrior)
+    _memo: dict[tuple[object, ...], float] = field(
+        default_factory=dict, init=False, repr=False, compare=False
+    )
+    """Legs and searches already estimated (the snapshot never changes: a decision asks
+    for the same ones from many places)."""
 
     def _blend(self, prior: float, *keys: tuple[str, str]) -> float:
         """The first learned key's mean blended with ``prior`` (the prior alone if none)."""
@@ -188,6 +193,14 @@ class TravelCosts:
         the room depends on it), the mean of the leg after that way in, blended with the
         room-only estimate as if that were :data:`WAY_IN_WEIGHT` observations.
         """
+        memo = (kind, came_from, room, way_in)
+        known = self._memo.get(memo)
+        if known is not None:
+            return known
+        self._memo[memo] = value = self._leg(kind, came_from, room, way_in)
+        return value
+
+    def _leg(self, kind: LegKind, came_from: str, room: str, way_in: str | None) -> float:
         prior = self.prior.legs.get((came_from, room))
         if prior is None:
             prior = PRIOR_STEPS[ModuleName.GO_TO_ROOM] if came_from == CORRIDOR else LEG_PRIOR_STEPS
@@ -202,6 +215,14 @@ class TravelCosts:
     def find(self, room: str, *, chained: bool, way_in: str | None = None) -> float:
         """Expected steps of finding a parcel in ``room`` (chained: already inside);
         with ``way_in``, blended like :meth:`leg`."""
+        memo = (room, chained, way_in)
+        known = self._memo.get(memo)
+        if known is not None:
+            return known
+        self._memo[memo] = value = self._find(room, chained, way_in)
+        return value
+
+    def _find(self, room: str, chained: bool, way_in: str | None) -> float:
         prior = PRIOR_STEPS[ModuleName.FIND_OBJECT]
         base = self._blend(
             prior, find_key(room, chained=chained), (room, ModuleName.FIND_OBJECT.value)

@@ -652,10 +652,37 @@ def plan_of_order(
     """The estimates of doing ``tasks`` in the order of the ids ``order`` (for callers
     comparing an order of their own, e.g. going on with the robot's current plan)."""
     by_id = {t.id: t for t in tasks}
-    chosen = [by_id[i] for i in order]
-    table = _Table(chosen, robot_room, costs, way_in)
-    key, planned = table.evaluate(list(range(len(chosen))))
-    return SequencePlan(tuple(planned), Objective(*key), SequenceReason.GIVEN)
+    t = 0.0
+    missed = 0
+    lateness = 0.0
+    place, came_in = robot_room, way_in
+    planned: list[PlannedTask] = []
+    # The same legs, summed in the same order, as _Table.evaluate (task after task
+    # instead of every task from every place: one order is priced, not searched).
+    for position, task_id in enumerate(order):
+        task = by_id[task_id]
+        leg = estimate_task(task, place, costs, keep_progress=False, way_in=came_in)
+        if position == 0 and task.current and task.module_index > 0:
+            going = estimate_task(task, place, costs, keep_progress=True, way_in=came_in)
+            if not leg.steps < going.steps - _EPSILON:
+                leg = going  # progress never costs more than starting over (_Table)
+        start = t
+        t += leg.steps
+        over = t - task.deadline_steps
+        if over > 0:
+            missed += 1
+            lateness += over
+        planned.append(
+            PlannedTask(
+                id=task.id,
+                start_steps=start,
+                pickup_steps=None if leg.pickup is None else start + leg.pickup,
+                finish_steps=t,
+                late=over > 0,
+            )
+        )
+        place, came_in = leg.end, leg.way_in
+    return SequencePlan(tuple(planned), Objective(missed, lateness, t), SequenceReason.GIVEN)
 
 
 def evaluate_order(

@@ -23,6 +23,7 @@ from app.scheduler.sequencing import (
     estimate_task,
     evaluate_order,
     greedy_order,
+    plan_of_order,
     plan_sequence,
     rank_order,
 )
@@ -269,6 +270,10 @@ def test_the_search_key_equals_the_full_evaluation(
         order = list(range(len(table.tasks)))
         rnd.shuffle(order)
         assert table.key(order) == table.evaluate(order)[0]
+        # an order priced alone (task after task, no table) is the same, bit for bit
+        given = plan_of_order(tasks, [table.tasks[j].id for j in order], room, travel)
+        assert given.objective.key() == table.key(order)
+        assert list(given.tasks) == table.evaluate(order)[1]
         tiers = [table.tier[j] for j in order]
         assert table.feasible(order) == all(a <= b for a, b in pairwise(tiers))
 
