@@ -640,12 +640,19 @@ class Dispatch:
         if current is None:
             # A fresh claim: nothing is begun, so going on is also what no adjustment
             # would do from here (its greedy re-rank by Eq 3-4, the robot where each task
-            # ends) when the estimates say that is better.
+            # ends), or the best order by the legs' room-only estimates (an order chosen
+            # for the ways in must beat it by the margin too: a way in is learned from
+            # few runs), when the estimates say that is better.
             w = self.weights
             greedy = greedy_order(tasks, place, costs, Eq34(w.alpha, w.beta, w.lam), way_in)
-            off = plan_of_order(tasks, greedy, place, costs, way_in)
-            if off.objective.key() < going_on.objective.key():
-                going_on = off
+            references = [plan_of_order(tasks, greedy, place, costs, way_in)]
+            room_only = costs.room_only()
+            if room_only is not None:
+                order = plan_sequence(tasks, place, room_only).order
+                references.append(plan_of_order(tasks, order, place, costs, way_in))
+            for reference in references:
+                if reference.objective.key() < going_on.objective.key():
+                    going_on = reference
         return plan, going_on, known
 
     async def _left_room(self, current: Delivery) -> tuple[str, bool] | None:

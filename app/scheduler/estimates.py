@@ -63,7 +63,7 @@ def leg_key(kind: LegKind, came_from: str, room: str, way_in: str | None = None)
     """The learned-cost key of a leg from ``came_from`` to ``room``; with ``way_in``, of
     the same leg when the robot had come into ``came_from`` from there (``kind:A<W``)."""
     origin = f"{kind.value}:{came_from}"
-    return (origin if way_in is None else f"{origin}<{way_in}", room)
+    return (origin if way_in is None else f"{origin}{WAY_IN_MARK}{way_in}", room)
 
 
 def find_key(room: str, *, chained: bool, way_in: str | None = None) -> tuple[str, str]:
@@ -71,8 +71,12 @@ def find_key(room: str, *, chained: bool, way_in: str | None = None) -> tuple[st
     with ``way_in``, after coming into ``room`` from there."""
     kind = LegKind.CHAINED if chained else LegKind.FOUND
     origin = f"{kind.value}:{room}"
-    return (origin if way_in is None else f"{origin}<{way_in}", ModuleName.FIND_OBJECT.value)
+    way = "" if way_in is None else f"{WAY_IN_MARK}{way_in}"
+    return (origin + way, ModuleName.FIND_OBJECT.value)
 
+
+WAY_IN_MARK = "<"
+"""Separates a learned cost's place from the way the robot came into it (``kind:A<W``)."""
 
 KEY_CHARS = 32
 """The longest place a learned cost is stored under (``travel_costs.origin``): a way-in
@@ -173,6 +177,13 @@ class TravelCosts:
                     PRIOR_WEIGHT + stat.samples
                 )
         return prior
+
+    def room_only(self) -> TravelCosts | None:
+        """The same costs without any way-in key (None when there is none: the same)."""
+        kept = {k: v for k, v in self.stats.items() if WAY_IN_MARK not in k[0]}
+        if len(kept) == len(self.stats):
+            return None
+        return TravelCosts(kept, self.prior)
 
     def _by_way_in(self, base: float, *keys: tuple[str, str]) -> float:
         """``base`` (a room-only estimate) blended with the first learned way-in key."""

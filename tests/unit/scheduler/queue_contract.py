@@ -823,6 +823,41 @@ class QueueContract:
         assert ("empty:corridor", "room2") in costs
         assert not any(origin.startswith("empty:corridor<") for origin, _ in costs)
 
+    @pytest.mark.parametrize(("margin", "expected"), [(60, ["1", "3", "2"]), (10, ["1", "2", "3"])])
+    async def test_optimise_keeps_the_room_only_order_unless_the_way_in_gains_over_the_margin(
+        self, store_factory: StoreFactory, clock: ManualClock, margin: float, expected: list[str]
+    ) -> None:
+        # 3 (room4→room1, due first) can be chained after 1 (room3→room4) or after 2
+        # (room2→room4).  By room every way in is the same: 1, 3, 2 (Eq 3-4 breaks the
+        # tie).  Learned: leaving room4 for room1 after coming in from room2 takes 200
+        # steps, 40 fewer — a gain within a 60-step margin, so the room-only order stays;
+        # with a 10-step margin the robot chains 3 after 2 (1, 2, 3: the corridor's legs
+        # all cost the same, so 1 still goes first).
+        store = store_factory()
+        async with store.transaction() as unit:
+            for _ in range(50):
+                await unit.record_travel("loaded:room4<room2", "room1", 200.0)
+        service = make_service(store, clock, mode=PlannerMode.OPTIMISE, switch_margin_steps=margin)
+        three = await service.submit(
+            MEMBER_A, from_room="room4", to_room="room1", deadline=in_(clock, 300)
+        )
+        one = await service.submit(
+            MEMBER_B, from_room="room3", to_room="room4", deadline=in_(clock, 600)
+        )
+        two = await service.submit(
+            MEMBER_B, from_room="room2", to_room="room4", deadline=in_(clock, 900)
+        )
+        names = {one.id: "1", two.id: "2", three.id: "3"}
+        claimed: list[str] = []
+        got = await service.claim("r1", "corridor")
+        room: str | None = "corridor"
+        while got is not None:
+            if not claimed or claimed[-1] != names[got.delivery_id]:
+                claimed.append(names[got.delivery_id])
+            clock.advance(1.0)
+            got, room = await run_module(service, got, room)
+        assert claimed == expected, claimed
+
     async def test_optimise_with_no_gain_over_the_margin_does_what_no_adjustment_does(
         self, store_factory: StoreFactory, clock: ManualClock
     ) -> None:

@@ -488,3 +488,19 @@ def test_the_greedy_order_replays_eq34_claim_by_claim(
         here = next(e.order.to_room for e in left if e.id == top)
         left = [e for e in left if e.id != top]
     assert greedy_order(tasks, room, costs, Eq34(W.alpha, W.beta, W.lam)) == expected
+
+
+def test_room_only_costs_drop_every_way_in_key_and_nothing_else() -> None:
+    stats = {
+        ("chained:room4", "find_object"): TravelStat(60.0, 9),
+        ("chained:room4<room2", "find_object"): TravelStat(160.0, 3),
+        ("loaded:room4<room2", "room1"): TravelStat(620.0, 1),
+    }
+    costs = TravelCosts(stats)
+    room_only = costs.room_only()
+    assert room_only is not None
+    assert dict(room_only.stats) == {("chained:room4", "find_object"): TravelStat(60.0, 9)}
+    assert room_only.find("room4", chained=True, way_in="room2") == costs.find(
+        "room4", chained=True
+    )
+    assert room_only.room_only() is None  # nothing left to drop
