@@ -6,7 +6,8 @@ same queue.  A decision of the optimiser is what a robot's decision does
 (``app/scheduler/dispatch.py``): the Eq (3)-(4) ``Ranking`` of the whole queue from its
 entries, its ready tasks best first, and ``plan_sequence`` over the top ones (exact up
 to 10, the horizon beyond, the robot's way into its room known) with, as at a fresh
-claim, the greedy order no adjustment would take priced beside it; timed against the
+claim, the greedy order no adjustment would take and the best order by room-only
+estimates priced beside it (learned legs by room and by way in); timed against the
 ranking alone in the same run.
 Prints tables, then one line of JSON with the figures (last stdout line).
 
@@ -28,7 +29,7 @@ import numpy as np
 from app.scheduler import library as lib
 from app.scheduler.dispatch import LOOKAHEAD
 from app.scheduler.estimates import TravelCosts
-from app.scheduler.model import DeliveryStatus, FeedbackKind, Order, Plan, QueueEntry
+from app.scheduler.model import DeliveryStatus, FeedbackKind, Order, Plan, QueueEntry, TravelStat
 from app.scheduler.priority import (
     PriorityWeights,
     QueueArrays,
@@ -123,7 +124,15 @@ def decision_bench(n: int, now: datetime, repeat: int) -> dict[str, float | int 
             plans[key] = lib.expand(
                 "deliver", 1, subtasks, from_room=e.order.from_room, to_room=e.order.to_room
             )
-    costs = TravelCosts()
+    # learned legs by room and by way in (a warm robot's), so a fresh claim also searches
+    # the room-only order (app/scheduler/dispatch.py)
+    stats = {}
+    for a in ROOMS:
+        for b in ROOMS:
+            if a != b:
+                stats[(f"loaded:{a}", b)] = TravelStat(250.0 + 10 * len(stats), 5)
+                stats[(f"loaded:{a}<{b}", b)] = TravelStat(300.0, 1)
+    costs = TravelCosts(stats)
 
     by_id = {e.id: e for e in queue}
 
@@ -158,6 +167,10 @@ def decision_bench(n: int, now: datetime, repeat: int) -> dict[str, float | int 
         eq34 = Eq34(weights.alpha, weights.beta, weights.lam)
         greedy = greedy_order(tasks, "room2", costs, eq34, "room1")
         plan_of_order(tasks, greedy, "room2", costs, "room1")
+        room_only = costs.room_only()
+        if room_only is not None:
+            order = plan_sequence(tasks, "room2", room_only).order
+            plan_of_order(tasks, order, "room2", costs, "room1")
         return plan
 
     ranking = statistics.median(timed(rank, repeat))

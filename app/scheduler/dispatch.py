@@ -638,22 +638,45 @@ class Dispatch:
         )
         going_on = plan_of_order(tasks, [t.id for t in going], place, costs, way_in)
         if current is None:
-            # A fresh claim: nothing is begun, so going on is also what no adjustment
-            # would do from here (its greedy re-rank by Eq 3-4, the robot where each task
-            # ends), or the best order by the legs' room-only estimates (an order chosen
-            # for the ways in must beat it by the margin too: a way in is learned from
-            # few runs), when the estimates say that is better.
-            w = self.weights
-            greedy = greedy_order(tasks, place, costs, Eq34(w.alpha, w.beta, w.lam), way_in)
-            references = [plan_of_order(tasks, greedy, place, costs, way_in)]
-            room_only = costs.room_only()
-            if room_only is not None:
-                order = plan_sequence(tasks, place, room_only).order
-                references.append(plan_of_order(tasks, order, place, costs, way_in))
-            for reference in references:
-                if reference.objective.key() < going_on.objective.key():
-                    going_on = reference
+            own = any(d.eta_delivered_at is not None for d in known.values())
+            going_on = self._fresh_reference(
+                tasks, place, costs, way_in, plan, going_on if own else None
+            )
         return plan, going_on, known
+
+    def _fresh_reference(
+        self,
+        tasks: list[OpenTask],
+        place: str | None,
+        costs: TravelCosts,
+        way_in: str | None,
+        plan: SequencePlan,
+        going_on: SequencePlan | None,
+    ) -> SequencePlan:
+        """What a fresh claim goes on with unless the plan gains more than the margin.
+
+        Nothing is begun, so besides the robot's own plan there are two more cautious
+        orders: what no adjustment would do from here (its greedy re-rank by Eq 3-4, the
+        robot where each task ends), and the best order by the legs' room-only estimates
+        (a way in is learned from few runs).  The first of the robot's own plan, no
+        adjustment's and the room-only order that the plan does not beat by the margin
+        (all priced the same way) is kept; if the plan beats all three, the cheapest.
+        ``going_on`` is None when the robot has no plan of its own yet (no task has an
+        expected delivery time): the Eq (3)-(4) order of the moment is not one.
+        """
+        w = self.weights
+        greedy = greedy_order(tasks, place, costs, Eq34(w.alpha, w.beta, w.lam), way_in)
+        candidates = [] if going_on is None else [going_on]
+        candidates.append(plan_of_order(tasks, greedy, place, costs, way_in))
+        room_only = costs.room_only()
+        if room_only is not None:
+            order = plan_sequence(tasks, place, room_only).order
+            candidates.append(plan_of_order(tasks, order, place, costs, way_in))
+        margin = self.settings.switch_margin_steps
+        for candidate in candidates:
+            if not gains_over(plan.objective, candidate.objective, margin):
+                return candidate
+        return min(candidates, key=lambda c: c.objective.key())
 
     async def _left_room(self, current: Delivery) -> tuple[str, bool] | None:
         """The room the robot left for the current task's leg, while it is in the corridor
