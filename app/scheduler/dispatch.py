@@ -18,7 +18,7 @@ Every delivery the decision changes is saved; its events are appended to ``event
 
 from __future__ import annotations
 
-from collections.abc import Collection, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from datetime import datetime, timedelta
 from typing import Any
@@ -665,18 +665,33 @@ class Dispatch:
         expected delivery time): the Eq (3)-(4) order of the moment is not one.
         """
         w = self.weights
-        greedy = greedy_order(tasks, place, costs, Eq34(w.alpha, w.beta, w.lam), way_in)
-        candidates = [] if going_on is None else [going_on]
-        candidates.append(plan_of_order(tasks, greedy, place, costs, way_in))
-        room_only = costs.room_only()
-        if room_only is not None:
-            order = plan_sequence(tasks, place, room_only).order
-            candidates.append(plan_of_order(tasks, order, place, costs, way_in))
         margin = self.settings.switch_margin_steps
-        for candidate in candidates:
+
+        def greedy() -> SequencePlan:
+            order = greedy_order(tasks, place, costs, Eq34(w.alpha, w.beta, w.lam), way_in)
+            return plan_of_order(tasks, order, place, costs, way_in)
+
+        def by_room() -> SequencePlan | None:
+            room_only = costs.room_only()
+            if room_only is None:
+                return None  # no way in is learned: the plan's own order
+            order = plan_sequence(tasks, place, room_only).order
+            return plan_of_order(tasks, order, place, costs, way_in)
+
+        def own() -> SequencePlan | None:
+            return going_on
+
+        # each is built only when the ones before it were beaten by the margin
+        tried: list[SequencePlan] = []
+        makers: tuple[Callable[[], SequencePlan | None], ...] = (own, greedy, by_room)
+        for make in makers:
+            candidate = make()
+            if candidate is None:
+                continue
             if not gains_over(plan.objective, candidate.objective, margin):
                 return candidate
-        return min(candidates, key=lambda c: c.objective.key())
+            tried.append(candidate)
+        return min(tried, key=lambda c: c.objective.key())
 
     async def _left_room(self, current: Delivery) -> tuple[str, bool] | None:
         """The room the robot left for the current task's leg, while it is in the corridor
