@@ -101,13 +101,15 @@ def make_queue(n: int, now: datetime, seed: int = 1) -> list[QueueEntry]:
     return queue
 
 
-def timed(fn: Callable[[], object], repeat: int) -> list[float]:
+def timed(
+    fn: Callable[[], object], repeat: int, clock: Callable[[], float] = time.perf_counter
+) -> list[float]:
     fn()  # warm-up
     samples = []
     for _ in range(repeat):
-        start = time.perf_counter()
+        start = clock()
         fn()
-        samples.append((time.perf_counter() - start) * 1000.0)
+        samples.append((clock() - start) * 1000.0)
     return samples
 
 
@@ -176,6 +178,8 @@ def decision_bench(n: int, now: datetime, repeat: int) -> dict[str, float | int 
     ranking = statistics.median(timed(rank, repeat))
     samples = timed(decide, repeat)
     decision = statistics.median(samples)
+    # CPU time of this process: what the decision costs, whatever else the cores run
+    cpu = statistics.median(timed(decide, repeat, time.process_time))
     plan = decide()
     target = DECISION_TARGETS_MS.get(n, TARGET_MS)
     return {
@@ -183,6 +187,7 @@ def decision_bench(n: int, now: datetime, repeat: int) -> dict[str, float | int 
         "ranking_ms": round(ranking, 3),
         "decision_ms": round(decision, 3),
         "decision_max_ms": round(max(samples), 3),
+        "decision_cpu_ms": round(cpu, 3),
         "ratio": round(decision / ranking, 1),
         "reason": plan.reason.value,  # type: ignore[attr-defined]
         "target_ms": target,
@@ -233,11 +238,15 @@ def main() -> None:
     decisions = [decision_bench(n, now, args.repeat) for n in (7, 10, args.tasks)]
     print()
     print(f"Sequence optimiser decision (ranking + plan_sequence), {args.repeat} runs each")
-    print(f"{'open tasks':>10} {'ranking ms':>11} {'decision ms':>12} {'ratio':>6} {'how':>8}")
+    print(
+        f"{'open tasks':>10} {'ranking ms':>11} {'decision ms':>12} {'cpu ms':>7} "
+        f"{'ratio':>6} {'how':>8}"
+    )
     for d in decisions:
         print(
             f"{d['tasks']:>10} {d['ranking_ms']:>11.3f} {d['decision_ms']:>12.3f} "
-            f"{d['ratio']:>6} {d['reason']:>8}  target <= {d['target_ms']} ms"
+            f"{d['decision_cpu_ms']:>7.3f} {d['ratio']:>6} {d['reason']:>8}  "
+            f"target <= {d['target_ms']} ms"
         )
     print(
         json.dumps(
