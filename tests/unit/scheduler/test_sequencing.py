@@ -392,7 +392,7 @@ def chain_value(
         t += leg.steps
         place, came_in = leg.end, leg.way_in
         if t > task_.deadline_steps:
-            missed, late = missed + 1, late + t - task_.deadline_steps
+            missed, late = missed + 1, late + (t - task_.deadline_steps)  # as the table sums
     return (missed, late, t)
 
 
