@@ -5,7 +5,10 @@ The vectorised (numpy) path against the plain per-task loop, in the same run, on
 same queue.  A decision of the optimiser is what a robot's decision does
 (``app/scheduler/dispatch.py``): the Eq (3)-(4) ``Ranking`` of the whole queue from its
 entries, its ready tasks best first, and ``plan_sequence`` over the top ones (exact up
-to 10, the horizon beyond); timed against the ranking alone in the same run.
+to 10, the horizon beyond, the robot's way into its room known) with, as at a fresh
+claim, the greedy order no adjustment would take and the best order by room-only
+estimates priced beside it (learned legs by room and by way in); timed against the
+ranking alone in the same run.
 Prints tables, then one line of JSON with the figures (last stdout line).
 
     .venv/bin/python bench/planner.py [--tasks 10000] [--repeat 30]
@@ -26,7 +29,7 @@ import numpy as np
 from app.scheduler import library as lib
 from app.scheduler.dispatch import LOOKAHEAD
 from app.scheduler.estimates import TravelCosts
-from app.scheduler.model import DeliveryStatus, FeedbackKind, Order, Plan, QueueEntry
+from app.scheduler.model import DeliveryStatus, FeedbackKind, Order, Plan, QueueEntry, TravelStat
 from app.scheduler.priority import (
     PriorityWeights,
     QueueArrays,
@@ -36,7 +39,7 @@ from app.scheduler.priority import (
     priority_components,
 )
 from app.scheduler.ranking import Ranking
-from app.scheduler.sequencing import OpenTask, plan_sequence
+from app.scheduler.sequencing import Eq34, OpenTask, greedy_order, plan_of_order, plan_sequence
 
 DELIVER = {
     "subtasks": [
@@ -98,13 +101,15 @@ def make_queue(n: int, now: datetime, seed: int = 1) -> list[QueueEntry]:
     return queue
 
 
-def timed(fn: Callable[[], object], repeat: int) -> list[float]:
+def timed(
+    fn: Callable[[], object], repeat: int, clock: Callable[[], float] = time.perf_counter
+) -> list[float]:
     fn()  # warm-up
     samples = []
     for _ in range(repeat):
-        start = time.perf_counter()
+        start = clock()
         fn()
-        samples.append((time.perf_counter() - start) * 1000.0)
+        samples.append((clock() - start) * 1000.0)
     return samples
 
 
@@ -121,7 +126,15 @@ def decision_bench(n: int, now: datetime, repeat: int) -> dict[str, float | int 
             plans[key] = lib.expand(
                 "deliver", 1, subtasks, from_room=e.order.from_room, to_room=e.order.to_room
             )
-    costs = TravelCosts()
+    # learned legs by room and by way in (a warm robot's), so a fresh claim also searches
+    # the room-only order (app/scheduler/dispatch.py)
+    stats = {}
+    for a in ROOMS:
+        for b in ROOMS:
+            if a != b:
+                stats[(f"loaded:{a}", b)] = TravelStat(250.0 + 10 * len(stats), 5)
+                stats[(f"loaded:{a}<{b}", b)] = TravelStat(300.0, 1)
+    costs = TravelCosts(stats)
 
     by_id = {e.id: e for e in queue}
 
@@ -146,13 +159,27 @@ def decision_bench(n: int, now: datetime, repeat: int) -> dict[str, float | int 
                     rank=positions[e.id][0],
                     critical=e.feedback is FeedbackKind.CRITICAL,
                     minor=e.feedback is FeedbackKind.MINOR,
+                    from_room=e.order.from_room,
+                    submitted=positions[e.id][1].order_rank,
                 )
             )
-        return plan_sequence(tasks, "room2", costs)
+        # a fresh claim: the plan, and what no adjustment would do, priced the same way
+        # (the robot came into room2 from room1)
+        plan = plan_sequence(tasks, "room2", costs, way_in="room1")
+        eq34 = Eq34(weights.alpha, weights.beta, weights.lam)
+        greedy = greedy_order(tasks, "room2", costs, eq34, "room1")
+        plan_of_order(tasks, greedy, "room2", costs, "room1")
+        room_only = costs.room_only()
+        if room_only is not None:
+            order = plan_sequence(tasks, "room2", room_only).order
+            plan_of_order(tasks, order, "room2", costs, "room1")
+        return plan
 
     ranking = statistics.median(timed(rank, repeat))
     samples = timed(decide, repeat)
     decision = statistics.median(samples)
+    # CPU time of this process: what the decision costs, whatever else the cores run
+    cpu = statistics.median(timed(decide, repeat, time.process_time))
     plan = decide()
     target = DECISION_TARGETS_MS.get(n, TARGET_MS)
     return {
@@ -160,6 +187,7 @@ def decision_bench(n: int, now: datetime, repeat: int) -> dict[str, float | int 
         "ranking_ms": round(ranking, 3),
         "decision_ms": round(decision, 3),
         "decision_max_ms": round(max(samples), 3),
+        "decision_cpu_ms": round(cpu, 3),
         "ratio": round(decision / ranking, 1),
         "reason": plan.reason.value,  # type: ignore[attr-defined]
         "target_ms": target,
@@ -210,11 +238,15 @@ def main() -> None:
     decisions = [decision_bench(n, now, args.repeat) for n in (7, 10, args.tasks)]
     print()
     print(f"Sequence optimiser decision (ranking + plan_sequence), {args.repeat} runs each")
-    print(f"{'open tasks':>10} {'ranking ms':>11} {'decision ms':>12} {'ratio':>6} {'how':>8}")
+    print(
+        f"{'open tasks':>10} {'ranking ms':>11} {'decision ms':>12} {'cpu ms':>7} "
+        f"{'ratio':>6} {'how':>8}"
+    )
     for d in decisions:
         print(
             f"{d['tasks']:>10} {d['ranking_ms']:>11.3f} {d['decision_ms']:>12.3f} "
-            f"{d['ratio']:>6} {d['reason']:>8}  target <= {d['target_ms']} ms"
+            f"{d['decision_cpu_ms']:>7.3f} {d['ratio']:>6} {d['reason']:>8}  "
+            f"target <= {d['target_ms']} ms"
         )
     print(
         json.dumps(
