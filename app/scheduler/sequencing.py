@@ -60,6 +60,24 @@ MOVE_BUDGET = 1500
 _EPSILON = 1e-6
 """Slack for float sums computed in another order (the steps-to-go table)."""
 
+
+def _better(
+    key: tuple[int, float, float],
+    ranks: list[int],
+    best_key: tuple[int, float, float],
+    best_ranks: list[int],
+) -> bool:
+    """Whether an order valued ``key`` beats the best so far: fewer deadlines missed, then
+    less lateness, then fewer steps, where sums within :data:`_EPSILON` are equal (the same
+    legs added in another order differ only by float rounding), then Eq (3)-(4)'s ranks."""
+    if key[0] != best_key[0]:
+        return key[0] < best_key[0]
+    for part in (1, 2):
+        if abs(key[part] - best_key[part]) > _EPSILON:
+            return key[part] < best_key[part]
+    return ranks < best_ranks
+
+
 NODE_BUDGET = 200_000
 """The exact search gives up (keeping the best order found) after this many nodes."""
 
@@ -499,7 +517,7 @@ class _Exact:
         if k == self.n:
             key = (missed, lateness, t)
             ranks = table.ranks(prefix)
-            if (key, ranks) < (self.best_key, self.best_ranks):
+            if _better(key, ranks, self.best_key, self.best_ranks):
                 self.best_key, self.best, self.best_ranks = key, list(prefix), ranks
             return
         self.nodes += 1
@@ -535,7 +553,7 @@ class _Exact:
         if k:
             labels = self.seen.setdefault((mask, place), [])
             for lt, lm, ll in labels:
-                if lt <= t and lm <= missed and ll <= lateness:
+                if lt <= t + _EPSILON and lm <= missed and ll <= lateness + _EPSILON:
                     return
             labels.append((t, missed, lateness))
         tier = min(table.tier[j] for j in rest)

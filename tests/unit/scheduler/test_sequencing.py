@@ -19,6 +19,7 @@ from app.scheduler.sequencing import (
     Eq34,
     OpenTask,
     SequenceReason,
+    _better,
     _Table,
     estimate_task,
     evaluate_order,
@@ -404,11 +405,18 @@ def test_exact_order_with_ways_in_equals_brute_force_priced_task_by_task(
     tasks, room = instance
     plan = plan_sequence(tasks, room, travel, way_in=way)
     ordered = rank_order(tasks)
-    best = min(
+    valued = [
         (chain_value(ordered, order, room, way, travel), [ordered[j].rank for j in order], order)
         for order in permutations(range(len(ordered)))
         if [ordered[j].tier for j in order] == sorted(ordered[j].tier for j in order)
-    )
+    ]
+    # Deadlines missed, then lateness, then steps; sums within 1e-6 are equal (the same
+    # legs added in another order differ by float rounding), as in the search, and
+    # Eq (3)-(4)'s ranks break the tie.
+    best = valued[0]
+    for candidate in valued[1:]:
+        if _better(candidate[0], candidate[1], best[0], best[1]):
+            best = candidate
     assert plan.order == tuple(ordered[j].id for j in best[2])
     assert plan.objective.key() == pytest.approx(best[0])
 
