@@ -30,6 +30,7 @@ from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
 from app.core.roles import Role
 from app.db.types import UTCDateTime
+from app.scheduler.estimates import KEY_CHARS
 from app.scheduler.model import DeliveryStatus, FeedbackKind
 
 NAMING_CONVENTION = {
@@ -215,7 +216,7 @@ class TravelCostRow(Base):
 
     __tablename__ = "travel_costs"
 
-    origin: Mapped[str] = mapped_column(String(32), primary_key=True)
+    origin: Mapped[str] = mapped_column(String(KEY_CHARS), primary_key=True)
     target: Mapped[str] = mapped_column(String(32), primary_key=True)
     mean_steps: Mapped[float] = mapped_column(Float)
     samples: Mapped[int] = mapped_column(Integer)

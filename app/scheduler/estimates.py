@@ -78,9 +78,11 @@ def find_key(room: str, *, chained: bool, way_in: str | None = None) -> tuple[st
 WAY_IN_MARK = "<"
 """Separates a learned cost's place from the way the robot came into it (``kind:A<W``)."""
 
-KEY_CHARS = 32
-"""The longest place a learned cost is stored under (``travel_costs.origin``): a way-in
-key longer than this (rooms with long names) is not learned, its room-only key is."""
+KEY_CHARS = 80
+"""The longest place a learned cost is stored under (``travel_costs.origin``).  Room
+names have at most 32 characters, so the longest key (``chained:A<W``, 73) fits; a
+way-in key longer than this (a world file with longer names) is not learned, its
+room-only key is."""
 
 
 def way_in_after(history: Iterable[tuple[str, Mapping[str, Any]]]) -> str | None:

@@ -26,7 +26,7 @@ from app.scheduler.errors import (
     ReportMismatch,
     ValidationFailed,
 )
-from app.scheduler.estimates import MapPrior
+from app.scheduler.estimates import KEY_CHARS, LegKind, MapPrior, leg_key
 from app.scheduler.history import HistoryFilter
 from app.scheduler.model import DeliveryStatus, FeedbackKind
 from app.scheduler.ports import QueueStore
@@ -786,6 +786,22 @@ class QueueContract:
         assert b is not None and b.delivery_id == first and b.reason == "continued"
         assert directive.decision is not None and not directive.decision.switch
         assert directive.decision.reason is SwitchReason.GOING_ON
+
+    async def test_a_cost_is_learned_under_the_longest_key_a_leg_can_have(
+        self, store_factory: StoreFactory
+    ) -> None:
+        # Rooms may be named with up to 32 characters (the API's limit); a leg between two
+        # such rooms, by the way into the first, is the longest place a cost is kept under.
+        came_from, room, way_in = "a" * 32, "b" * 32, "c" * 32
+        origin, target = leg_key(LegKind.CHAINED, came_from, room, way_in)
+        assert len(origin) <= KEY_CHARS
+        store = store_factory()
+        async with store.transaction() as unit:
+            await unit.record_travel(origin, target, 410.0)
+            await unit.record_travel(origin, target, 430.0)
+        async with store_factory().transaction() as unit:
+            stat = (await unit.travel_costs())[(origin, target)]
+        assert (stat.mean_steps, stat.samples) == (420.0, 2)
 
     async def test_optimise_learns_a_chained_task_by_the_way_into_its_room(
         self, store_factory: StoreFactory, clock: ManualClock
