@@ -170,14 +170,13 @@ class TravelCosts:
     """Legs and searches already estimated (the snapshot never changes: a decision asks
     for the same ones from many places)."""
 
-    def _blend(self, prior: float, *keys: tuple[str, str]) -> float:
-        """The first learned key's mean blended with ``prior`` (the prior alone if none)."""
+    def _blend(self, prior: float, *keys: tuple[str, str], weight: float = PRIOR_WEIGHT) -> float:
+        """The first learned key's mean blended with ``prior`` counted as ``weight``
+        observations (the prior alone if no key is learned)."""
         for key in keys:
             stat = self.stats.get(key)
             if stat is not None and stat.samples > 0:
-                return (PRIOR_WEIGHT * prior + stat.samples * stat.mean_steps) / (
-                    PRIOR_WEIGHT + stat.samples
-                )
+                return (weight * prior + stat.samples * stat.mean_steps) / (weight + stat.samples)
         return prior
 
     def room_only(self) -> TravelCosts | None:
@@ -189,13 +188,7 @@ class TravelCosts:
 
     def _by_way_in(self, base: float, *keys: tuple[str, str]) -> float:
         """``base`` (a room-only estimate) blended with the first learned way-in key."""
-        for key in keys:
-            stat = self.stats.get(key)
-            if stat is not None and stat.samples > 0:
-                return (WAY_IN_WEIGHT * base + stat.samples * stat.mean_steps) / (
-                    WAY_IN_WEIGHT + stat.samples
-                )
-        return base
+        return self._blend(base, *keys, weight=WAY_IN_WEIGHT)
 
     def leg(self, kind: LegKind, came_from: str, room: str, way_in: str | None = None) -> float:
         """Expected steps of leaving ``came_from`` (a room, or the corridor) for ``room``.
