@@ -28,6 +28,7 @@ ROOT = BENCH.parent
 QUICK: dict[str, list[str]] = {
     "api_load": ["--clients", "16", "--seconds", "3"],
     "behaviour": ["--quick"],
+    "chained_legs": ["--seeds", "2", "--rooms", "room3"],
     "dashboard": ["--rows", "50", "--repeat", "5"],
     "driving": ["--random", "5"],
     "fleet": ["--random", "4"],

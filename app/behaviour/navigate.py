@@ -250,6 +250,11 @@ class NavigateModule(ConfiguredModule[NavigateConfig]):
         self._was_in_room = False
         self._request: str | None = None
         self._exit_room: str | None = None
+        self._belief: str | None = None
+        self._left_room: str | None = None
+        self._left_step = 0
+        self._doubt_room: str | None = None
+        self._doubt_start: int | None = None
 
     def _observe(self, percept: Percept) -> Mapping[str, bool]:
         c = self.config
@@ -272,14 +277,21 @@ class NavigateModule(ConfiguredModule[NavigateConfig]):
             self._last_near_step = None
             self._phase_origin = self._t - 1
         lost_in_room = room is None and self._lost_steps > c.lost_look_steps
-        in_room = (room is not None and room != CORRIDOR) or lost_in_room
+        doubting = self._doubt(room)
+        in_room = ((room is not None and room != CORRIDOR) or lost_in_room) and not doubting
         if in_room:
-            self._clear_until = None
+            if self._doubt_room is None:
+                self._clear_until = None
         elif self._was_in_room and self._last_near_step is not None:
             # Just came out through the exit: finish clearing the door frame first.
             self._clear_until = self._t + c.clear_steps
         self._was_in_room = in_room
         clearing = self._clear_until is not None and self._t <= self._clear_until
+        if self._doubt_room is not None and not clearing and self._doubt_start is None:
+            # Clear of the door frame: look around (scan first) where the robot is.
+            self._doubt_start = self._t
+            self._phase_origin = self._t - 1
+            in_room = False
         self._clearing = clearing
         in_room = in_room or clearing
         # While clearing, the doors in view are the corridor's, not the exit.
@@ -303,7 +315,7 @@ class NavigateModule(ConfiguredModule[NavigateConfig]):
         # Look around first: a fresh start (a module just begun, a robot just put
         # down) scans before it drives, so a door already in sight is found at once.
         phase = (self._t - 1 - self._phase_origin) % (c.cruise_steps + c.scan_steps)
-        scanning = phase < c.scan_steps
+        scanning = phase < c.scan_steps or (self._doubt_start is not None and not in_room)
         if not in_room:
             ahead = largest_open_door(percept)
             if (
@@ -345,6 +357,40 @@ class NavigateModule(ConfiguredModule[NavigateConfig]):
             "scanning": scanning,
             "cruising": not scanning,
         }
+
+    def _doubt(self, room: str | None) -> bool:
+        """Whether the belief ``room`` is a doubtful passage back into the room just left.
+
+        Leaving room R the tracker may report the corridor and, a few steps on, a passage
+        back into R although the robot drove on out (it saw another door through the
+        doorway on the way out, and counted the exit's vanishing as a passage from the
+        corridor).  Believing R, the robot would keep "passing" an exit that is behind
+        it and drive across the corridor into the far wall.  So a return to R within
+        ``pass_steps`` of leaving it is doubted: the robot finishes clearing the door
+        frame, then looks around on the spot for one scan (in the corridor two door
+        colours come into view and the tracker corrects itself); still believing R
+        after the scan, it acts as in R.  Returns ``True`` while the robot should act
+        as outside rooms for that look.
+        """
+        c = self.config
+        previous, self._belief = self._belief, room
+        if previous is not None and previous != CORRIDOR and room == CORRIDOR:
+            self._left_room, self._left_step = previous, self._t
+        elif (
+            room is not None
+            and room == self._left_room
+            and previous == CORRIDOR
+            and self._t - self._left_step <= c.pass_steps
+        ):
+            self._doubt_room, self._doubt_start = room, None
+        if self._doubt_room is None:
+            return False
+        if room != self._doubt_room or (
+            self._doubt_start is not None and self._t - self._doubt_start >= c.lost_look_steps
+        ):
+            self._doubt_room = self._doubt_start = None
+            return False
+        return self._doubt_start is not None
 
     def _progressed(self, percept: Percept, state: Mapping[str, bool]) -> bool:
         progressed = False

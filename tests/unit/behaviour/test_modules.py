@@ -379,6 +379,25 @@ def test_navigate_leaves_a_room_it_does_not_know_after_one_look_around() -> None
     assert [s.behaviour for s in steps] == ["scan_corridor", "scan_corridor", "exit_room"]
 
 
+def test_navigate_looks_around_when_the_tracker_puts_it_back_in_the_room_it_just_left() -> None:
+    # Out of room3 the tracker says corridor, then (a false passage) room3 again: the robot
+    # finishes clearing the door frame, then turns on the spot instead of driving on.
+    module = NavigateModule(config=NavigateConfig(clear_steps=2, lost_look_steps=3))
+    near_exit = percept(doors=(door("blue", 0.0, 0.8),), room="room3")
+    beliefs = ["room3", "corridor", "room3", "room3", "room3", "room3", "room3", "corridor"]
+    steps = [module.step(near_exit)] + [module.step(percept(room=r)) for r in beliefs]
+    assert [s.behaviour for s in steps] == ["exit_room"] * 5 + ["scan_corridor"] * 3 + [None]
+    assert _wheels(steps[5].command) == pytest.approx((-0.95, 0.95))
+    assert steps[-1].status is ModuleStatus.SUCCEEDED
+
+
+def test_navigate_still_in_the_room_after_that_look_acts_as_in_the_room() -> None:
+    module = NavigateModule(config=NavigateConfig(clear_steps=2, lost_look_steps=3))
+    module.step(percept(doors=(door("blue", 0.0, 0.8),), room="room3"))
+    steps = [module.step(percept(room=r)) for r in ["room3", "corridor"] + ["room3"] * 8]
+    assert [s.behaviour for s in steps][-6:] == ["scan_corridor"] * 3 + ["look_for_exit"] * 3
+
+
 def test_navigate_does_not_cruise_into_a_doorway_from_the_corridor() -> None:
     module = NavigateModule(config=NavigateConfig(scan_steps=1))
     module.step(percept(room=None))
