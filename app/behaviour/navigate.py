@@ -26,6 +26,11 @@ filled the view and vanished at once (the camera crossed its line) and the robot
 driven on ``clear_steps``, it looks around afresh in the same way, instead of taking the
 door behind it for the exit again.
 
+Leaving a room it knows, a passage back into that room which the tracker reports within
+``pass_steps`` of reporting the corridor is doubted (see :meth:`NavigateModule._doubt`):
+the robot finishes clearing the door frame, then scans once as outside rooms; still
+believing the room afterwards, it acts as in it.
+
 Where the office reserves doorways (:attr:`~app.core.percept.Percept.door_granted` is
 not ``None``), the robot in a room it knows asks for that room's doorway from the first
 sighting of the exit at least ``request_width`` wide until it has cleared the frame;
