@@ -12,7 +12,10 @@ Behaviours (preconditions → add list):
   half of the light sensors;
 * ``turn_from_doorway``: doorway near (a door seen at least ``door_width`` wide or
   ``door_height`` tall in the last ``spin_steps`` steps) → doorway clear.  Turns on the
-  spot, on past the moment the door left the view, so the robot faces away from it;
+  spot away from the side the nearest such door is on (door to the left: turn right),
+  on past the moment the door left the view and the same way round, so the robot faces
+  away from it.  Turning towards the door would swing the robot's side into the door
+  post beside it, and *avoid obstacles* would turn it back, step after step;
 * ``drive_to_wall``: lamp clear, doorway clear, no wall near → at a wall.  Drives
   straight on until an IR sensor reads ``wall_level``.
 
@@ -55,7 +58,7 @@ class ParkConfig:
     lamp_turn: float = 0.5
     """Turn away from the lamp per unit of light imbalance (normalised)."""
     spin: float = 0.5
-    """Turn on the spot away from a doorway."""
+    """Turn on the spot away from a doorway (away from the side it is seen on)."""
     spin_steps: int = 12
     """Steps to go on turning after the doorway left the view (~1.5 rad at ``spin``)."""
     stuck_after: int = 300
@@ -77,7 +80,9 @@ class ParkModule(ConfiguredModule[ParkConfig]):
             # Brighter on the left: turn right (negative), and the other way round.
             return wheels(c.speed, clip_unit(-c.lamp_turn * (left - right) / total - 0.2))
 
-        turn_from_doorway = steady(0.0, c.spin)
+        def turn_from_doorway(_: Percept) -> MotorCommand:
+            return wheels(0.0, self._door_turn * c.spin)
+
         drive_to_wall = steady(c.speed, 0.0)
 
         return NetworkDefinition(
@@ -116,12 +121,17 @@ class ParkModule(ConfiguredModule[ParkConfig]):
         self._lowest_light: float | None = None
         self._t = 0
         self._door_step: int | None = None
+        self._door_turn = 1.0  # +1 turns left, -1 right (away from the last doorway)
 
     def _observe(self, percept: Percept) -> Mapping[str, bool]:
         c = self.config
         self._t += 1
         lamp = max(percept.light) > c.lamp_level
-        if any(d.width >= c.door_width or d.height >= c.door_height for d in percept.doors):
+        near = [d for d in percept.doors if d.width >= c.door_width or d.height >= c.door_height]
+        if near:
+            # Turn away from the side the doorway is on, and keep that way once it has left
+            # the view (turning towards it brings its door post into the IR's way).
+            self._door_turn = -1.0 if near[0].bearing >= 0.0 else 1.0
             self._door_step = self._t
         doorway = self._door_step is not None and self._t - self._door_step <= c.spin_steps
         wall = max(percept.ir[i] for i in _WALL_SENSORS) >= c.wall_level
