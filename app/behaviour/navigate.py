@@ -28,8 +28,9 @@ door behind it for the exit again.
 
 Leaving a room it knows, a passage back into that room which the tracker reports within
 ``pass_steps`` of reporting the corridor is doubted (see :meth:`NavigateModule._doubt`):
-the robot finishes clearing the door frame, then scans once as outside rooms; still
-believing the room afterwards, it acts as in it.
+the robot finishes clearing the door frame (and drives on while an IR sensor still reads
+above ``look_clear_level``, at most ``clear_steps`` more), then scans once as outside rooms;
+still believing the room afterwards, it acts as in it.
 
 Where the office reserves doorways (:attr:`~app.core.percept.Percept.door_granted` is
 not ``None``), the robot in a room it knows asks for that room's doorway from the first
@@ -103,6 +104,10 @@ class NavigateConfig:
     """Steps to keep driving out after the room tracker reports the corridor (~65 mm at
     ``pass_speed``): the tracker flips 60 mm past the door line, where a held object
     would still catch the door frame if the robot turned on the spot."""
+    look_clear_level: float = 20.0
+    """A doubted passage's look starts once no IR sensor reads above this (IR reads about 0
+    beyond 60 mm from a surface), or ``clear_steps`` after the clearing drive at the latest;
+    the same look at 10..40 measured the same (docs/BEHAVIOUR.md)."""
     lost_look_steps: int = 27
     """With the room unknown, look around this long (one scan) before acting as if in a
     room: in the corridor two door colours come into view within one turn and the
@@ -292,6 +297,17 @@ class NavigateModule(ConfiguredModule[NavigateConfig]):
             self._clear_until = self._t + c.clear_steps
         self._was_in_room = in_room
         clearing = self._clear_until is not None and self._t <= self._clear_until
+        if (
+            self._doubt_room is not None
+            and self._doubt_start is None
+            and self._clear_until is not None
+            and self._clear_until < self._t <= self._clear_until + c.clear_steps
+            and max(percept.ir) > c.look_clear_level
+        ):
+            # Still beside the door frame (or another robot): the look's turn on the spot
+            # would swing into it, and avoid obstacles would turn it back, step after
+            # step.  Drive on clear of it first, for at most another clear_steps.
+            clearing = True
         if self._doubt_room is not None and not clearing and self._doubt_start is None:
             # Clear of the door frame: look around (scan first) where the robot is.
             self._doubt_start = self._t

@@ -391,6 +391,27 @@ def test_navigate_looks_around_when_the_tracker_puts_it_back_in_the_room_it_just
     assert steps[-1].status is ModuleStatus.SUCCEEDED
 
 
+def test_navigate_starts_that_look_clear_of_the_door_frame() -> None:
+    # Still beside the door frame when the clearing drive ends (its left IR reads the wall),
+    # the robot drives on until the IR is quiet, for at most another clear_steps: a turn on
+    # the spot there would swing into the frame.
+    module = NavigateModule(config=NavigateConfig(clear_steps=2, lost_look_steps=3))
+    near_exit = percept(doors=(door("blue", 0.0, 0.8),), room="room3")
+    wall = (300.0, 0, 0, 0, 0, 0, 0, 0)
+    beliefs = ["room3", "corridor", "room3", "room3", "room3", "room3"]
+    walls = [wall] * 5 + [(0.0,) * 8]
+    steps = [module.step(near_exit)] + [
+        module.step(percept(room=r, ir=ir)) for r, ir in zip(beliefs, walls, strict=True)
+    ]
+    assert [s.behaviour for s in steps] == ["exit_room"] * 6 + ["scan_corridor"]
+    # Beside a wall that stays, the look starts clear_steps later at the latest.
+    module = NavigateModule(config=NavigateConfig(clear_steps=2, lost_look_steps=3))
+    steps = [module.step(near_exit)] + [
+        module.step(percept(room=r, ir=wall)) for r in ["room3", "corridor"] + ["room3"] * 6
+    ]
+    assert [s.behaviour for s in steps] == ["exit_room"] * 7 + ["scan_corridor"] * 2
+
+
 def test_navigate_still_in_the_room_after_that_look_acts_as_in_the_room() -> None:
     module = NavigateModule(config=NavigateConfig(clear_steps=2, lost_look_steps=3))
     module.step(percept(doors=(door("blue", 0.0, 0.8),), room="room3"))
