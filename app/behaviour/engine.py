@@ -15,12 +15,16 @@ over precomputed link lists instead: for a handful of behaviours numpy's per-cal
 overhead costs more than the arithmetic, and a control step runs three networks.  The
 list path does the reference's arithmetic in the reference's order (same products, same
 sums, same clipping), so its activations equal the reference's bit for bit; which path
-runs never changes a selection.
+runs never changes a selection.  A set of true propositions seen again gets its Eq (1)–(2)
+as one generated straight-line function (no loops, no index look-ups: the same operations
+on the same operands in the same order), and networks of an equal structure — a module's
+controller is rebuilt for every module of a sequence — share those tables and functions.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -35,23 +39,117 @@ Vector = NDArray[np.float64]
 SMALL_NETWORK = 32
 """Weighted networks with at most this many behaviours take the list path (see above)."""
 
-Incoming = tuple[tuple[tuple[int, float], ...], ...]
+Links = tuple[tuple[int, float], ...]
+"""(j, weight × link count) pairs of links j → i, in j order."""
+
+Incoming = tuple[Links, ...]
 """For each behaviour i, the (j, weight × link count) pairs of the links j → i, in j order."""
 
-_StepInputs = tuple[
-    tuple[tuple[float, float], ...],
-    tuple[bool, ...],
-    tuple[tuple[tuple[int, float], ...], ...],
-    tuple[str, ...],
-    tuple[int, ...],
-    tuple[str, ...],
-]
-"""Eq (1)'s products, the executable flags, the inflow links, the true propositions, the
-executable behaviours' indices and names of one set of true propositions (see
-:meth:`BehaviourNetwork._eq1_inputs`)."""
+Spread = Callable[[list[float]], list[float]]
+"""Eq (1)-(2) of one set of true propositions: the kept activation in, the new one out."""
+
+COMPILE_AFTER = 2
+"""A set of true propositions gets its compiled Eq (1)-(2) on its second step (compiling
+costs some tens of steps; the robot's networks see a dozen sets again and again)."""
+
+
+@dataclass(slots=True)
+class _StepInputs:
+    """What a step needs that depends on the true propositions alone (see
+    :meth:`BehaviourNetwork._eq1_inputs`)."""
+
+    products: tuple[tuple[float, float], ...]
+    """Per behaviour, Eq (1)'s two products (environment, goals)."""
+    inflows: tuple[tuple[tuple[int, float], ...], ...]
+    """Per behaviour, the (j, signed weight) links flowing into it this step."""
+    true: tuple[str, ...]
+    """The true propositions in definition order (the trace's)."""
+    candidates: tuple[int, ...]
+    """The executable behaviours' indices..."""
+    names: tuple[str, ...]
+    """...and names."""
+    steps: int = 0
+    """How many steps have computed Eq (1)-(2) from these inputs."""
+    spread: Spread | None = None
+    """Eq (1)-(2) compiled (:func:`_compile_spread`), from the :data:`COMPILE_AFTER`-th step."""
+
 
 _STATE_CACHE = 1024
-"""How many sets of true propositions a network remembers the step inputs of."""
+"""How many sets of true propositions a network structure remembers the step inputs of."""
+
+_SHARED_TABLES = 256
+"""How many network structures (definition and config) the process keeps tables for."""
+
+
+@dataclass(slots=True)
+class _ListTables:
+    """The list path's tables of one network structure, shared by every network built
+    from an equal definition and config (a module's controller is rebuilt for every
+    module of a sequence; its tables and compiled steps need not be)."""
+
+    bits: dict[str, int]
+    pre_masks: tuple[int, ...]
+    goal_add_masks: tuple[int, ...]
+    in_links: tuple[tuple[Links, Links, Links], ...]
+    """Per behaviour, its incoming successor, predecessor and conflictor links."""
+    inputs: dict[int, _StepInputs] = field(default_factory=dict)
+
+
+_shared: dict[object, _ListTables] = {}
+
+
+def _structure(definition: NetworkDefinition, config: EngineConfig) -> object:
+    """What the list path's tables depend on: names, lists and goals (not the actions)."""
+    return (
+        definition.name,
+        definition.propositions,
+        definition.goals,
+        tuple((b.name, b.preconditions, b.add_list, b.delete_list) for b in definition.behaviours),
+        config,
+    )
+
+
+def _compile_spread(
+    products: Sequence[tuple[float, float]],
+    inflows: Sequence[Sequence[tuple[int, float]]],
+    keep: float,
+    top: float,
+    rounds: int,
+) -> Spread:
+    """Eq (1)-(2) for one set of true propositions, as one straight-line function.
+
+    The generated code does the list loop's arithmetic with the same operands in the
+    same order — ``keep × kept + from_environment + from_goals``, clipped; then per
+    round and behaviour its own activation plus each inflow's ``weight × activation``
+    left to right, clipped as ``min(max(v, 0), top)`` would — so it returns the same
+    floats bit for bit.  Constants are written with ``repr``, which reads back exactly.
+    """
+    n = len(products)
+    lines = ["def spread(kept):"]
+    names = [f"k{i}" for i in range(n)]
+    if n:
+        lines.append(f"    {', '.join(names)}, = kept")
+    current = []
+    for i, (from_environment, from_goals) in enumerate(products):
+        v = f"a0_{i}"
+        lines.append(f"    {v} = {keep!r} * k{i} + ({from_environment!r}) + ({from_goals!r})")
+        lines.append(f"    {v} = 0.0 if {v} < 0.0 else {v}")
+        lines.append(f"    {v} = {top!r} if {top!r} < {v} else {v}")
+        current.append(v)
+    for r in range(1, rounds + 1):
+        spread = []
+        for i, inflow in enumerate(inflows):
+            v = f"a{r}_{i}"
+            terms = "".join(f" + ({weight!r}) * {current[j]}" for j, weight in inflow)
+            lines.append(f"    {v} = {current[i]}{terms}")
+            lines.append(f"    {v} = 0.0 if {v} < 0.0 else {v}")
+            lines.append(f"    {v} = {top!r} if {top!r} < {v} else {v}")
+            spread.append(v)
+        current = spread
+    lines.append(f"    return [{', '.join(current)}]")
+    namespace: dict[str, Spread] = {}
+    exec(compile("\n".join(lines), "<behaviour network step>", "exec"), namespace)
+    return namespace["spread"]
 
 
 def _normalised(membership: Vector) -> Vector:
@@ -113,7 +211,6 @@ class BehaviourNetwork:
         if not vectorised and c.variant is Variant.MAES:
             raise ValueError("the list path computes the weighted variant only")
         self.vectorised = vectorised
-        self._inputs: dict[int, _StepInputs] = {}
         self._prepare_lists()
         self._activation: Vector = np.zeros(len(self._names))
         self._values: list[float] = [0.0] * len(self._names)
@@ -125,18 +222,25 @@ class BehaviourNetwork:
         """The θ the last list-path step started from, and its trace."""
 
     def _prepare_lists(self) -> None:
-        """The list path's tables: proposition bit masks and each behaviour's incoming links."""
+        """The list path's tables: proposition bit masks and each behaviour's incoming links
+        (shared by the networks of an equal structure, see :class:`_ListTables`)."""
+        c = self.config
+        key = _structure(self.definition, c)
+        tables = _shared.get(key)
+        if tables is None:
+            if len(_shared) >= _SHARED_TABLES:
+                _shared.clear()
+            tables = _shared[key] = self._list_tables()
+        self._bits = tables.bits
+        self._pre_masks = tables.pre_masks
+        self._goal_add_masks = tables.goal_add_masks
+        self._in_links = tables.in_links
+        self._inputs = tables.inputs
+
+    def _list_tables(self) -> _ListTables:
         c = self.config
         links = self.links
         bit = {p: 1 << n for n, p in enumerate(self.definition.propositions)}
-        self._bits = bit
-        self._pre_masks = tuple(
-            sum(bit[p] for p in b.preconditions) for b in self.definition.behaviours
-        )
-        self._goal_add_masks = tuple(
-            sum(bit[g] for g in self.definition.goals if g in b.add_list)
-            for b in self.definition.behaviours
-        )
         n = len(self._names)
 
         def incoming(matrix: Vector, weight: float) -> Incoming:
@@ -146,13 +250,23 @@ class BehaviourNetwork:
                 for i in range(n)
             )
 
-        self._in_links = tuple(
-            zip(
-                incoming(links.successor, c.w_s),
-                incoming(links.predecessor, c.w_p),
-                incoming(links.conflictor, c.w_c),
-                strict=True,
-            )
+        return _ListTables(
+            bits=bit,
+            pre_masks=tuple(
+                sum(bit[p] for p in b.preconditions) for b in self.definition.behaviours
+            ),
+            goal_add_masks=tuple(
+                sum(bit[g] for g in self.definition.goals if g in b.add_list)
+                for b in self.definition.behaviours
+            ),
+            in_links=tuple(
+                zip(
+                    incoming(links.successor, c.w_s),
+                    incoming(links.predecessor, c.w_p),
+                    incoming(links.conflictor, c.w_c),
+                    strict=True,
+                )
+            ),
         )
 
     def reset(self) -> None:
@@ -261,11 +375,9 @@ class BehaviourNetwork:
 
     def _step_lists(self, holds: int) -> StepTrace:
         """One weighted step on plain floats, in the reference's order of operations."""
-        c = self.config
         inputs = self._inputs.get(holds)
         if inputs is None:
             inputs = self._remember(self._inputs, holds, self._eq1_inputs(holds))
-        inflows = inputs[2]
         if holds == self._still:
             # Eq (1)-(2) are a function of the kept activation and the true
             # propositions; both are those of the last step, which changed nothing.
@@ -274,35 +386,52 @@ class BehaviourNetwork:
                 # ...and so is the selection, from the same θ: the last step's trace.
                 return last[1]
             return self._select_lists(self._values, inputs)
+        spread = inputs.spread
+        if spread is None:
+            inputs.steps += 1
+            if inputs.steps < COMPILE_AFTER:
+                activation = self._spread_loop(inputs)
+            else:
+                c = self.config
+                spread = inputs.spread = _compile_spread(
+                    inputs.products, inputs.inflows, 1.0 - c.decay, c.activation_max, c.rounds
+                )
+                activation = spread(self._values)
+        else:
+            activation = spread(self._values)
+        self._still = holds if activation == self._values else None
+        self._values = activation
+        return self._select_lists(activation, inputs)
+
+    def _spread_loop(self, inputs: _StepInputs) -> list[float]:
+        """Eq (1)-(2) by loops over the link lists: what :func:`_compile_spread` unrolls."""
+        c = self.config
         keep = 1.0 - c.decay
         top = c.activation_max
         # Eq (1) on top of what is kept from the last step.  Clipping is written out as
         # min(max(v, 0), top) would do it (the first argument wins ties).
         activation = []
-        for kept, (from_environment, from_goals) in zip(self._values, inputs[0], strict=True):
+        for kept, (from_environment, from_goals) in zip(self._values, inputs.products, strict=True):
             value = keep * kept + from_environment + from_goals
             value = 0.0 if value < 0.0 else value
             activation.append(top if top < value else value)
         # Eq (2), `rounds` times, every behaviour at once.
         for _ in range(c.rounds):
             spread = []
-            for total, inflow in zip(activation, inflows, strict=True):
+            for total, inflow in zip(activation, inputs.inflows, strict=True):
                 for j, weight in inflow:
                     total += weight * activation[j]
                 total = 0.0 if total < 0.0 else total
                 spread.append(top if top < total else total)
             activation = spread
-        self._still = holds if activation == self._values else None
-        self._values = activation
-        return self._select_lists(activation, inputs)
+        return activation
 
     def _eq1_inputs(self, holds: int) -> _StepInputs:
         """What a step's arithmetic needs that depends on the true propositions only.
 
-        * per behaviour, Eq (1)'s two products: w_e × true preconditions and w_g ×
-          unachieved goals in the add list (added to the kept activation in this order);
-        * which behaviours are executable;
-        * per behaviour, the links flowing into it this step, in the reference's order:
+        * per behaviour, Eq (1)'s two products — w_e × true preconditions and w_g ×
+          unachieved goals in the add list (added to the kept activation in this
+          order) — and the links flowing into it this step, in the reference's order:
           executable successors, then non-executable predecessors, then conflictors
           with their weight negated (subtracting a product is adding its negation,
           exactly);
@@ -327,7 +456,7 @@ class BehaviourNetwork:
         true = tuple(p for p in self.definition.propositions if holds & bit[p])
         candidates = tuple(i for i, ok in enumerate(executable) if ok)
         names = tuple(self._names[i] for i in candidates)
-        return products, executable, inflows, true, candidates, names
+        return _StepInputs(products, inflows, true, candidates, names)
 
     @staticmethod
     def _remember(cache: dict[int, _StepInputs], key: int, value: _StepInputs) -> _StepInputs:
@@ -340,13 +469,16 @@ class BehaviourNetwork:
     def _select_lists(self, activation: list[float], inputs: _StepInputs) -> StepTrace:
         c = self.config
         names = self._names
-        true, candidates, executable_names = inputs[3], inputs[4], inputs[5]
+        true, candidates, executable_names = inputs.true, inputs.candidates, inputs.names
         theta_in = theta = self._theta
         lowerings = 0
         chosen: str | None = None
         best = 0.0
         if candidates:
-            top = max(activation[i] for i in candidates)
+            if len(candidates) == 1:
+                top = activation[candidates[0]]
+            else:
+                top = max([activation[i] for i in candidates])
             # θ falls by 10% a round until the best executable behaviour is above it.
             while not top > theta + c.tolerance and lowerings < c.max_lowerings:
                 theta *= 1.0 - c.theta_lowering
@@ -354,12 +486,12 @@ class BehaviourNetwork:
             if top > theta + c.tolerance:
                 best = top
                 # Ties (within tolerance) go to the behaviour defined first.
-                first = next(
-                    i
-                    for i in candidates
-                    if activation[i] > theta + c.tolerance and activation[i] >= best - c.tolerance
-                )
-                chosen = names[first]
+                above, level = theta + c.tolerance, best - c.tolerance
+                for i in candidates:
+                    value = activation[i]
+                    if value > above and value >= level:
+                        chosen = names[i]
+                        break
             self._theta = c.theta if chosen is not None else theta
         trace = StepTrace(
             network=self.definition.name,

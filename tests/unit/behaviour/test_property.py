@@ -144,3 +144,44 @@ def test_a_settled_network_skips_the_arithmetic_and_decides_the_same() -> None:
     lists.reset()
     reference.reset()
     assert lists.step(state) == reference.step(state)
+
+
+@settings(max_examples=200, deadline=None)
+@given(cases(), st.integers(2, 6))
+def test_compiled_steps_equal_the_reference_bit_for_bit(case: Case, cycles: int) -> None:
+    # Cycling through the states sees each set of true propositions again from another
+    # kept activation: from its second step on it runs as compiled straight-line code.
+    config = replace(case.config, variant=Variant.WEIGHTED)
+    reference = ReferenceNetwork(case.definition, config)
+    lists = BehaviourNetwork(case.definition, config, vectorised=False)
+    for _ in range(cycles):
+        for state in case.states:
+            assert lists.step(state) == reference.step(state)
+            assert lists.activations == reference.activations
+            assert lists.theta == reference.theta
+
+
+def test_networks_of_one_structure_share_their_compiled_steps() -> None:
+    definition = NetworkDefinition(
+        "pair",
+        ("start", "middle", "goal"),
+        ("goal",),
+        (
+            Behaviour("first", ("start",), ("middle",)),
+            Behaviour("second", ("middle",), ("goal",), ("start",)),
+        ),
+    )
+    # Ordinary weights: the activations keep changing for a while, so steps compute.
+    first = BehaviourNetwork(definition)
+    state = {"start": True, "middle": False, "goal": False}
+    for _ in range(3):
+        first.step(state)
+    (inputs,) = first._inputs.values()
+    assert inputs.spread is not None  # compiled on the second step
+    second = BehaviourNetwork(definition)
+    assert second._inputs is first._inputs  # a new controller reuses it
+    reference = ReferenceNetwork(definition, EngineConfig())
+    for _ in range(5):
+        assert second.step(state) == reference.step(state)
+    other = BehaviourNetwork(definition, replace(EngineConfig(), w_g=3.0))
+    assert other._inputs is not first._inputs  # another config, other tables
