@@ -33,7 +33,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.exc import IntegrityError
-from sqlalchemy.ext.asyncio import AsyncSession
+from sqlalchemy.ext.asyncio import AsyncConnection, AsyncSession
 
 from app.core.robot_state import RobotState
 from app.db.engine import Database
@@ -283,13 +283,27 @@ class SqlQueueUnit:
         # management columns): a save writes only the columns that differ, and a save of
         # a delivery read earlier needs no read of its own.
         self._loaded: dict[int, dict[str, Any]] = {}
+        self._connection: AsyncConnection | None = None
+
+    async def _core(self) -> AsyncConnection:
+        """The session's connection, for the unit's own Core statements.
+
+        The same connection and transaction as the session's (ORM work, such as a new
+        library version, flushes there too), without the session's per-statement work
+        (its ORM execution context, autoflush, bind look-up): about 80 instead of 125 µs
+        of CPU a statement.  Nothing a unit writes through it waits in the session.
+        """
+        connection = self._connection
+        if connection is None:
+            connection = self._connection = await self.session.connection()
+        return connection
 
     async def _rows(
         self, statement: Select[Any], *, lock: bool = False, skip: bool = False
     ) -> list[Delivery]:
         if lock and self._postgres:
             statement = statement.with_for_update(skip_locked=skip)
-        result = await self.session.execute(statement)
+        result = await (await self._core()).execute(statement)
         deliveries = []
         for row in result:
             self._loaded[row.id] = {name: getattr(row, name) for name in _MANAGEMENT_COLUMNS}
@@ -304,7 +318,7 @@ class SqlQueueUnit:
             return []
         # One multi-row INSERT … RETURNING on the table, past the ORM (new rows need no
         # tracking); sort_by_parameter_order pairs the ids with the list, in order.
-        result = await self.session.execute(
+        result = await (await self._core()).execute(
             insert(_DELIVERIES).returning(_DELIVERIES.c.id, sort_by_parameter_order=True),
             [
                 {
@@ -329,7 +343,7 @@ class SqlQueueUnit:
         changed = values if loaded is None else {k: v for k, v in values.items() if loaded[k] != v}
         if not changed:
             return
-        result = await self.session.execute(
+        result = await (await self._core()).execute(
             _save_statement(tuple(changed)),
             {"key_id": delivery.id, **{f"new_{c}": v for c, v in changed.items()}},
         )
@@ -368,7 +382,7 @@ class SqlQueueUnit:
         ids = sorted(set(delivery_ids))
         if not ids:
             return {}
-        result = await self.session.execute(
+        result = await (await self._core()).execute(
             select(DeliveryEventRow.delivery_id, func.min(DeliveryEventRow.at))
             .where(
                 DeliveryEventRow.kind == EventKind.CHECKPOINT.value,
@@ -381,7 +395,7 @@ class SqlQueueUnit:
     async def open_entries(self) -> list[QueueEntry]:
         # Only the ordering columns, selected from the table rather than the entity (no
         # ORM loading): this runs for every ranking of the whole queue.
-        result = await self.session.execute(_OPEN_ENTRIES)
+        result = await (await self._core()).execute(_OPEN_ENTRIES)
         end = 1 + len(ORDER_COLUMNS)
         return [QueueEntry(row[0], Order(*row[1:end]), *row[end:]) for row in result]
 
@@ -452,7 +466,7 @@ class SqlQueueUnit:
             return
         # One executemany on the table, as in add_deliveries: ids follow list order (the
         # live feed's order); the rows are not needed back.
-        await self.session.execute(
+        await (await self._core()).execute(
             insert(_EVENTS),
             [
                 {
@@ -546,19 +560,20 @@ class SqlQueueUnit:
         return _to_library(row)
 
     async def travel_costs(self) -> dict[tuple[str, str], TravelStat]:
-        rows = await self.session.execute(_TRAVEL_COSTS)
+        rows = await (await self._core()).execute(_TRAVEL_COSTS)
         return {(r.origin, r.target): TravelStat(r.mean_steps, r.samples) for r in rows}
 
     async def record_travel(self, origin: str, target: str, steps: float) -> None:
-        await self.session.execute(
+        await (await self._core()).execute(
             _TRAVEL_UPSERTS[self._postgres], {"origin": origin, "target": target, "steps": steps}
         )
 
     async def ensure_robot(self, robot_id: str, now: datetime) -> None:
-        exists = await self.session.scalar(_ROBOT_EXISTS, {"robot_id": robot_id})
+        core = await self._core()
+        exists = await core.scalar(_ROBOT_EXISTS, {"robot_id": robot_id})
         if exists is not None:
             return
-        await self.session.execute(_ADD_ROBOTS[self._postgres], {"robot_id": robot_id, "now": now})
+        await core.execute(_ADD_ROBOTS[self._postgres], {"robot_id": robot_id, "now": now})
 
     async def record_etas(
         self, etas: Mapping[int, tuple[datetime | None, datetime | None]]
@@ -571,7 +586,7 @@ class SqlQueueUnit:
         )
         if not etas:
             values: dict[str, Any] = {"eta_pickup_at": None, "eta_delivered_at": None}
-            await self.session.execute(update(_DELIVERIES).where(stale).values(values))
+            await (await self._core()).execute(update(_DELIVERIES).where(stale).values(values))
             return
 
         def estimate(column: Any, which: int) -> Any:
@@ -581,7 +596,7 @@ class SqlQueueUnit:
                 else_=None,
             )
 
-        await self.session.execute(
+        await (await self._core()).execute(
             update(_DELIVERIES)
             .where(columns.id.in_(list(etas)) | stale)
             .values(
@@ -591,13 +606,13 @@ class SqlQueueUnit:
         )
 
     async def robot_rooms(self) -> dict[str, str | None]:
-        result = await self.session.execute(_ROBOT_ROOMS)
+        result = await (await self._core()).execute(_ROBOT_ROOMS)
         return {robot_id: room for robot_id, room in result}
 
     async def save_robot(
         self, state: RobotState, now: datetime, snapshot: Mapping[str, Any] | None = None
     ) -> None:
-        await write_robot(self.session, state, now, snapshot, postgres=self._postgres)
+        await write_robot(await self._core(), state, now, snapshot, postgres=self._postgres)
 
     async def robots_seen(self) -> list[RobotSeen]:
         result = await self.session.execute(

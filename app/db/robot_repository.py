@@ -8,7 +8,7 @@ from typing import Any, cast
 
 from sqlalchemy import Insert, Table, bindparam, exists, insert, select
 from sqlalchemy.dialects import postgresql, sqlite
-from sqlalchemy.ext.asyncio import AsyncSession
+from sqlalchemy.ext.asyncio import AsyncConnection, AsyncSession
 
 from app.core.robot_state import RobotState
 from app.db.engine import Database
@@ -83,14 +83,15 @@ _LOG_STATUS = insert(_STATUS_LOG).from_select(
 
 
 async def write_robot(
-    session: AsyncSession,
+    session: AsyncSession | AsyncConnection,
     state: RobotState,
     now: datetime,
     snapshot: Mapping[str, Any] | None = None,
     *,
     postgres: bool,
 ) -> None:
-    """Write the robot's row (and, when given, its simulator snapshot) in ``session``.
+    """Write the robot's row (and, when given, its simulator snapshot) in ``session``
+    (a session, or a unit of work's connection).
 
     Two statements, neither of which reads the row back (its snapshot is some 20 KB):
     a status-log row when the status changed (or the robot is new; the statistics' time
