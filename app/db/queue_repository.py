@@ -10,6 +10,7 @@ them.  On SQLite, write transactions begin with ``BEGIN IMMEDIATE`` (see
 
 from __future__ import annotations
 
+import functools
 from collections.abc import AsyncIterator, Collection, Mapping, Sequence
 from contextlib import asynccontextmanager
 from dataclasses import fields, replace
@@ -152,6 +153,42 @@ def _travel_upsert(postgres: bool) -> Insert:
 
 
 _TRAVEL_UPSERTS = {postgres: _travel_upsert(postgres) for postgres in (False, True)}
+
+
+@functools.lru_cache(maxsize=64)
+def _eta_statement(count: int) -> Update:
+    """Estimates for ``count`` deliveries (parameters ``eta_id_k``, ``eta_pickup_k``,
+    ``eta_delivered_k`` for k < count); every other open delivery that has any loses
+    them.  Built once per count: a new statement every time costs its construction and
+    its cache key (about 0.8 ms of CPU), and the planner writes estimates every report.
+    """
+    columns = _DELIVERIES.c
+    stale = columns.status.in_(_OPEN) & (
+        columns.eta_delivered_at.is_not(None) | columns.eta_pickup_at.is_not(None)
+    )
+    if not count:
+        return update(_DELIVERIES).where(stale).values(eta_pickup_at=None, eta_delivered_at=None)
+    ids = [bindparam(f"eta_id_{k}", type_=columns.id.type) for k in range(count)]
+
+    def estimate(column: Any, name: str) -> Any:
+        return case(
+            *(
+                (columns.id == ids[k], bindparam(f"{name}_{k}", type_=column.type))
+                for k in range(count)
+            ),
+            else_=None,
+        )
+
+    return (
+        update(_DELIVERIES)
+        .where(columns.id.in_(ids) | stale)
+        .values(
+            eta_pickup_at=estimate(columns.eta_pickup_at, "eta_pickup"),
+            eta_delivered_at=estimate(columns.eta_delivered_at, "eta_delivered"),
+        )
+    )
+
+
 """An upsert, so two robots learning the same pair at once both count."""
 _ADD_ROBOTS = {
     postgres: (postgresql.insert if postgres else sqlite.insert)(_ROBOTS)
@@ -580,30 +617,12 @@ class SqlQueueUnit:
     ) -> None:
         # One statement: these deliveries get their estimates, every other open one that
         # has any loses them.
-        columns = _DELIVERIES.c
-        stale = columns.status.in_(_OPEN) & (
-            columns.eta_delivered_at.is_not(None) | columns.eta_pickup_at.is_not(None)
-        )
-        if not etas:
-            values: dict[str, Any] = {"eta_pickup_at": None, "eta_delivered_at": None}
-            await (await self._core()).execute(update(_DELIVERIES).where(stale).values(values))
-            return
-
-        def estimate(column: Any, which: int) -> Any:
-            return case(
-                {i: bindparam(None, when[which], type_=column.type) for i, when in etas.items()},
-                value=columns.id,
-                else_=None,
-            )
-
-        await (await self._core()).execute(
-            update(_DELIVERIES)
-            .where(columns.id.in_(list(etas)) | stale)
-            .values(
-                eta_pickup_at=estimate(columns.eta_pickup_at, 0),
-                eta_delivered_at=estimate(columns.eta_delivered_at, 1),
-            )
-        )
+        parameters: dict[str, Any] = {}
+        for k, (delivery_id, (pickup, delivered)) in enumerate(etas.items()):
+            parameters[f"eta_id_{k}"] = delivery_id
+            parameters[f"eta_pickup_{k}"] = pickup
+            parameters[f"eta_delivered_{k}"] = delivered
+        await (await self._core()).execute(_eta_statement(len(etas)), parameters)
 
     async def robot_rooms(self) -> dict[str, str | None]:
         result = await (await self._core()).execute(_ROBOT_ROOMS)
