@@ -6,6 +6,12 @@ modules and for a random 200-behaviour network, and prints a table followed by o
 of JSON (the last line of stdout) with the figures and the ratios.
 
     .venv/bin/python bench/behaviour.py [--seed 7] [--quick]
+
+``--delivery`` measures instead the controllers on the robot's own percepts: the
+room2→room1 delivery of ``bench/worker.py`` (seed 1) is run once, every percept its module
+sessions decided on is recorded, and the recording is replayed through fresh controllers
+(process CPU, best of ``--rounds``); the last line of stdout is JSON.  Unlike random
+states, these are the few sets of true propositions a network meets again and again.
 """
 
 from __future__ import annotations
@@ -84,11 +90,70 @@ def measure(
     }
 
 
+def delivery_replay(rounds: int) -> None:
+    """The controllers' CPU a step on the percepts of one delivery (see the docstring)."""
+    import asyncio
+    import logging
+
+    from app.behaviour import create_controller
+    from app.experiments.runner import run_scenario, tasks_from_pairs
+    from app.robot import load_world
+    from app.robot.driver import ModuleSession
+
+    logging.disable(logging.INFO)
+    recorded: list[tuple[int, str, dict[str, str], Any]] = []
+    decide = ModuleSession.decide
+
+    def recording(session: ModuleSession) -> Any:
+        recorded.append((id(session), session.module, dict(session.params), session.sim.percept()))
+        return decide(session)
+
+    ModuleSession.decide = recording  # type: ignore[method-assign]
+    try:
+        asyncio.run(run_scenario(tasks_from_pairs([("room2", "room1")]), seed=1))
+    finally:
+        ModuleSession.decide = decide  # type: ignore[method-assign]
+    colours = load_world().room_colours()
+    best = float("inf")
+    for _ in range(rounds):
+        started = time.process_time()
+        controllers: dict[int, Any] = {}
+        for session, module, params, percept in recorded:
+            controller = controllers.get(session)
+            if controller is None:
+                controller = create_controller(module, door_colours=colours, **params)
+                controller.reset()
+                controllers[session] = controller
+            controller.step(percept)
+        best = min(best, time.process_time() - started)
+    per_step = best / len(recorded) * 1e6
+    print(
+        f"controllers on one delivery's percepts: {per_step:.1f} µs a step, {len(recorded)} steps"
+    )
+    print(
+        json.dumps(
+            {
+                "bench": "behaviour_delivery",
+                "steps": len(recorded),
+                "rounds": rounds,
+                "controller_us_per_step": round(per_step, 1),
+            }
+        )
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seed", type=int, default=7)
     parser.add_argument("--quick", action="store_true", help="fewer steps (a smoke run)")
+    parser.add_argument(
+        "--delivery", action="store_true", help="controllers on a delivery's percepts"
+    )
+    parser.add_argument("--rounds", type=int, default=20, help="replays of --delivery (best kept)")
     args = parser.parse_args()
+    if args.delivery:
+        delivery_replay(args.rounds)
+        return
     rng = random.Random(args.seed)
     scale = 10 if args.quick else 1
     rows: list[dict[str, Any]] = []
