@@ -20,6 +20,7 @@ from typing import Any, cast
 
 from sqlalchemy import (
     Insert,
+    Integer,
     Select,
     Table,
     Update,
@@ -112,6 +113,40 @@ writes of deliveries are its own statements, :meth:`SqlQueueUnit.save_delivery`)
 _TRAVEL = cast(Table, TravelCostRow.__table__)
 _ROBOTS = cast(Table, RobotRow.__table__)
 _SELECT_EVENTS = select(*_EVENTS.c)
+
+
+def _events_for(before: bool) -> Select[Any]:
+    c = _EVENTS.c
+    query = _SELECT_EVENTS.where(
+        c.delivery_id == bindparam("delivery_id", type_=c.delivery_id.type)
+    )
+    if before:
+        query = query.where(c.id < bindparam("before", type_=c.id.type))
+    return query.order_by(c.id.desc()).limit(bindparam("limit", type_=Integer()))
+
+
+def _held_and_expired(postgres: bool) -> Select[Any]:
+    statement = _SELECT_DELIVERIES.where(
+        or_(
+            and_(
+                _D.robot_id == bindparam("robot_id", type_=_D.robot_id.type), _D.status.in_(_OPEN)
+            ),
+            and_(
+                _D.status == DeliveryStatus.WAITING,
+                _D.hold_until <= bindparam("now", type_=_D.hold_until.type),
+            ),
+        )
+    ).order_by(_D.id)
+    return statement.with_for_update() if postgres else statement
+
+
+# A robot's open deliveries and the ended Wait holds, locked on PostgreSQL: read by every
+# report, claim and heartbeat, so built once.
+_HELD_AND_EXPIRED = {postgres: _held_and_expired(postgres) for postgres in (False, True)}
+
+# A delivery's latest events (before an id or not), built once: the planner reads them
+# in every report, and a statement built afresh costs its construction and cache key.
+_EVENTS_FOR = {before: _events_for(before) for before in (False, True)}
 _TRAVEL_COSTS = select(*_TRAVEL.c)
 _ROBOT_ROOMS = select(_ROBOTS.c.id, _ROBOTS.c.believed_room)
 _ROBOT_EXISTS = select(_ROBOTS.c.id).where(_ROBOTS.c.id == bindparam("robot_id"))
@@ -336,11 +371,16 @@ class SqlQueueUnit:
         return connection
 
     async def _rows(
-        self, statement: Select[Any], *, lock: bool = False, skip: bool = False
+        self,
+        statement: Select[Any],
+        parameters: Mapping[str, Any] | None = None,
+        *,
+        lock: bool = False,
+        skip: bool = False,
     ) -> list[Delivery]:
         if lock and self._postgres:
             statement = statement.with_for_update(skip_locked=skip)
-        result = await (await self._core()).execute(statement)
+        result = await (await self._core()).execute(statement, parameters)
         deliveries = []
         for row in result:
             self._loaded[row.id] = {name: getattr(row, name) for name in _MANAGEMENT_COLUMNS}
@@ -477,13 +517,7 @@ class SqlQueueUnit:
         self, robot_id: str, now: datetime
     ) -> tuple[list[Delivery], list[Delivery]]:
         rows = await self._rows(
-            _SELECT_DELIVERIES.where(
-                or_(
-                    and_(_D.robot_id == robot_id, _D.status.in_(_OPEN)),
-                    and_(_D.status == DeliveryStatus.WAITING, _D.hold_until <= now),
-                )
-            ).order_by(_D.id),
-            lock=True,
+            _HELD_AND_EXPIRED[self._postgres], {"robot_id": robot_id, "now": now}
         )
         held: list[Delivery] = []
         expired: list[Delivery] = []
@@ -521,11 +555,10 @@ class SqlQueueUnit:
     async def events_for(
         self, delivery_id: int, *, limit: int = 1000, before: int | None = None
     ) -> list[EventRecord]:
-        c = _EVENTS.c
-        query = _SELECT_EVENTS.where(c.delivery_id == delivery_id)
+        parameters: dict[str, Any] = {"delivery_id": delivery_id, "limit": max(0, limit)}
         if before is not None:
-            query = query.where(c.id < before)
-        rows = await self.session.execute(query.order_by(c.id.desc()).limit(max(0, limit)))
+            parameters["before"] = before
+        rows = await (await self._core()).execute(_EVENTS_FOR[before is not None], parameters)
         return [_to_event(r) for r in reversed(rows.all())]
 
     async def events_since(self, after_id: int, *, limit: int = 1000) -> list[EventRecord]:
