@@ -10,6 +10,7 @@ them.  On SQLite, write transactions begin with ``BEGIN IMMEDIATE`` (see
 
 from __future__ import annotations
 
+import functools
 from collections.abc import AsyncIterator, Collection, Mapping, Sequence
 from contextlib import asynccontextmanager
 from dataclasses import fields, replace
@@ -19,6 +20,7 @@ from typing import Any, cast
 
 from sqlalchemy import (
     Insert,
+    Integer,
     Select,
     Table,
     Update,
@@ -33,7 +35,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.exc import IntegrityError
-from sqlalchemy.ext.asyncio import AsyncSession
+from sqlalchemy.ext.asyncio import AsyncConnection, AsyncSession
 
 from app.core.robot_state import RobotState
 from app.db.engine import Database
@@ -111,6 +113,40 @@ writes of deliveries are its own statements, :meth:`SqlQueueUnit.save_delivery`)
 _TRAVEL = cast(Table, TravelCostRow.__table__)
 _ROBOTS = cast(Table, RobotRow.__table__)
 _SELECT_EVENTS = select(*_EVENTS.c)
+
+
+def _events_for(before: bool) -> Select[Any]:
+    c = _EVENTS.c
+    query = _SELECT_EVENTS.where(
+        c.delivery_id == bindparam("delivery_id", type_=c.delivery_id.type)
+    )
+    if before:
+        query = query.where(c.id < bindparam("before", type_=c.id.type))
+    return query.order_by(c.id.desc()).limit(bindparam("limit", type_=Integer()))
+
+
+def _held_and_expired(postgres: bool) -> Select[Any]:
+    statement = _SELECT_DELIVERIES.where(
+        or_(
+            and_(
+                _D.robot_id == bindparam("robot_id", type_=_D.robot_id.type), _D.status.in_(_OPEN)
+            ),
+            and_(
+                _D.status == DeliveryStatus.WAITING,
+                _D.hold_until <= bindparam("now", type_=_D.hold_until.type),
+            ),
+        )
+    ).order_by(_D.id)
+    return statement.with_for_update() if postgres else statement
+
+
+# A robot's open deliveries and the ended Wait holds, locked on PostgreSQL: read by every
+# report, claim and heartbeat, so built once.
+_HELD_AND_EXPIRED = {postgres: _held_and_expired(postgres) for postgres in (False, True)}
+
+# A delivery's latest events (before an id or not), built once: the planner reads them
+# in every report, and a statement built afresh costs its construction and cache key.
+_EVENTS_FOR = {before: _events_for(before) for before in (False, True)}
 _TRAVEL_COSTS = select(*_TRAVEL.c)
 _ROBOT_ROOMS = select(_ROBOTS.c.id, _ROBOTS.c.believed_room)
 _ROBOT_EXISTS = select(_ROBOTS.c.id).where(_ROBOTS.c.id == bindparam("robot_id"))
@@ -152,6 +188,42 @@ def _travel_upsert(postgres: bool) -> Insert:
 
 
 _TRAVEL_UPSERTS = {postgres: _travel_upsert(postgres) for postgres in (False, True)}
+
+
+@functools.lru_cache(maxsize=64)
+def _eta_statement(count: int) -> Update:
+    """Estimates for ``count`` deliveries (parameters ``eta_id_k``, ``eta_pickup_k``,
+    ``eta_delivered_k`` for k < count); every other open delivery that has any loses
+    them.  Built once per count: a new statement every time costs its construction and
+    its cache key (about 0.8 ms of CPU), and the planner writes estimates every report.
+    """
+    columns = _DELIVERIES.c
+    stale = columns.status.in_(_OPEN) & (
+        columns.eta_delivered_at.is_not(None) | columns.eta_pickup_at.is_not(None)
+    )
+    if not count:
+        return update(_DELIVERIES).where(stale).values(eta_pickup_at=None, eta_delivered_at=None)
+    ids = [bindparam(f"eta_id_{k}", type_=columns.id.type) for k in range(count)]
+
+    def estimate(column: Any, name: str) -> Any:
+        return case(
+            *(
+                (columns.id == ids[k], bindparam(f"{name}_{k}", type_=column.type))
+                for k in range(count)
+            ),
+            else_=None,
+        )
+
+    return (
+        update(_DELIVERIES)
+        .where(columns.id.in_(ids) | stale)
+        .values(
+            eta_pickup_at=estimate(columns.eta_pickup_at, "eta_pickup"),
+            eta_delivered_at=estimate(columns.eta_delivered_at, "eta_delivered"),
+        )
+    )
+
+
 """An upsert, so two robots learning the same pair at once both count."""
 _ADD_ROBOTS = {
     postgres: (postgresql.insert if postgres else sqlite.insert)(_ROBOTS)
@@ -283,13 +355,32 @@ class SqlQueueUnit:
         # management columns): a save writes only the columns that differ, and a save of
         # a delivery read earlier needs no read of its own.
         self._loaded: dict[int, dict[str, Any]] = {}
+        self._connection: AsyncConnection | None = None
+
+    async def _core(self) -> AsyncConnection:
+        """The session's connection, for the unit's own Core statements.
+
+        The same connection and transaction as the session's (ORM work, such as a new
+        library version, flushes there too), without the session's per-statement work
+        (its ORM execution context, autoflush, bind look-up): about 80 instead of 125 µs
+        of CPU a statement.  Nothing a unit writes through it waits in the session.
+        """
+        connection = self._connection
+        if connection is None:
+            connection = self._connection = await self.session.connection()
+        return connection
 
     async def _rows(
-        self, statement: Select[Any], *, lock: bool = False, skip: bool = False
+        self,
+        statement: Select[Any],
+        parameters: Mapping[str, Any] | None = None,
+        *,
+        lock: bool = False,
+        skip: bool = False,
     ) -> list[Delivery]:
         if lock and self._postgres:
             statement = statement.with_for_update(skip_locked=skip)
-        result = await self.session.execute(statement)
+        result = await (await self._core()).execute(statement, parameters)
         deliveries = []
         for row in result:
             self._loaded[row.id] = {name: getattr(row, name) for name in _MANAGEMENT_COLUMNS}
@@ -304,7 +395,7 @@ class SqlQueueUnit:
             return []
         # One multi-row INSERT … RETURNING on the table, past the ORM (new rows need no
         # tracking); sort_by_parameter_order pairs the ids with the list, in order.
-        result = await self.session.execute(
+        result = await (await self._core()).execute(
             insert(_DELIVERIES).returning(_DELIVERIES.c.id, sort_by_parameter_order=True),
             [
                 {
@@ -329,7 +420,7 @@ class SqlQueueUnit:
         changed = values if loaded is None else {k: v for k, v in values.items() if loaded[k] != v}
         if not changed:
             return
-        result = await self.session.execute(
+        result = await (await self._core()).execute(
             _save_statement(tuple(changed)),
             {"key_id": delivery.id, **{f"new_{c}": v for c, v in changed.items()}},
         )
@@ -368,7 +459,7 @@ class SqlQueueUnit:
         ids = sorted(set(delivery_ids))
         if not ids:
             return {}
-        result = await self.session.execute(
+        result = await (await self._core()).execute(
             select(DeliveryEventRow.delivery_id, func.min(DeliveryEventRow.at))
             .where(
                 DeliveryEventRow.kind == EventKind.CHECKPOINT.value,
@@ -381,7 +472,7 @@ class SqlQueueUnit:
     async def open_entries(self) -> list[QueueEntry]:
         # Only the ordering columns, selected from the table rather than the entity (no
         # ORM loading): this runs for every ranking of the whole queue.
-        result = await self.session.execute(_OPEN_ENTRIES)
+        result = await (await self._core()).execute(_OPEN_ENTRIES)
         end = 1 + len(ORDER_COLUMNS)
         return [QueueEntry(row[0], Order(*row[1:end]), *row[end:]) for row in result]
 
@@ -426,13 +517,7 @@ class SqlQueueUnit:
         self, robot_id: str, now: datetime
     ) -> tuple[list[Delivery], list[Delivery]]:
         rows = await self._rows(
-            _SELECT_DELIVERIES.where(
-                or_(
-                    and_(_D.robot_id == robot_id, _D.status.in_(_OPEN)),
-                    and_(_D.status == DeliveryStatus.WAITING, _D.hold_until <= now),
-                )
-            ).order_by(_D.id),
-            lock=True,
+            _HELD_AND_EXPIRED[self._postgres], {"robot_id": robot_id, "now": now}
         )
         held: list[Delivery] = []
         expired: list[Delivery] = []
@@ -452,7 +537,7 @@ class SqlQueueUnit:
             return
         # One executemany on the table, as in add_deliveries: ids follow list order (the
         # live feed's order); the rows are not needed back.
-        await self.session.execute(
+        await (await self._core()).execute(
             insert(_EVENTS),
             [
                 {
@@ -470,11 +555,10 @@ class SqlQueueUnit:
     async def events_for(
         self, delivery_id: int, *, limit: int = 1000, before: int | None = None
     ) -> list[EventRecord]:
-        c = _EVENTS.c
-        query = _SELECT_EVENTS.where(c.delivery_id == delivery_id)
+        parameters: dict[str, Any] = {"delivery_id": delivery_id, "limit": max(0, limit)}
         if before is not None:
-            query = query.where(c.id < before)
-        rows = await self.session.execute(query.order_by(c.id.desc()).limit(max(0, limit)))
+            parameters["before"] = before
+        rows = await (await self._core()).execute(_EVENTS_FOR[before is not None], parameters)
         return [_to_event(r) for r in reversed(rows.all())]
 
     async def events_since(self, after_id: int, *, limit: int = 1000) -> list[EventRecord]:
@@ -546,58 +630,41 @@ class SqlQueueUnit:
         return _to_library(row)
 
     async def travel_costs(self) -> dict[tuple[str, str], TravelStat]:
-        rows = await self.session.execute(_TRAVEL_COSTS)
+        rows = await (await self._core()).execute(_TRAVEL_COSTS)
         return {(r.origin, r.target): TravelStat(r.mean_steps, r.samples) for r in rows}
 
     async def record_travel(self, origin: str, target: str, steps: float) -> None:
-        await self.session.execute(
+        await (await self._core()).execute(
             _TRAVEL_UPSERTS[self._postgres], {"origin": origin, "target": target, "steps": steps}
         )
 
     async def ensure_robot(self, robot_id: str, now: datetime) -> None:
-        exists = await self.session.scalar(_ROBOT_EXISTS, {"robot_id": robot_id})
+        core = await self._core()
+        exists = await core.scalar(_ROBOT_EXISTS, {"robot_id": robot_id})
         if exists is not None:
             return
-        await self.session.execute(_ADD_ROBOTS[self._postgres], {"robot_id": robot_id, "now": now})
+        await core.execute(_ADD_ROBOTS[self._postgres], {"robot_id": robot_id, "now": now})
 
     async def record_etas(
         self, etas: Mapping[int, tuple[datetime | None, datetime | None]]
     ) -> None:
         # One statement: these deliveries get their estimates, every other open one that
         # has any loses them.
-        columns = _DELIVERIES.c
-        stale = columns.status.in_(_OPEN) & (
-            columns.eta_delivered_at.is_not(None) | columns.eta_pickup_at.is_not(None)
-        )
-        if not etas:
-            values: dict[str, Any] = {"eta_pickup_at": None, "eta_delivered_at": None}
-            await self.session.execute(update(_DELIVERIES).where(stale).values(values))
-            return
-
-        def estimate(column: Any, which: int) -> Any:
-            return case(
-                {i: bindparam(None, when[which], type_=column.type) for i, when in etas.items()},
-                value=columns.id,
-                else_=None,
-            )
-
-        await self.session.execute(
-            update(_DELIVERIES)
-            .where(columns.id.in_(list(etas)) | stale)
-            .values(
-                eta_pickup_at=estimate(columns.eta_pickup_at, 0),
-                eta_delivered_at=estimate(columns.eta_delivered_at, 1),
-            )
-        )
+        parameters: dict[str, Any] = {}
+        for k, (delivery_id, (pickup, delivered)) in enumerate(etas.items()):
+            parameters[f"eta_id_{k}"] = delivery_id
+            parameters[f"eta_pickup_{k}"] = pickup
+            parameters[f"eta_delivered_{k}"] = delivered
+        await (await self._core()).execute(_eta_statement(len(etas)), parameters)
 
     async def robot_rooms(self) -> dict[str, str | None]:
-        result = await self.session.execute(_ROBOT_ROOMS)
+        result = await (await self._core()).execute(_ROBOT_ROOMS)
         return {robot_id: room for robot_id, room in result}
 
     async def save_robot(
         self, state: RobotState, now: datetime, snapshot: Mapping[str, Any] | None = None
     ) -> None:
-        await write_robot(self.session, state, now, snapshot, postgres=self._postgres)
+        await write_robot(await self._core(), state, now, snapshot, postgres=self._postgres)
 
     async def robots_seen(self) -> list[RobotSeen]:
         result = await self.session.execute(
