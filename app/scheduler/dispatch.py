@@ -63,7 +63,7 @@ from app.scheduler.sequencing import (
     plan_of_order,
     plan_sequence,
 )
-from app.scheduler.sharing import idle_rooms, left_to_others
+from app.scheduler.sharing import idle_rooms, left_for_chains, left_to_others
 from app.scheduler.views import Assignment
 
 LOOKAHEAD = max(EXACT_LIMIT, HORIZON) + 1
@@ -314,7 +314,8 @@ class Dispatch:
             d.suspend(self.now)
 
     async def left_to_others(self) -> Mapping[int, str]:
-        """The ready tasks this robot leaves to an idle robot clearly nearer their pick-up,
+        """The ready tasks this robot leaves to an idle robot clearly nearer their pick-up
+        and, in optimise mode, to a busy robot whose delivery ends in their pick-up room,
         id → that robot (:mod:`app.scheduler.sharing`); none when it works alone."""
         if self._left is None:
             self._left = {}
@@ -339,7 +340,66 @@ class Dispatch:
                             0.0 if room == pickup else costs.leg(LegKind.EMPTY, room, pickup)
                         ),
                     )
+                if self.settings.mode is PlannerMode.OPTIMISE:
+                    # the optimiser plans by travel costs; paper mode keeps Eq (3)-(4)'s order
+                    self._left.update(self._left_for_chains(ranking, self._left))
         return self._left
+
+    def _left_for_chains(self, ranking: Ranking, left: Mapping[int, str]) -> dict[int, str]:
+        """The ready tasks left to busy robots whose current task ends in their pick-up
+        room (:func:`~app.scheduler.sharing.left_for_chains`), of those not left yet."""
+        ends: dict[str, tuple[datetime, str]] = {}
+        far = datetime.min.replace(tzinfo=self.now.tzinfo)
+        for e in ranking.entries:
+            if (
+                e.robot_id is None
+                or e.robot_id == self.robot_id
+                or e.status is not DeliveryStatus.ACTIVE
+                or e.lease_expires_at is None
+                or e.lease_expires_at <= self.now
+            ):
+                continue
+            # a robot's work ends where its last planned delivery is made
+            at = e.eta_delivered_at or far
+            if e.robot_id not in ends or at >= ends[e.robot_id][0]:
+                ends[e.robot_id] = (at, e.order.to_room)
+        if not ends:
+            return {}
+        pickups = {e.id: e.order.from_room for e in ranking.entries}
+        return left_for_chains(
+            [(i, pickups[i]) for i in ranking.ready() if i not in left],
+            self.robot_room,
+            {robot: ends[robot][1] for robot in sorted(ends)},
+        )
+
+    async def _here_first(self, held: Sequence[Delivery], current: Delivery | None) -> set[int]:
+        """With other robots, a fresh claim in a room with ready tasks there: those tasks
+        and any Eq (3)-(4) ranks above them (Eq 4's location term already favours them,
+        so only urgent work does); empty otherwise (no restriction).  The robot chains as
+        a robot alone does; the rest of a longer plan would be other robots' work anyway."""
+        room = self.robot_room
+        if (
+            current is not None
+            or self._suspended(held, current)
+            or room is None
+            or room == CORRIDOR
+            or not await self.shared()
+        ):
+            return set()
+        ranking = await self.ranking()
+        left = await self.left_to_others()  # only optimise mode asks (_plans)
+        pickups = {e.id: e.order.from_room for e in ranking.entries}
+        ready = [i for i in ranking.ready() if i not in left]
+        if not any(pickups[i] == room for i in ready):
+            return set()
+        chosen: set[int] = set()
+        seen_here = False
+        for i in ready:
+            here = pickups[i] == room
+            if here or not seen_here:
+                chosen.add(i)
+            seen_here = seen_here or here
+        return chosen
 
     async def way_in(self, current: Delivery | None = None) -> str | None:
         """The way the robot came into the room it is in (the room its last leg left, or
@@ -591,10 +651,13 @@ class Dispatch:
             mine.insert(0, current)
         known = {d.id: d for d in mine}
         others = await self.left_to_others()
+        here = await self._here_first(held, current)
         for delivery_id in ranking.ready():
             if len(known) >= LOOKAHEAD:
                 break
             if delivery_id in known or delivery_id in others:
+                continue
+            if here and delivery_id not in here:
                 continue
             d = await self.unit.get_delivery(delivery_id)
             if d is not None and d.sequence is not None:

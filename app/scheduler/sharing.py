@@ -14,6 +14,15 @@ it); a robot that went away stops counting once its state is older than the fres
 limit; a task without a pick-up room, or robots whose room is unknown, are never
 compared.  Alone (no other robot), a robot declines nothing.
 
+Chaining, as one robot chains (the location term of Eq 4): a robot's work ends in the
+room its current task is delivered to, and a task that starts there is the one it can
+do without an empty leg.  So a claiming robot also leaves to every *busy* robot one
+ready task from the room that robot's current task ends in (the first in dispatch order
+not left already), unless the claimer is in that room itself, or leaving them would
+leave it nothing at all (:func:`left_for_chains`).  And a robot that is in a room with
+ready tasks takes one of those first (the dispatch keeps them alone in its plan); the
+plan's later tasks are not its own anyway, other robots take them meanwhile.
+
 Pure: the costs come in as a function (the planner's travel estimates), no I/O, no clock.
 """
 
@@ -105,11 +114,40 @@ def left_to_others(
     return left
 
 
+def left_for_chains(
+    tasks: Sequence[tuple[int, str | None]],
+    my_room: str | None,
+    ends: Mapping[str, str],
+) -> dict[int, str]:
+    """Of the ready ``tasks`` (id, pick-up room; in dispatch order), those the claiming
+    robot in ``my_room`` leaves to a busy robot whose current work ends in the task's
+    pick-up room, id → that robot; ``ends``: robot id → the room its current task is
+    delivered to (in a stable order).
+
+    Each busy robot is counted for one task only; a task from ``my_room`` is never left
+    (the claimer is there now); and when every task would be left, none is (the claimer
+    does not stand idle while work waits for robots still on their way).
+    """
+    taken: set[str] = set()
+    left: dict[int, str] = {}
+    for task_id, pickup in tasks:
+        if pickup is None or pickup == my_room:
+            continue
+        robot = next((r for r, room in ends.items() if room == pickup and r not in taken), None)
+        if robot is not None:
+            left[task_id] = robot
+            taken.add(robot)
+    if len(left) == len(tasks):
+        return {}
+    return left
+
+
 __all__ = [
     "CLEARLY_CHEAPER_STEPS",
     "IDLE_FRESH_S",
     "IDLE_STATUSES",
     "RobotSeen",
     "idle_rooms",
+    "left_for_chains",
     "left_to_others",
 ]

@@ -9,6 +9,7 @@ from app.scheduler.sharing import (
     IDLE_FRESH_S,
     RobotSeen,
     idle_rooms,
+    left_for_chains,
     left_to_others,
 )
 
@@ -84,3 +85,18 @@ def test_idle_robots_are_parked_or_starting_fresh_free_and_placed() -> None:
         seen("r8", "parked", "room1", None),
     ]
     assert idle_rooms(robots, "r1", ["r7"], NOW) == {"r2": "room2", "r3": "room3"}
+
+
+def test_a_task_where_a_busy_robots_delivery_ends_is_left_to_it_one_each() -> None:
+    # r2 delivers to room2 and r3 to room4: the first room2 task is r2's next (no empty
+    # leg); the second room2 task and the room1 task stay for the claimer.
+    tasks = [(1, "room2"), (2, "room2"), (3, "room1"), (4, "room4")]
+    left = left_for_chains(tasks, "room3", {"r2": "room2", "r3": "room4"})
+    assert left == {1: "r2", 4: "r3"}
+
+
+def test_the_claimers_own_room_is_never_left_and_it_never_stands_idle() -> None:
+    assert left_for_chains([(1, "room2"), (2, "room1")], "room2", {"r2": "room2"}) == {}
+    # every ready task would go to a robot still on its way: the claimer takes work
+    assert left_for_chains([(1, "room2")], "room3", {"r2": "room2"}) == {}
+    assert left_for_chains([(1, None), (2, "room1")], "room3", {}) == {}
