@@ -48,15 +48,6 @@ FLEET_SNAPSHOT_FORMAT = "fleet-1"
 """Version of the :meth:`Fleet.snapshot` dictionary layout."""
 
 
-def _fleet_config(config: SimConfig | None, robots: int) -> SimConfig:
-    """``config`` (default: :class:`SimConfig`) for ``robots`` robots: with several, the
-    room trackers know that another robot can hide a door (``TrackerConfig.hidden_doors``)."""
-    config = config or SimConfig()
-    if robots > 1 and not config.tracker.hidden_doors:
-        config = replace(config, tracker=replace(config.tracker, hidden_doors=True))
-    return config
-
-
 class Fleet:
     """N robots in one office.
 
@@ -107,7 +98,7 @@ class Fleet:
         if door_reservations is None:
             door_reservations = len(spawns) > 1
         self._reservations = DoorReservations() if door_reservations else None
-        self._build(Office(world, int(seed), spawns, _fleet_config(config, len(spawns))))
+        self._build(Office(world, int(seed), spawns, config or SimConfig()))
 
     def _build(self, office: Office) -> None:
         self._office = office
@@ -296,7 +287,7 @@ class Fleet:
         if door_reservations is None:
             door_reservations = len(spawns) > 1
         fleet._reservations = DoorReservations() if door_reservations else None
-        fleet._build(Office(world, int(snap["seed"]), spawns, _fleet_config(config, len(spawns))))
+        fleet._build(Office(world, int(snap["seed"]), spawns, config or SimConfig()))
         load_office(fleet._office, snap, snap["robots"])
         saved = snap.get("door_reservations")
         if fleet._reservations is not None and saved is not None:

@@ -13,11 +13,7 @@ Two observations move the belief:
   doorway's line, and then it is gone at once.  If C vanishes from one step to the
   next while the robot drives forward, and the robot then keeps going forward
   ``confirm_distance`` mm without turning away or pressing against something (front
-  IR), it has passed the door: corridor → room(C), room(C) → corridor.  Where other
-  robots can hide a door (``TrackerConfig.hidden_doors``, a fleet), no door colour may
-  be in view meanwhile either: from a doorway the camera sees only the room ahead, so a
-  colour in view while C vanished means C was hidden (a robot in front of it), not
-  crossed.  Passing a
+  IR), it has passed the door: corridor → room(C), room(C) → corridor.  Passing a
   door from anywhere else (or from an unknown place) leaves the belief unknown.
 * **Seeing two colours.**  From inside a room only that room's doorway is visible,
   so seeing two different door colours since the last door passed (the passed
@@ -58,11 +54,6 @@ class TrackerConfig:
     """Turning more than this (radians) while crossing means the robot turned away."""
     blocked_ir: float = 600.0
     """Front IR above this: pressing against something, so commanded travel is not real."""
-    hidden_doors: bool = False
-    """Other robots can hide a door (a fleet): a door colour that vanishes while another
-    door colour is in view, or with one coming into view during the crossing, was hidden,
-    not crossed (the :class:`~app.robot.fleet.Fleet` of several robots turns this on; a
-    solo robot's tracker is the one it always was)."""
     lone_turn: float = 4.0 * math.pi
     """Net turning (radians, one way round) with one door colour C the only one seen
     that shows a robot believing the corridor it is in room(C) (two full turns: from
@@ -154,9 +145,6 @@ class RoomTracker:
         ]
         black_large = any(s.colour == BLACK and s.width >= cfg.large_width for s in doors)
         visible = {s.colour for s in doors}
-        # Another door colour in view: the robot is not in a doorway (from a doorway only
-        # the room ahead is in view); a door hidden by another robot vanishes like this.
-        elsewhere = cfg.hidden_doors and any(c in self.colour_to_room for c in visible)
 
         if large:
             best = max(large, key=lambda s: s.width)
@@ -165,7 +153,7 @@ class RoomTracker:
             self._ref_heading = self._heading
             self._progress = 0.0
         elif self._phase == _APPROACH:
-            if self._colour not in visible and not black_large and not elsewhere and v > 0.0:
+            if self._colour not in visible and not black_large and v > 0.0:
                 self._phase = _CROSSING
                 self._from = self._belief
                 self._progress = max(0.0, forward)
@@ -173,7 +161,7 @@ class RoomTracker:
                 self._phase = _IDLE
         elif self._phase == _CROSSING:
             turned = abs(_wrap(self._heading - self._ref_heading))
-            if self._colour in visible or black_large or elsewhere or turned > cfg.max_turn:
+            if self._colour in visible or black_large or turned > cfg.max_turn:
                 self._phase = _IDLE
             else:
                 if not blocked:

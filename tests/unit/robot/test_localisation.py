@@ -4,8 +4,7 @@ import math
 
 from app.core.percept import DoorSighting, MotorCommand
 from app.robot import Simulator, World
-from app.robot.fleet import Fleet
-from app.robot.localisation import RoomTracker, TrackerConfig
+from app.robot.localisation import RoomTracker
 
 from .conftest import drive, place
 
@@ -127,38 +126,3 @@ def test_steering_to_and_fro_is_no_turn_round(office: World) -> None:
         _spin(tracker, red, 5)
         _spin(tracker, red, 5, turn=-1.0)
     assert tracker.belief == "corridor"  # 200 steps, 48 rad of |turning|, net none
-
-
-def _hidden_entry(tracker: RoomTracker, other: tuple[DoorSighting, ...]) -> set[str | None]:
-    """From the corridor, room2's green door large ahead, then gone while the robot drives
-    on 12 steps (~70 mm) with ``other`` in view (a robot in front hid it, or it passed);
-    the beliefs of those steps."""
-    ir = (0.0,) * 8
-    tracker.update((DoorSighting("green", 0.0, 0.9, 1.0),), ir, MotorCommand(1, 1))
-    return {tracker.update(other, ir, MotorCommand(1, 1)) for _ in range(12)}
-
-
-def test_a_door_hidden_with_another_colour_in_view_is_no_passage_in_a_fleet(
-    office: World,
-) -> None:
-    red_beside = (DoorSighting("red", 0.45, 0.2, 0.3),)
-    fleet = RoomTracker(
-        office.colour_to_room(), belief="corridor", config=TrackerConfig(hidden_doors=True)
-    )
-    assert _hidden_entry(fleet, red_beside) == {"corridor"}
-    # nothing else in view: a passage, as before
-    assert _hidden_entry(fleet, ()) == {"corridor", "room2"}
-    assert fleet.belief == "room2"
-    # a solo robot's tracker keeps its old rule (no other robot can hide a door): room2
-    # for a step, until the two-colour rule sees red again
-    solo = RoomTracker(office.colour_to_room(), belief="corridor")
-    assert _hidden_entry(solo, red_beside) == {"corridor", "room2"}
-    assert solo.belief == "corridor"
-
-
-def test_several_robots_share_an_office_whose_trackers_know_doors_can_be_hidden(
-    office: World,
-) -> None:
-    assert not Fleet(office, robots={"r1": "corridor"}).robot("r1").tracker.config.hidden_doors
-    two = Fleet(office, robots={"r1": "corridor_west", "r2": "corridor_east"})
-    assert all(r.tracker.config.hidden_doors for r in two.robots())
