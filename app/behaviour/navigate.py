@@ -30,7 +30,9 @@ Leaving a room it knows, a passage back into that room which the tracker reports
 ``pass_steps`` of reporting the corridor is doubted (see :meth:`NavigateModule._doubt`):
 the robot finishes clearing the door frame (and drives on while an IR sensor still reads
 above ``look_clear_level``, at most ``clear_steps`` more), then scans once as outside rooms;
-still believing the room afterwards, it acts as in it.
+still believing the room afterwards, it acts as in it.  Where the office reserves doorways
+(several robots) the passage is not doubted: with other robots about the look cost more than
+it saved (docs/BEHAVIOUR.md).
 
 Where the office reserves doorways (:attr:`~app.core.percept.Percept.door_granted` is
 not ``None``), the robot in a room it knows asks for that room's doorway from the first
@@ -287,7 +289,7 @@ class NavigateModule(ConfiguredModule[NavigateConfig]):
             self._last_near_step = None
             self._phase_origin = self._t - 1
         lost_in_room = room is None and self._lost_steps > c.lost_look_steps
-        doubting = self._doubt(room)
+        doubting = percept.door_granted is None and self._doubt(room)
         in_room = ((room is not None and room != CORRIDOR) or lost_in_room) and not doubting
         if in_room:
             if self._doubt_room is None:

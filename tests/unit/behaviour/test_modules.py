@@ -391,6 +391,17 @@ def test_navigate_looks_around_when_the_tracker_puts_it_back_in_the_room_it_just
     assert steps[-1].status is ModuleStatus.SUCCEEDED
 
 
+def test_navigate_where_doorways_are_reserved_does_not_doubt_that_passage() -> None:
+    # The same beliefs where the office reserves doorways (several robots): no look around;
+    # with other robots about, the look measured worse (docs/BEHAVIOUR.md).
+    module = NavigateModule(config=NavigateConfig(clear_steps=2, lost_look_steps=3))
+    near_exit = _granted(percept(doors=(door("blue", 0.0, 0.8),), room="room3"), True)
+    beliefs = ["room3", "corridor", "room3", "room3", "room3", "room3", "room3"]
+    steps = [module.step(near_exit)]
+    steps += [module.step(_granted(percept(room=r), True)) for r in beliefs]
+    assert "scan_corridor" not in [s.behaviour for s in steps]
+
+
 def test_navigate_starts_that_look_clear_of_the_door_frame() -> None:
     # Still beside the door frame when the clearing drive ends (its left IR reads the wall),
     # the robot drives on until the IR is quiet, for at most another clear_steps: a turn on
