@@ -25,8 +25,9 @@ import time
 from dataclasses import dataclass
 
 from app.core.modules import ModuleName
+from app.experiments.limit import carry_calls
 from app.robot import Simulator, load_world
-from app.robot.driver import SequenceItem, delivery_calls, run_sequence
+from app.robot.driver import delivery_calls, run_sequence
 
 BUDGET = 3000
 """Steps each of the two deliveries may take (twice a slow delivery from a random start)."""
@@ -48,16 +49,6 @@ class ChainedRun:
     release_spot: tuple[int, int, float]
 
 
-def chained_calls(to_room: str) -> list[SequenceItem]:
-    """The planner's chained task from the robot's room: its pick-up's way in skipped."""
-    return [
-        (ModuleName.FIND_OBJECT, {}),
-        (ModuleName.NAVIGATE, {}),
-        (ModuleName.GO_TO_ROOM, {"room": to_room}),
-        (ModuleName.RELEASE_OBJECT, {}),
-    ]
-
-
 def run_chained(seed: int, way_in: str, room: str, to: str) -> ChainedRun:
     """Deliver ``way_in`` → ``room`` from the corridor, then ``room`` → ``to`` chained."""
     sim = Simulator(load_world(), seed=seed, start="corridor")
@@ -68,7 +59,7 @@ def run_chained(seed: int, way_in: str, room: str, to: str) -> ChainedRun:
     gripped = [r.held for r in first.runs if r.module == ModuleName.FIND_OBJECT and r.succeeded]
     sim.collect(gripped[0] if gripped and gripped[0] is not None else parcel)
     sim.place_parcel(room)
-    second = run_sequence(sim, chained_calls(to), budget=BUDGET, record=False)
+    second = run_sequence(sim, carry_calls(to), budget=BUDGET, record=False)
     return ChainedRun(
         seed=seed,
         way_in=way_in,

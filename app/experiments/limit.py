@@ -45,7 +45,8 @@ BUDGET = 1500
 """Steps allowed per measured leg (the delivery budget of docs/BEHAVIOUR.md)."""
 
 
-def _carry_calls(to_room: str) -> list[SequenceItem]:
+def carry_calls(to_room: str) -> list[SequenceItem]:
+    """A loaded or chained leg: pick up here, then deliver to ``to_room``."""
     return [
         (ModuleName.FIND_OBJECT, {}),
         (ModuleName.NAVIGATE, {}),
@@ -137,7 +138,7 @@ def measure_travel(world: World, seed: int = 1, *, samples: int = NOISE_SEEDS) -
             for t in rooms:
                 if t != f:
                     # the full budget: a slower run still leaves a release spot
-                    steps, after = run(entered, _carry_calls(t), f)
+                    steps, after = run(entered, carry_calls(t), f)
                     runs.setdefault(f"{f}=>{t}", []).append(steps)
                     if steps is not None:
                         spots[t].append(after)
@@ -152,7 +153,7 @@ def measure_travel(world: World, seed: int = 1, *, samples: int = NOISE_SEEDS) -
                 continue
             for spot in chosen:
                 sample(f"{p}->{f}", spot, go_calls(f), None)
-                sample(f"{p}=>{f} (chained)", spot, _carry_calls(f), p)
+                sample(f"{p}=>{f} (chained)", spot, carry_calls(f), p)
     empty = {(CORRIDOR, f): best(f"corridor->{f}") for f in rooms}
     loaded: dict[tuple[str, str], int] = {}
     chained: dict[tuple[str, str], int] = {}
